@@ -1,0 +1,228 @@
+"""Motor babbling: the Endogenous Random Generator (ERG) and the learners it trains.
+
+B babbling fingers act in parallel. Each action–perception cycle draws a random joint displacement
+θ^R from the current posture θ, kept inside the joint limits, perceives the fingertip displacement
+Δx = FK(θ + θ^R) − FK(θ), and moves on: θ ← θ + θ^R, a random walk through the workspace rather
+than independent samples (Gentili et al. 2011, section II.B). A learner then fits the DIRECT map so
+that G(θ)Δx ≈ θ^R, loss ‖G(θ)Δx − θ^R‖².
+
+For an isotropic θ^R the least-squares solution of that regression is G = J⁺ (the minimum-norm
+inverse), which is why babbling recovers the pseudoinverse without ever computing a Jacobian.
+"""
+
+from __future__ import annotations
+
+import torch
+
+from cortex_ik._validate import check_positive
+from cortex_ik.direct import DirectNet
+from cortex_ik.kinematics import Finger
+
+__all__ = [
+    "Babbler",
+    "babble_loss",
+    "GradientLearner",
+    "LeastSquaresLearner",
+    "make_learner",
+    "LEARNERS",
+]
+
+#: Learner names accepted by :func:`make_learner` and ``train/babble.py --learner``.
+LEARNERS = ("lstsq", "adam", "sgd")
+
+
+class Babbler:
+    """The ERG: ``batch`` fingers random-walking through the joint space.
+
+    Args:
+        finger: the kinematic chain.
+        batch: B, fingers babbling in parallel (one movement each per cycle).
+        step_rad: each joint's displacement is uniform in [−step_rad, step_rad].
+        generator: a seeded torch.Generator for reproducible babbling (on the finger's device).
+        q_init: (B, n) or (n,) start postures; default uniform inside the limits.
+
+    Displacements that would leave the limits are reflected (the joint moves the other way by the same
+    amount), so every |θ^R_m| keeps its distribution and the walk never sticks to a limit.
+    """
+
+    def __init__(self, finger: Finger, batch: int = 100, *, step_rad: float = 0.1, generator=None, q_init=None):
+        if not isinstance(batch, int) or batch < 1:
+            raise ValueError(f"batch: expected a positive int, got {batch!r}")
+        check_positive("step_rad", step_rad)
+        self.finger, self.batch, self.step_rad = finger, batch, float(step_rad)
+        self.generator = generator
+        lo, hi = finger.lower, finger.upper
+        if q_init is None:
+            u = torch.rand(batch, finger.n_joints, generator=generator, dtype=lo.dtype, device=lo.device)
+            q_init = lo + u * (hi - lo)
+        self.q = finger.clamp(torch.as_tensor(q_init, dtype=lo.dtype, device=lo.device).expand(batch, -1).clone())
+        self.x = finger.fk(self.q)
+        self.movements = 0
+
+    def state_dict(self) -> dict:
+        """Postures and movement count (the generator's state is saved by its owner)."""
+        return {"q": self.q.clone(), "movements": self.movements}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.q = state["q"].to(self.q)
+        self.x = self.finger.fk(self.q)
+        self.movements = int(state["movements"])
+
+    @torch.no_grad()
+    def cycle(self) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """One action–perception cycle of every finger.
+
+        Returns:
+            ``q`` (B, n) posture before the movement, rad; ``dq`` (B, n) the random displacement θ^R, rad;
+            ``dx`` (B, 3) the fingertip displacement it caused, metres.
+        """
+        lo, hi = self.finger.lower, self.finger.upper
+        q = self.q
+        u = torch.rand(q.shape, generator=self.generator, dtype=q.dtype, device=q.device)
+        dq = (2.0 * u - 1.0) * self.step_rad  # (B, n)
+        outside = (q + dq > hi) | (q + dq < lo)
+        dq = torch.where(outside, -dq, dq)
+        q_next = self.finger.clamp(q + dq)  # only bites when a joint's range is below step_rad
+        dq = q_next - q
+        x_next = self.finger.fk(q_next)
+        dx = x_next - self.x
+        self.q, self.x = q_next, x_next
+        self.movements += self.batch
+        return q, dq, dx
+
+
+def babble_loss(net: DirectNet, q: torch.Tensor, dq: torch.Tensor, dx: torch.Tensor) -> torch.Tensor:
+    """Mean over the batch of ‖G(θ)Δx − θ^R‖², rad²."""
+    pred = (net(q) @ dx[..., None])[..., 0]  # (B, n)
+    return ((pred - dq) ** 2).sum(-1).mean()
+
+
+class GradientLearner:
+    """Gradient descent on ‖G(θ)Δx − θ^R‖² over μ, σ, w and z.
+
+    ``optimizer="sgd"`` with a batch of 1 is the paper's one-movement-at-a-time regime; ``"adam"`` on
+    minibatches is the practical variant.
+    """
+
+    #: Default step sizes: (w, z) in rad/m per unit gradient; the context field (μ, σ) moves ``context_scale``
+    #: times slower, since its gradients are larger and a wandering centre forgets what it learned.
+    DEFAULT_LR = {"adam": 0.2, "sgd": 5000.0}
+    DEFAULT_CONTEXT_SCALE = {"adam": 0.02, "sgd": 1e-4}
+
+    def __init__(
+        self,
+        net: DirectNet,
+        *,
+        optimizer: str = "adam",
+        lr: float | None = None,
+        context_scale: float | None = None,
+    ):
+        if optimizer not in ("sgd", "adam"):
+            raise ValueError(f"optimizer: expected 'sgd' or 'adam', got {optimizer!r}")
+        self.net = net
+        lr = self.DEFAULT_LR[optimizer] if lr is None else lr
+        scale = self.DEFAULT_CONTEXT_SCALE[optimizer] if context_scale is None else context_scale
+        check_positive("lr", lr)
+        check_positive("context_scale", scale, allow_zero=True)
+        groups = [{"params": [net.w, net.z], "lr": lr}, {"params": [net.mu, net.raw_sigma], "lr": lr * scale}]
+        cls = torch.optim.Adam if optimizer == "adam" else torch.optim.SGD
+        self.optimizer = cls(groups, lr=lr)
+
+    def step(self, q: torch.Tensor, dq: torch.Tensor, dx: torch.Tensor) -> torch.Tensor:
+        """One update on a babbling minibatch; returns the loss before it (a detached scalar tensor)."""
+        self.optimizer.zero_grad(set_to_none=True)
+        loss = babble_loss(self.net, q, dq, dx)
+        loss.backward()
+        self.optimizer.step()
+        return loss.detach()
+
+    def state_dict(self) -> dict:
+        return {"optimizer": self.optimizer.state_dict()}
+
+    def load_state_dict(self, state: dict) -> None:
+        self.optimizer.load_state_dict(state["optimizer"])
+
+
+class LeastSquaresLearner:
+    """Exact ridge regression for (w, z) with the context field (μ, σ) fixed.
+
+    The model is linear in (w, z) once μ, σ are fixed (DESIGN.md), so the learner accumulates the normal
+    equations ΦᵀΦ and ΦᵀΘ^R over every movement seen and solves them after each minibatch: after N
+    movements (w, z) is the ridge solution on all N, exactly. Memory is O(F²) with F = 3·K·(1+n),
+    independent of N.
+
+    Args:
+        net: the network (its w and z are overwritten).
+        ridge: Tikhonov weight relative to the mean diagonal of ΦᵀΦ (scale-free).
+        forgetting: factor in (0, 1] applied to the accumulated statistics before each minibatch
+            (1 = remember everything; below 1 lets μ, σ adapt without stale statistics).
+        adapt_lr: if > 0, an Adam step of this size on μ, σ after each solve ("slowly adapted" context).
+    """
+
+    def __init__(self, net: DirectNet, *, ridge: float = 1e-6, forgetting: float = 1.0, adapt_lr: float = 0.0):
+        check_positive("ridge", ridge)
+        if not 0.0 < forgetting <= 1.0:
+            raise ValueError(f"forgetting: expected a value in (0, 1], got {forgetting!r}")
+        check_positive("adapt_lr", adapt_lr, allow_zero=True)
+        self.net, self.ridge, self.forgetting, self.adapt_lr = net, float(ridge), float(forgetting), float(adapt_lr)
+        n_out = 1 if net.shared_context else net.n_joints
+        n_feat = net.linear_parameters().shape[-1]
+        factory = {"dtype": net.w.dtype, "device": net.w.device}
+        self.gram = torch.zeros(n_out, n_feat, n_feat, **factory)  # ΦᵀΦ per output group
+        self.moment = torch.zeros(n_out, n_feat, net.n_joints, **factory)  # ΦᵀΘ^R
+        self.context_optimizer = (
+            torch.optim.Adam([net.mu, net.raw_sigma], lr=adapt_lr) if adapt_lr > 0 else None
+        )
+
+    def step(self, q: torch.Tensor, dq: torch.Tensor, dx: torch.Tensor) -> torch.Tensor:
+        """Add a minibatch to the normal equations and re-solve; returns the loss before the update."""
+        with torch.no_grad():
+            feats = self.net.features(q, dx)  # (B, g, F), g = 1 (shared) or n
+            pred = torch.einsum("bgf,if->bgi", feats, self.net.linear_parameters())
+            pred = pred[:, 0] if self.net.shared_context else torch.diagonal(pred, dim1=1, dim2=2)
+            loss = ((pred - dq) ** 2).sum(-1).mean()
+            self.gram.mul_(self.forgetting).add_(torch.einsum("bgf,bgh->gfh", feats, feats))
+            self.moment.mul_(self.forgetting).add_(torch.einsum("bgf,bi->gfi", feats, dq))
+            self.net.set_linear_parameters(self.solve())
+        if self.context_optimizer is not None:
+            self.context_optimizer.zero_grad(set_to_none=True)
+            babble_loss(self.net, q, dq, dx).backward()
+            self.net.w.grad = self.net.z.grad = None
+            self.context_optimizer.step()
+        return loss
+
+    def solve(self) -> torch.Tensor:
+        """(n, F) the ridge solution of the accumulated normal equations."""
+        n_feat = self.gram.shape[-1]
+        scale = torch.diagonal(self.gram, dim1=-2, dim2=-1).mean(-1).clamp_min(torch.finfo(self.gram.dtype).tiny)
+        eye = torch.eye(n_feat, dtype=self.gram.dtype, device=self.gram.device)
+        a = self.gram + (self.ridge * scale)[:, None, None] * eye
+        chol, info = torch.linalg.cholesky_ex(a)
+        sol = torch.cholesky_solve(self.moment, chol)  # (g, F, n)
+        if self.net.shared_context:
+            return sol[0].transpose(0, 1)  # (n, F)
+        return torch.diagonal(sol, dim1=0, dim2=2).transpose(0, 1)  # (n, F): output i from group i
+
+    def state_dict(self) -> dict:
+        state = {"gram": self.gram.clone(), "moment": self.moment.clone()}
+        if self.context_optimizer is not None:
+            state["context_optimizer"] = self.context_optimizer.state_dict()
+        return state
+
+    def load_state_dict(self, state: dict) -> None:
+        self.gram.copy_(state["gram"])
+        self.moment.copy_(state["moment"])
+        if self.context_optimizer is not None and "context_optimizer" in state:
+            self.context_optimizer.load_state_dict(state["context_optimizer"])
+
+
+def make_learner(name: str, net: DirectNet, *, lr: float | None = None, **kwargs):
+    """A learner by name: ``"lstsq"`` (:class:`LeastSquaresLearner`), ``"adam"`` or ``"sgd"``.
+
+    ``kwargs`` go to the learner (``ridge``… for lstsq, ``context_scale`` for the gradient learners).
+    """
+    if name == "lstsq":
+        return LeastSquaresLearner(net, **kwargs)
+    if name in ("adam", "sgd"):
+        return GradientLearner(net, optimizer=name, lr=lr, **kwargs)
+    raise ValueError(f"learner: expected one of {', '.join(LEARNERS)}, got {name!r}")

@@ -1,0 +1,72 @@
+"""TensorBoard logging of a babbling run: the tags ``train/babble.py`` writes.
+
+Scalars (step = babbling movements so far):
+``reach_error_mm/all``, ``/back``, ``/middle``, ``/front`` (closed-loop mean over the plane's targets),
+``reach_error_mm/all_sd``, ``reach_error_mm/open_loop``, ``inverse_error/jg_minus_i``, ``babbling/loss``;
+at the end ``phase/{early,middle,late}_{mean,sd}_mm``, the hparams with the final metrics, and the figure
+``figures/center_out``.
+"""
+
+from __future__ import annotations
+
+from torch.utils.tensorboard import SummaryWriter
+
+__all__ = ["RunLogger", "SCALAR_TAGS"]
+
+#: Scalar tags logged at every evaluation.
+SCALAR_TAGS = (
+    "reach_error_mm/all",
+    "reach_error_mm/all_sd",
+    "reach_error_mm/back",
+    "reach_error_mm/middle",
+    "reach_error_mm/front",
+    "reach_error_mm/open_loop",
+    "inverse_error/jg_minus_i",
+    "babbling/loss",
+)
+
+
+class RunLogger:
+    """A SummaryWriter that knows the protocol's planes."""
+
+    def __init__(self, logdir, planes: list[str]):
+        self.writer = SummaryWriter(log_dir=str(logdir))
+        self.planes = planes
+
+    def log_eval(self, rec: dict) -> None:
+        """Log one evaluation record of :class:`~cortex_ik.training.Trainer`."""
+        step, err = rec["movements"], rec["reach_error_mm"]
+        w = self.writer
+        w.add_scalar("reach_error_mm/all", float(err.mean()), step)
+        w.add_scalar("reach_error_mm/all_sd", float(err.std(unbiased=False)), step)
+        for plane in ("back", "middle", "front"):
+            sel = [i for i, p in enumerate(self.planes) if p == plane]
+            if sel:
+                w.add_scalar(f"reach_error_mm/{plane}", float(err[sel].mean()), step)
+        w.add_scalar("reach_error_mm/open_loop", float(rec["open_loop_error_mm"].mean()), step)
+        w.add_scalar("inverse_error/jg_minus_i", rec["inverse_error"], step)
+        if rec["loss"] == rec["loss"]:  # NaN before the first update
+            w.add_scalar("babbling/loss", rec["loss"], step)
+
+    def log_summary(self, summary: dict, step: int, hparams: dict) -> None:
+        """Phase table as scalars, and the hparams with the final metrics."""
+        w = self.writer
+        for phase, row in summary["phases"].items():
+            w.add_scalar(f"phase/{phase}_mean_mm", row["mean_mm"], step)
+            w.add_scalar(f"phase/{phase}_sd_mm", row["sd_mm"], step)
+        final = summary["final"]
+        metrics = {
+            "hparam/late_mean_mm": summary["phases"]["late"]["mean_mm"],
+            "hparam/final_reach_error_mm": final["reach_error_mm_mean"],
+            "hparam/final_open_loop_error_mm": final["open_loop_error_mm_mean"],
+            "hparam/final_inverse_error": final["inverse_error"],
+        }
+        clean = {k: (v if isinstance(v, (int, float, str, bool)) else str(v)) for k, v in hparams.items()}
+        w.add_hparams(clean, metrics, run_name=".")
+
+    def log_figure(self, tag: str, fig, step: int) -> None:
+        self.writer.add_figure(tag, fig, step, close=False)
+
+    def close(self) -> None:
+        self.writer.flush()
+        self.writer.close()

@@ -1,0 +1,239 @@
+"""Babbling training of the DIRECT network, with evaluation along the way.
+
+:class:`Trainer` wires the library's pieces together: a :class:`~cortex_ik.kinematics.Finger`, a
+:class:`~cortex_ik.direct.DirectNet`, the babbling :class:`~cortex_ik.babbling.Babbler` and a learner.
+:class:`Evaluator` measures a network on the centre-out protocol: the closed-loop reach error on the 18
+targets, the open-loop reach error (direction planned once, no visual feedback) and the inverse-model
+error mean ‖J(θ)G(θ) − I‖_F over a fixed probe set spread over the workspace. ``train/babble.py`` is the
+command-line front end; it adds TensorBoard, checkpoints and figures.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import asdict, dataclass, field
+from pathlib import Path
+
+import torch
+
+from cortex_ik import protocol
+from cortex_ik.babbling import LEARNERS, Babbler, make_learner
+from cortex_ik.direct import DirectNet
+from cortex_ik.kinematics import DEFAULT_TIP, DEFAULT_URDF, Finger
+from cortex_ik.reach import DirectController, reach
+
+__all__ = ["BabbleConfig", "Evaluator", "Trainer", "phase_summary", "PAPER_PHASES_MM"]
+
+#: Gentili et al. (2011), Fig. 2: reach error mean ± SD (mm) in the early, middle and late phases.
+PAPER_PHASES_MM = {"early": (4.17, 2.34), "middle": (0.40, 0.47), "late": (0.40, 0.39)}
+
+_DTYPES = {"float32": torch.float32, "float64": torch.float64}
+
+
+@dataclass
+class BabbleConfig:
+    """Everything a babbling run depends on (saved in its checkpoint)."""
+
+    movements: int = 10_000  # babbling movements in total, over all fingers
+    batch: int = 100  # babbling fingers in parallel (B); 1 = the paper's one movement at a time
+    learner: str = "lstsq"  # "lstsq" (ridge regression of w, z), "adam" or "sgd" (all parameters)
+    lr: float | None = None  # gradient learners' step size (None: the learner's default)
+    ridge: float = 1e-4  # lstsq: relative Tikhonov weight
+    n_basis: int = 64  # K Gaussian units per context field
+    shared_context: bool = True  # one context field for every (i, j) instead of one per (i, j)
+    width: float = 1.0  # initial σ relative to the centre spacing
+    step_rad: float = 0.1  # babbling displacement per joint, uniform in ±step_rad
+    seed: int = 0
+    eval_points: int = 30  # evaluations after the start, evenly spaced in movements
+    probe_size: int = 256  # configurations for the inverse-model error
+    dtype: str = "float64"
+    device: str = "cpu"
+    urdf: str = str(DEFAULT_URDF)
+    tip: str = DEFAULT_TIP
+
+    def validate(self) -> None:
+        """Raise ``ValueError`` naming the first field that is out of range."""
+        for name in ("movements", "batch", "n_basis", "eval_points", "probe_size"):
+            value = getattr(self, name)
+            if not isinstance(value, int) or isinstance(value, bool) or value < 1:
+                raise ValueError(f"{name}: expected a positive integer, got {value!r}")
+        if self.learner not in LEARNERS:
+            raise ValueError(f"learner: expected one of {', '.join(LEARNERS)}, got {self.learner!r}")
+        for name in ("ridge", "width", "step_rad") + (("lr",) if self.lr is not None else ()):
+            value = getattr(self, name)
+            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+                raise ValueError(f"{name}: expected a finite positive number, got {value!r}")
+        if self.dtype not in _DTYPES:
+            raise ValueError(f"dtype: expected one of {', '.join(_DTYPES)}, got {self.dtype!r}")
+        try:
+            dev = torch.device(self.device)
+        except (RuntimeError, TypeError) as exc:
+            raise ValueError(f"device: {self.device!r} is not a torch device") from exc
+        if dev.type == "cuda" and not torch.cuda.is_available():
+            raise ValueError(f"device: {self.device!r} asked for, but CUDA is not available here")
+
+    @property
+    def torch_dtype(self) -> torch.dtype:
+        return _DTYPES[self.dtype]
+
+
+class Evaluator:
+    """The centre-out protocol and the inverse-model probe for one finger.
+
+    Args:
+        finger: the kinematic chain; for a 4-joint finger the protocol's q0 and 18 targets, otherwise
+            ``targets`` and ``q0`` must be given.
+        probe_size: number of probe configurations (a Sobol sample of the joint box shrunk by 10% of each
+            range at both ends, away from the limits where J loses rank).
+    """
+
+    def __init__(self, finger: Finger, *, probe_size: int = 256, targets=None, q0=None):
+        self.finger = finger
+        dtype, device = finger.lower.dtype, finger.lower.device
+        self.q0 = protocol.start_posture(dtype=dtype, device=device) if q0 is None else q0
+        self.targets = protocol.targets(finger.fk(self.q0)) if targets is None else targets
+        self.planes = protocol.target_planes() if targets is None else ["all"] * len(self.targets)
+        lo, hi = finger.lower, finger.upper
+        margin = 0.1 * (hi - lo)
+        u = torch.quasirandom.SobolEngine(finger.n_joints, scramble=True, seed=12345).draw(probe_size, dtype=dtype)
+        self.probe = lo + margin + u.to(device) * (hi - lo - 2 * margin)  # (P, n)
+        self.probe_jacobian = finger.jacobian(self.probe)  # (P, 3, n)
+
+    @torch.no_grad()
+    def inverse_error(self, net: DirectNet) -> float:
+        """Mean over the probe set of ‖J(θ)G(θ) − I‖_F (0 for a perfect inverse)."""
+        eye = torch.eye(3, dtype=self.probe.dtype, device=self.probe.device)
+        jg = self.probe_jacobian @ net(self.probe)  # (P, 3, 3)
+        return float((jg - eye).norm(dim=(-2, -1)).mean())
+
+    @torch.no_grad()
+    def __call__(self, net: DirectNet) -> dict:
+        """Closed-loop and open-loop reach errors (mm, per target) and the inverse-model error."""
+        ctrl = DirectController(net)
+        closed = reach(self.finger, ctrl, self.targets, self.q0)
+        open_ = reach(self.finger, ctrl, self.targets, self.q0, open_loop=True)
+        return {
+            "reach_error_mm": closed.error_mm.cpu(),
+            "open_loop_error_mm": open_.error_mm.cpu(),
+            "inverse_error": self.inverse_error(net),
+        }
+
+
+def phase_summary(history: list[dict], total_movements: int, key: str = "reach_error_mm") -> dict:
+    """Early/middle/late mean ± SD of a per-target error over the evaluation points in each third.
+
+    Args:
+        history: evaluation records with ``movements`` and ``key`` ((T,) errors per target).
+        total_movements: the run's length; thirds are (0, M/3], (M/3, 2M/3], (2M/3, M]. The evaluation
+            before any babbling (movements = 0) belongs to no phase.
+
+    Returns:
+        ``{"early"|"middle"|"late": {"mean_mm", "sd_mm", "n"}}`` pooling targets × evaluation points.
+    """
+    out = {}
+    bounds = {"early": (0, total_movements / 3), "middle": (total_movements / 3, 2 * total_movements / 3),
+              "late": (2 * total_movements / 3, total_movements)}
+    for phase, (a, b) in bounds.items():
+        vals = [rec[key] for rec in history if a < rec["movements"] <= b]
+        if vals:
+            v = torch.cat([torch.as_tensor(x).reshape(-1) for x in vals]).double()
+            sd = float(v.std(unbiased=False)) if v.numel() > 1 else 0.0
+            out[phase] = {"mean_mm": float(v.mean()), "sd_mm": sd, "n": int(v.numel())}
+        else:
+            out[phase] = {"mean_mm": float("nan"), "sd_mm": float("nan"), "n": 0}
+    return out
+
+
+@dataclass
+class Trainer:
+    """One babbling run: build everything from a config, then :meth:`run` it.
+
+    Attributes:
+        config: the run's :class:`BabbleConfig`.
+        finger, net, babbler, learner: the pieces it trains.
+        history: evaluation records ``{"movements", "loss", "reach_error_mm", "open_loop_error_mm",
+            "inverse_error"}`` in order.
+    """
+
+    config: BabbleConfig
+    history: list = field(default_factory=list)
+
+    def __post_init__(self):
+        cfg = self.config
+        cfg.validate()
+        device, dtype = torch.device(cfg.device), cfg.torch_dtype
+        self.finger = Finger(Path(cfg.urdf), cfg.tip, device=device, dtype=dtype)
+        self.generator = torch.Generator(device=device).manual_seed(cfg.seed)
+        self.net = DirectNet(self.finger.lower, self.finger.upper, n_basis=cfg.n_basis,
+                             shared_context=cfg.shared_context, width=cfg.width,
+                             generator=self.generator, device=device, dtype=dtype)
+        self.babbler = Babbler(self.finger, cfg.batch, step_rad=cfg.step_rad, generator=self.generator)
+        kwargs = {"ridge": cfg.ridge} if cfg.learner == "lstsq" else {}
+        self.learner = make_learner(cfg.learner, self.net, lr=cfg.lr, **kwargs)
+        self.evaluator = Evaluator(self.finger, probe_size=cfg.probe_size)
+        m, p = cfg.movements, cfg.eval_points
+        self.schedule = sorted({max(1, round(k * m / p)) for k in range(1, p + 1)})
+        self.last_loss = float("nan")
+
+    @property
+    def movements(self) -> int:
+        """Babbling movements so far."""
+        return self.babbler.movements
+
+    def step(self) -> torch.Tensor:
+        """One babbling cycle of every finger and one learner update; the loss (detached scalar)."""
+        q, dq, dx = self.babbler.cycle()
+        loss = self.learner.step(q, dq, dx)
+        return loss
+
+    def evaluate(self) -> dict:
+        """Evaluate now and append the record to :attr:`history`."""
+        rec = {"movements": self.movements, "loss": self.last_loss, **self.evaluator(self.net)}
+        self.history.append(rec)
+        return rec
+
+    def run(self, *, on_eval=None, on_step=None) -> dict:
+        """Babble until ``config.movements``, evaluating at the start and at each scheduled point.
+
+        Args:
+            on_eval: called with each evaluation record.
+            on_step: called with (movements, loss tensor) after every update (e.g. a progress bar).
+
+        Returns:
+            :meth:`summary`.
+        """
+        if not self.history:
+            rec = self.evaluate()
+            if on_eval:
+                on_eval(rec)
+        pending = [m for m in self.schedule if m > self.movements]
+        while self.movements < self.config.movements:
+            loss = self.step()
+            if on_step:
+                on_step(self.movements, loss)
+            if pending and self.movements >= pending[0]:
+                while pending and self.movements >= pending[0]:
+                    pending.pop(0)
+                self.last_loss = float(loss)
+                rec = self.evaluate()
+                if on_eval:
+                    on_eval(rec)
+        return self.summary()
+
+    def summary(self) -> dict:
+        """Final metrics: the phase tables, the last evaluation and the config (JSON-ready)."""
+        last = self.history[-1]
+        return {
+            "phases": phase_summary(self.history, self.config.movements),
+            "open_loop_phases": phase_summary(self.history, self.config.movements, "open_loop_error_mm"),
+            "final": {
+                "movements": last["movements"],
+                "reach_error_mm_mean": float(last["reach_error_mm"].mean()),
+                "reach_error_mm_max": float(last["reach_error_mm"].max()),
+                "open_loop_error_mm_mean": float(last["open_loop_error_mm"].mean()),
+                "inverse_error": last["inverse_error"],
+                "babbling_loss": last["loss"],
+            },
+            "paper_phases": {k: {"mean_mm": m, "sd_mm": s} for k, (m, s) in PAPER_PHASES_MM.items()},
+            "config": asdict(self.config),
+        }
