@@ -13,7 +13,9 @@ import math
 from pathlib import Path
 
 import pytorch_kinematics as pk
+import pytorch_kinematics.transforms as tf
 import torch
+from pytorch_kinematics.urdf_parser_py.urdf import URDF
 from torch import nn
 
 from cortex_ik._validate import as_float_tensor, check_last_dim
@@ -31,6 +33,36 @@ def urdf_sha256(path: str | Path) -> str:
     return hashlib.sha256(Path(path).read_bytes()).hexdigest()
 
 
+def _origin_transform(origin) -> tf.Transform3d:
+    if origin is None:
+        return tf.Transform3d(dtype=torch.float64)
+    rpy = torch.tensor(origin.rpy, dtype=torch.float64)
+    pos = torch.tensor(origin.xyz, dtype=torch.float64)
+    return tf.Transform3d(rot=tf.quaternion_from_euler(rpy, "sxyz"), pos=pos, dtype=torch.float64)
+
+
+def _exact_offsets(chain: pk.Chain, data: bytes) -> None:
+    """Re-read every origin and axis in float64.
+
+    pytorch_kinematics parses URDF origins in float32 whatever the chain's dtype (0.033 becomes
+    0.032999999821), a 1e-8 m error that ``.to(float64)`` cannot undo. Re-read them with its own URDF
+    parser and rebuild the chain's caches, so float64 kinematics are exact to rounding.
+    """
+    robot = URDF.from_xml_string(data)
+    stack = [chain._root]
+    while stack:
+        frame = stack.pop()
+        if frame.link is not None and frame.link.name in robot.link_map:
+            frame.link.offset = _origin_transform(robot.link_map[frame.link.name].origin)
+        if frame.joint is not None and frame.joint.name in robot.joint_map:
+            joint = robot.joint_map[frame.joint.name]
+            frame.joint.offset = _origin_transform(joint.origin)
+            axis = torch.tensor(joint.axis if joint.axis is not None else (0.0, 0.0, 1.0), dtype=torch.float64)
+            frame.joint.axis = axis / axis.norm()
+        stack.extend(frame.children)
+    chain.__init__(chain._root, dtype=torch.float64)
+
+
 def _load_chain(urdf: Path, tip: str) -> pk.SerialChain:
     if not urdf.is_file():
         raise ValueError(f"urdf: no such file {str(urdf)!r}")
@@ -40,11 +72,12 @@ def _load_chain(urdf: Path, tip: str) -> pk.SerialChain:
     except Exception as exc:  # lxml and the URDF parser raise many types; report one
         first = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
         raise ValueError(f"urdf: {str(urdf)!r} is not a valid URDF ({first})") from exc
+    _exact_offsets(full, data)
     links = full.get_frame_names(exclude_fixed=False)
     if tip not in links:
         shown = ", ".join(links[:12]) + (", ..." if len(links) > 12 else "")
         raise ValueError(f"tip: link {tip!r} is not in {urdf.name} (links: {shown})")
-    chain = pk.SerialChain(full, tip)
+    chain = pk.SerialChain(full, tip, dtype=torch.float64)
     for frame in chain._serial_frames:
         joint = frame.joint
         if joint.joint_type == "fixed":

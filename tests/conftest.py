@@ -1,0 +1,51 @@
+"""Shared fixtures: the Shadow finger, the planar test arm, and a small trained model (built once)."""
+
+from __future__ import annotations
+
+import math
+from pathlib import Path
+
+import pytest
+import torch
+
+from cortex_ik.kinematics import Finger
+
+DATA = Path(__file__).resolve().parent / "data"
+PLANAR_URDF = DATA / "planar3.urdf"
+PLANAR_LENGTHS = (0.3, 0.2, 0.1)
+
+
+def shadow_closed_form(q: torch.Tensor) -> torch.Tensor:
+    """DESIGN.md's closed form of the Shadow FF fingertip, (..., 4) → (..., 3)."""
+    q4, q3, q2, q1 = q.unbind(-1)
+    r_par = 0.045 * torch.cos(q3) + 0.025 * torch.cos(q3 + q2) + 0.026 * torch.cos(q3 + q2 + q1)
+    r_perp = 0.045 * torch.sin(q3) + 0.025 * torch.sin(q3 + q2) + 0.026 * torch.sin(q3 + q2 + q1)
+    return torch.stack([0.033 - torch.sin(q4) * r_par, -r_perp, 0.095 + torch.cos(q4) * r_par], dim=-1)
+
+
+def planar_closed_form(q: torch.Tensor) -> torch.Tensor:
+    """The planar arm's tip, (..., 3) → (..., 3)."""
+    angles = torch.cumsum(q, dim=-1)
+    lengths = torch.tensor(PLANAR_LENGTHS, dtype=q.dtype)
+    x = (lengths * torch.cos(angles)).sum(-1)
+    y = (lengths * torch.sin(angles)).sum(-1)
+    return torch.stack([x, y, torch.full_like(x, 0.05)], dim=-1)
+
+
+@pytest.fixture(scope="session")
+def finger64() -> Finger:
+    return Finger(dtype=torch.float64)
+
+
+@pytest.fixture(scope="session")
+def planar64() -> Finger:
+    return Finger(PLANAR_URDF, "tool", dtype=torch.float64)
+
+
+def random_q(finger: Finger, n: int, seed: int = 0) -> torch.Tensor:
+    g = torch.Generator().manual_seed(seed)
+    u = torch.rand(n, finger.n_joints, generator=g, dtype=finger.lower.dtype)
+    return finger.lower + u * (finger.upper - finger.lower)
+
+
+DEG = math.pi / 180
