@@ -159,7 +159,7 @@ class LeastSquaresLearner:
         adapt_lr: if > 0, an Adam step of this size on μ, σ after each solve ("slowly adapted" context).
     """
 
-    def __init__(self, net: DirectNet, *, ridge: float = 1e-6, forgetting: float = 1.0, adapt_lr: float = 0.0):
+    def __init__(self, net: DirectNet, *, ridge: float = 1e-3, forgetting: float = 1.0, adapt_lr: float = 0.0):
         check_positive("ridge", ridge)
         if not 0.0 < forgetting <= 1.0:
             raise ValueError(f"forgetting: expected a value in (0, 1], got {forgetting!r}")

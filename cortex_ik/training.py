@@ -38,7 +38,7 @@ class BabbleConfig:
     batch: int = 100  # babbling fingers in parallel (B); 1 = the paper's one movement at a time
     learner: str = "lstsq"  # "lstsq" (ridge regression of w, z), "adam" or "sgd" (all parameters)
     lr: float | None = None  # gradient learners' step size (None: the learner's default)
-    ridge: float = 1e-4  # lstsq: relative Tikhonov weight
+    ridge: float = 1e-3  # lstsq: relative Tikhonov weight
     n_basis: int = 64  # K Gaussian units per context field
     shared_context: bool = True  # one context field for every (i, j) instead of one per (i, j)
     width: float = 1.0  # initial σ relative to the centre spacing

@@ -1,0 +1,78 @@
+"""The ERG random walk and the learners: inside the limits, a walk, and the loss falls."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from cortex_ik.babbling import Babbler, GradientLearner, LeastSquaresLearner, babble_loss, make_learner
+from cortex_ik.direct import DirectNet
+
+
+def test_cycle_stays_inside_limits_and_is_a_random_walk(finger64):
+    g = torch.Generator().manual_seed(0)
+    bab = Babbler(finger64, 32, step_rad=0.3, generator=g)
+    for _ in range(50):
+        q, dq, dx = bab.cycle()
+        nxt = q + dq
+        assert bool((nxt >= finger64.lower - 1e-12).all() and (nxt <= finger64.upper + 1e-12).all())
+        torch.testing.assert_close(bab.q, nxt)  # θ ← θ + θ^R: the next cycle starts where this one ended
+        torch.testing.assert_close(dx, finger64.fk(nxt) - finger64.fk(q))
+        assert bool((dq.abs() <= 0.3 + 1e-12).all())
+    assert bab.movements == 50 * 32
+
+
+def test_same_seed_same_babbling(finger64):
+    runs = []
+    for _ in range(2):
+        bab = Babbler(finger64, 4, generator=torch.Generator().manual_seed(3))
+        runs.append(torch.cat([torch.cat(bab.cycle(), -1) for _ in range(5)]))
+    torch.testing.assert_close(runs[0], runs[1], rtol=0, atol=0)
+
+
+@pytest.mark.parametrize("name,batch,cycles,ratio", [("lstsq", 50, 40, 0.6), ("adam", 50, 60, 0.6), ("sgd", 1, 600, 0.75)])
+def test_babbling_lowers_the_loss(finger64, name, batch, cycles, ratio):
+    g = torch.Generator().manual_seed(1)
+    net = DirectNet(finger64.lower, finger64.upper, n_basis=16, generator=g, dtype=torch.float64)
+    held_out = Babbler(finger64, 500, generator=torch.Generator().manual_seed(99)).cycle()
+    before = float(babble_loss(net, *held_out))
+    bab = Babbler(finger64, batch, generator=g)
+    learner = make_learner(name, net)
+    for _ in range(cycles):
+        learner.step(*bab.cycle())
+    after = float(babble_loss(net, *held_out))
+    assert after < ratio * before, (before, after)
+
+
+def test_least_squares_equals_one_batch_solution(finger64):
+    """Accumulating minibatches gives the same (w, z) as solving on all the data at once."""
+    q, dq, dx = Babbler(finger64, 300, generator=torch.Generator().manual_seed(5)).cycle()
+    nets = [DirectNet(finger64.lower, finger64.upper, n_basis=8, dtype=torch.float64,
+                      generator=torch.Generator().manual_seed(2)) for _ in range(2)]
+    LeastSquaresLearner(nets[0]).step(q, dq, dx)
+    chunked = LeastSquaresLearner(nets[1])
+    for sl in (slice(0, 100), slice(100, 250), slice(250, 300)):
+        chunked.step(q[sl], dq[sl], dx[sl])
+    torch.testing.assert_close(nets[1].linear_parameters(), nets[0].linear_parameters(), rtol=1e-5, atol=1e-6)
+
+
+def test_per_pair_least_squares_runs_and_fits(finger64):
+    net = DirectNet(finger64.lower, finger64.upper, n_basis=8, shared_context=False, dtype=torch.float64)
+    bab = Babbler(finger64, 200, generator=torch.Generator().manual_seed(6))
+    learner = LeastSquaresLearner(net)
+    first = float(learner.step(*bab.cycle()))
+    for _ in range(3):
+        last = float(learner.step(*bab.cycle()))
+    assert last < 0.5 * first
+
+
+def test_bad_learner_arguments(finger64):
+    net = DirectNet(finger64.lower, finger64.upper, n_basis=4)
+    with pytest.raises(ValueError, match="learner: expected one of"):
+        make_learner("newton", net)
+    with pytest.raises(ValueError, match="lr"):
+        GradientLearner(net, lr=-1.0)
+    with pytest.raises(ValueError, match="forgetting"):
+        LeastSquaresLearner(net, forgetting=0.0)
+    with pytest.raises(ValueError, match="batch"):
+        Babbler(finger64, 0)

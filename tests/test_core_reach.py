@@ -1,0 +1,70 @@
+"""GO-gated reaching: baselines reach the protocol, the loop's outputs, unreachable targets."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from cortex_ik import protocol
+from cortex_ik.reach import DLSController, PinvController, go_signal, reach
+
+
+@pytest.fixture(scope="module")
+def targets(finger64):
+    return protocol.targets(finger64.fk(protocol.start_posture()))
+
+
+def test_pinv_reaches_all_18_targets(finger64, targets):
+    res = reach(finger64, PinvController(finger64), targets)
+    assert res.error_mm.max() < 0.002
+    assert bool(res.reached.all())
+    assert res.q.shape == (len(res.t), 18, 4) and res.x.shape == (len(res.t), 18, 3)
+    torch.testing.assert_close(res.x[-1], finger64.fk(res.q[-1]))
+    duration = float(res.t[res.steps.max()])
+    assert 0.4 <= duration <= 1.5  # human-like movement time, simulated seconds
+
+
+def test_dls_reaches_and_open_loop_pinv_is_close(finger64, targets):
+    assert reach(finger64, DLSController(finger64), targets).error_mm.max() < 0.01
+    # Open loop with the exact inverse only suffers the Euler discretisation of the path.
+    assert reach(finger64, PinvController(finger64), targets, open_loop=True).error_mm.max() < 0.05
+
+
+def test_go_signal_rises_from_zero():
+    t = torch.linspace(0, 2, 50)
+    g = go_signal(t, g0=10.0, beta=0.1)
+    assert g[0] == 0 and bool((g[1:] > g[:-1]).all()) and float(g[-1]) < 10.0
+
+
+def test_speed_profile_is_single_peaked(finger64, targets):
+    res = reach(finger64, PinvController(finger64), targets[:1])
+    speed = (res.x[1:, 0] - res.x[:-1, 0]).norm(dim=-1)
+    k = int(speed.argmax())
+    assert 0 < k < len(speed) - 1
+    assert bool((speed[1 : k + 1] >= speed[:k]).all()) and bool((speed[k + 1 :] <= speed[k:-1] + 1e-12).all())
+
+
+def test_unreachable_target_is_finite_and_not_reached(finger64):
+    res = reach(finger64, DLSController(finger64), torch.tensor([[0.033, 0.0, 0.30]], dtype=torch.float64))
+    assert not bool(res.reached[0])
+    assert bool(torch.isfinite(res.q).all()) and bool(torch.isfinite(res.error_mm).all())
+    assert bool((res.final_q >= finger64.lower).all() and (res.final_q <= finger64.upper).all())
+
+
+def test_batched_equals_one_at_a_time(finger64, targets):
+    both = reach(finger64, PinvController(finger64), targets[:3])
+    for b in range(3):
+        one = reach(finger64, PinvController(finger64), targets[b])
+        torch.testing.assert_close(one.final_q[0], both.final_q[b])
+
+
+def test_bad_inputs(finger64):
+    ctrl = PinvController(finger64)
+    with pytest.raises(ValueError, match="target: expected finite values"):
+        reach(finger64, ctrl, torch.tensor([float("nan"), 0.0, 0.1]))
+    with pytest.raises(ValueError, match=r"target: expected shape \(\.\.\., 3\)"):
+        reach(finger64, ctrl, torch.zeros(2, 2))
+    with pytest.raises(ValueError, match="q0"):
+        reach(finger64, ctrl, torch.zeros(3), q0=torch.zeros(3))
+    with pytest.raises(ValueError, match="dt"):
+        reach(finger64, ctrl, torch.zeros(3), dt=0.0)
