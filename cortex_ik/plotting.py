@@ -6,8 +6,9 @@ import matplotlib
 
 matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
+from matplotlib.ticker import MaxNLocator  # noqa: E402
 
-__all__ = ["PLANE_COLOURS", "center_out_figure", "stick_points"]
+__all__ = ["PLANE_COLOURS", "center_out_figure", "equal_aspect", "stick_points"]
 
 #: Colour per protocol plane.
 PLANE_COLOURS = {"back": "tab:blue", "middle": "tab:green", "front": "tab:red", "all": "tab:purple"}
@@ -21,6 +22,12 @@ def stick_points(finger, q):
     frames = finger._chain.forward_kinematics(q, end_only=False)
     pts = [frames[name].get_matrix()[0, :3, 3] for name in finger._chain.get_frame_names(exclude_fixed=False)]
     return torch.stack(pts).detach().cpu().numpy()
+
+
+def equal_aspect(ax) -> None:
+    """Give a 3-D axes the same scale on x, y and z (millimetres look like millimetres)."""
+    limits = [ax.get_xlim3d(), ax.get_ylim3d(), ax.get_zlim3d()]
+    ax.set_box_aspect([hi - lo for lo, hi in limits])
 
 
 def center_out_figure(result, planes, *, finger=None, title="Centre-out reaching"):
@@ -46,11 +53,14 @@ def center_out_figure(result, planes, *, finger=None, title="Centre-out reaching
         ax.plot(x[:, b, 0], x[:, b, 1], x[:, b, 2], color=colour, lw=1.2, label=label)
         ax.scatter(*tgt[b], color=colour, marker="o", s=18, edgecolors="k", linewidths=0.4)
     if finger is not None:
-        pts = stick_points(finger, result.q[0, 0]) * 1000.0
+        pts = stick_points(finger, result.q[0, 0])[1:] * 1000.0  # from the first joint (the palm is off-scale)
         ax.plot(pts[:, 0], pts[:, 1], pts[:, 2], "-o", color="0.3", ms=3, lw=2, label="start posture")
     ax.set_xlabel("x (mm)")
     ax.set_ylabel("y (mm)")
     ax.set_zlabel("z (mm)")
+    equal_aspect(ax)
+    ax.xaxis.set_major_locator(MaxNLocator(3))
+    ax.view_init(elev=12, azim=-25)  # look along −x: the flexion (y–z) plane faces the reader
     ax.set_title(title)
     ax.legend(loc="upper left", fontsize=8)
     fig.tight_layout()
