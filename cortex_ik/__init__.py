@@ -8,6 +8,7 @@ __version__ = "0.1.0"
 
 from cortex_ik.babbling import Babbler, GradientLearner, LeastSquaresLearner  # noqa: E402
 from cortex_ik.direct import DirectNet  # noqa: E402
+from cortex_ik.ik import DirectIK  # noqa: E402
 from cortex_ik.kinematics import Finger  # noqa: E402
 from cortex_ik.reach import DirectController, DLSController, PinvController, ReachResult, reach  # noqa: E402
 from cortex_ik.training import BabbleConfig, Trainer  # noqa: E402
@@ -16,6 +17,7 @@ __all__ = [
     "__version__",
     "Finger",
     "DirectNet",
+    "DirectIK",
     "Babbler",
     "GradientLearner",
     "LeastSquaresLearner",
