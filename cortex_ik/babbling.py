@@ -14,7 +14,7 @@ from __future__ import annotations
 
 import torch
 
-from cortex_ik._validate import check_positive
+from cortex_ik._validate import as_float_tensor, check_finite, check_int, check_last_dim, check_positive
 from cortex_ik.direct import DirectNet
 from cortex_ik.kinematics import Finger
 
@@ -46,16 +46,25 @@ class Babbler:
     """
 
     def __init__(self, finger: Finger, batch: int = 100, *, step_rad: float = 0.1, generator=None, q_init=None):
-        if not isinstance(batch, int) or batch < 1:
-            raise ValueError(f"batch: expected a positive int, got {batch!r}")
+        if not isinstance(finger, Finger):
+            raise ValueError(f"finger: expected a Finger, got {type(finger).__name__}")
+        check_int("batch", batch)
         check_positive("step_rad", step_rad)
+        if generator is not None and not isinstance(generator, torch.Generator):
+            raise ValueError(f"generator: expected a torch.Generator or None, got {type(generator).__name__}")
         self.finger, self.batch, self.step_rad = finger, batch, float(step_rad)
         self.generator = generator
         lo, hi = finger.lower, finger.upper
         if q_init is None:
             u = torch.rand(batch, finger.n_joints, generator=generator, dtype=lo.dtype, device=lo.device)
             q_init = lo + u * (hi - lo)
-        self.q = finger.clamp(torch.as_tensor(q_init, dtype=lo.dtype, device=lo.device).expand(batch, -1).clone())
+        q_init = as_float_tensor("q_init", q_init).to(dtype=lo.dtype, device=lo.device)
+        check_last_dim("q_init", q_init, finger.n_joints, "start joint angles, rad")
+        if q_init.ndim > 2 or (q_init.ndim == 2 and q_init.shape[0] not in (1, batch)):
+            raise ValueError(f"q_init: expected shape ({finger.n_joints},) or ({batch}, {finger.n_joints}), "
+                             f"got {tuple(q_init.shape)}")
+        check_finite("q_init", q_init)
+        self.q = finger.clamp(q_init.expand(batch, -1).clone())
         self.x = finger.fk(self.q)
         self.movements = 0
 
@@ -91,6 +100,16 @@ class Babbler:
         return q, dq, dx
 
 
+def _check_batch(net: DirectNet, q, dq, dx) -> None:
+    """Shapes of a babbling minibatch: q, dq (B, n), dx (B, 3); metadata only, no host sync."""
+    for name, t, size in (("q", q, net.n_joints), ("dq", dq, net.n_joints), ("dx", dx, net.n_space)):
+        if not isinstance(t, torch.Tensor) or not t.is_floating_point():
+            raise ValueError(f"{name}: expected a floating-point tensor, got {getattr(t, 'dtype', type(t).__name__)}")
+        if t.ndim != 2 or t.shape[-1] != size or t.shape[0] != q.shape[0]:
+            raise ValueError(f"q, dq, dx: expected shapes (B, {net.n_joints}), (B, {net.n_joints}), "
+                             f"(B, {net.n_space}), got {tuple(q.shape)}, {tuple(dq.shape)}, {tuple(dx.shape)}")
+
+
 def babble_loss(net: DirectNet, q: torch.Tensor, dq: torch.Tensor, dx: torch.Tensor) -> torch.Tensor:
     """Mean over the batch of ‖G(θ)Δx − θ^R‖², rad²."""
     pred = (net(q) @ dx[..., None])[..., 0]  # (B, n)
@@ -117,6 +136,8 @@ class GradientLearner:
         lr: float | None = None,
         context_scale: float | None = None,
     ):
+        if not isinstance(net, DirectNet):
+            raise ValueError(f"net: expected a DirectNet, got {type(net).__name__}")
         if optimizer not in ("sgd", "adam"):
             raise ValueError(f"optimizer: expected 'sgd' or 'adam', got {optimizer!r}")
         self.net = net
@@ -130,6 +151,7 @@ class GradientLearner:
 
     def step(self, q: torch.Tensor, dq: torch.Tensor, dx: torch.Tensor) -> torch.Tensor:
         """One update on a babbling minibatch; returns the loss before it (a detached scalar tensor)."""
+        _check_batch(self.net, q, dq, dx)
         self.optimizer.zero_grad(set_to_none=True)
         loss = babble_loss(self.net, q, dq, dx)
         loss.backward()
@@ -160,8 +182,10 @@ class LeastSquaresLearner:
     """
 
     def __init__(self, net: DirectNet, *, ridge: float = 1e-3, forgetting: float = 1.0, adapt_lr: float = 0.0):
+        if not isinstance(net, DirectNet):
+            raise ValueError(f"net: expected a DirectNet, got {type(net).__name__}")
         check_positive("ridge", ridge)
-        if not 0.0 < forgetting <= 1.0:
+        if not (isinstance(forgetting, (int, float)) and not isinstance(forgetting, bool) and 0.0 < forgetting <= 1.0):
             raise ValueError(f"forgetting: expected a value in (0, 1], got {forgetting!r}")
         check_positive("adapt_lr", adapt_lr, allow_zero=True)
         self.net, self.ridge, self.forgetting, self.adapt_lr = net, float(ridge), float(forgetting), float(adapt_lr)
@@ -176,6 +200,7 @@ class LeastSquaresLearner:
 
     def step(self, q: torch.Tensor, dq: torch.Tensor, dx: torch.Tensor) -> torch.Tensor:
         """Add a minibatch to the normal equations and re-solve; returns the loss before the update."""
+        _check_batch(self.net, q, dq, dx)
         with torch.no_grad():
             feats = self.net.features(q, dx)  # (B, g, F), g = 1 (shared) or n
             pred = torch.einsum("bgf,if->bgi", feats, self.net.linear_parameters())

@@ -2,7 +2,11 @@
 
 A checkpoint is a plain dict of tensors, numbers, strings, lists and dicts, so loading it can never run
 code. It records the run's config, the SHA-256 of the URDF it was trained on, the library and torch
-versions, the network, and (for resuming) the learner, babbler and RNG states and the history.
+versions, the network, and (for resuming) the learner and optimiser state, the babbling postures, the RNG
+states, the evaluation history and the last loss (:meth:`cortex_ik.training.Trainer.state_dict`).
+
+It is written to a temporary file beside the target, flushed to disk and renamed into place, so a crash at
+any moment leaves either the previous checkpoint or the new one, never a half-written file.
 """
 
 from __future__ import annotations
@@ -27,10 +31,13 @@ _REQUIRED = ("format", "config", "net", "net_args", "urdf_hash", "joint_names")
 def atomic_write_bytes(path: str | Path, data: bytes) -> None:
     """Write ``data`` to a temporary file beside ``path``, then rename it into place."""
     path = Path(path)
+    if path.is_dir():
+        raise ValueError(f"output: {str(path)!r} is a folder; expected a file name")
     path.parent.mkdir(parents=True, exist_ok=True)
     fd, tmp = tempfile.mkstemp(prefix=f".{path.name}.", suffix=".tmp", dir=path.parent)
     try:
         with os.fdopen(fd, "wb") as fh:
+            os.fchmod(fh.fileno(), 0o666 & ~_umask())  # mkstemp makes 0600; give what open() would
             fh.write(data)
             fh.flush()
             os.fsync(fh.fileno())
@@ -38,6 +45,12 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> None:
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+def _umask() -> int:
+    mask = os.umask(0)
+    os.umask(mask)
+    return mask
 
 
 def _to_cpu(obj):
@@ -58,21 +71,15 @@ def save_checkpoint(path: str | Path, trainer, *, metrics: dict | None = None) -
 
     net, finger = trainer.net, trainer.finger
     state = {
+        **trainer.state_dict(),  # config, net, learner, babbler, RNG states, history, last_loss, movements
         "format": FORMAT,
         "config": asdict(trainer.config),
-        "net": net.state_dict(),
         "net_args": {"n_basis": net.n_basis, "shared_context": net.shared_context, "width": net.width},
         "urdf_hash": finger.urdf_hash,
         "urdf_name": finger.urdf_path.name,
         "tip": finger.tip,
         "joint_names": list(finger.joint_names),
-        "versions": {"cortex_ik": __version__, "torch": torch.__version__},
-        "movements": trainer.movements,
-        "learner": trainer.learner.state_dict(),
-        "babbler": trainer.babbler.state_dict(),
-        "generator": trainer.generator.get_state(),
-        "history": trainer.history,
-        "last_loss": trainer.last_loss,
+        "versions": {"cortex_ik": str(__version__), "torch": str(torch.__version__)},  # plain str: weights_only
         "metrics": metrics or {},
     }
     buf = io.BytesIO()
@@ -87,18 +94,37 @@ def load_checkpoint(path: str | Path) -> dict:
         ValueError: the file is missing, truncated, corrupt, or not a cortex_ik checkpoint.
     """
     path = Path(path)
+    if path.is_dir():
+        raise ValueError(f"checkpoint: {str(path)!r} is a folder; expected a checkpoint file such as checkpoint.pt")
     if not path.is_file():
         raise ValueError(f"checkpoint: no such file {str(path)!r}")
+    # Files written before the versions were stored as plain str hold a TorchVersion (a str subclass);
+    # allow-listing that one harmless class keeps them loadable. Nothing else outside the weights_only
+    # set of tensors and plain containers is accepted.
+    from torch.torch_version import TorchVersion
+
     try:
-        ckpt = torch.load(path, map_location="cpu", weights_only=True)
+        with torch.serialization.safe_globals([TorchVersion]):
+            ckpt = torch.load(path, map_location="cpu", weights_only=True)
     except Exception as exc:  # unpickling errors come in many types; all mean the same here
-        first = (str(exc).strip().splitlines() or [type(exc).__name__])[0][:200]
-        raise ValueError(f"checkpoint: {str(path)!r} is truncated, corrupt or unsafe to load ({first})") from exc
+        text = str(exc)
+        if "Weights only load failed" in text and "unsupported global" in text.lower():
+            detail = next((ln.strip() for ln in text.splitlines() if "unsupported global" in ln.lower()), "")[:200]
+            raise ValueError(
+                f"checkpoint: {str(path)!r} refused: it holds Python objects beyond tensors and plain data, "
+                f"which could run code when loaded ({detail})"
+            ) from exc
+        first = (text.strip().splitlines() or [type(exc).__name__])[0][:200]
+        raise ValueError(f"checkpoint: {str(path)!r} is truncated or corrupt ({first})") from exc
     if not isinstance(ckpt, dict) or ckpt.get("format") != FORMAT:
         raise ValueError(f"checkpoint: {str(path)!r} is not a {FORMAT} file")
     missing = [k for k in _REQUIRED if k not in ckpt]
     if missing:
         raise ValueError(f"checkpoint: {str(path)!r} lacks {', '.join(missing)}")
+    if not isinstance(ckpt["net"], dict) or not all(isinstance(v, torch.Tensor) for v in ckpt["net"].values()):
+        raise ValueError(f"checkpoint: {str(path)!r} holds no network weights (net is not a dict of tensors)")
+    if not isinstance(ckpt["config"], dict) or not isinstance(ckpt["net_args"], dict):
+        raise ValueError(f"checkpoint: {str(path)!r} is corrupt (config or net_args is not a dict)")
     return ckpt
 
 
@@ -129,11 +155,23 @@ def finger_and_net(ckpt: dict, *, urdf: str | Path | None = None, device=None, d
             f"(sha256 {ckpt['urdf_hash'][:12]}…)"
         )
     state = ckpt["net"]
+    if "w" not in state or not state["w"].is_floating_point():
+        raise ValueError("checkpoint: network weights lack a floating-point 'w'")
     dtype = dtype or state["w"].dtype
     finger = Finger(urdf, ckpt.get("tip", cfg.get("tip")), device=device, dtype=dtype)
+    if list(ckpt["joint_names"]) != finger.joint_names:
+        raise ValueError(
+            f"checkpoint: trained for joints {list(ckpt['joint_names'])}, the finger has {finger.joint_names}"
+        )
+    unknown = sorted(set(ckpt["net_args"]) - {"n_basis", "shared_context", "width"})
+    if unknown:
+        raise ValueError(f"checkpoint: net_args has unknown field(s) {', '.join(map(str, unknown))}")
     net = DirectNet(finger.lower, finger.upper, device=device, dtype=dtype, **ckpt["net_args"])
     try:
         net.load_state_dict({k: v.to(dtype) if v.is_floating_point() else v for k, v in state.items()})
     except RuntimeError as exc:
         raise ValueError(f"checkpoint: network weights do not fit ({str(exc).splitlines()[0]})") from exc
+    for name, p in net.named_parameters():
+        if not bool(torch.isfinite(p).all()):
+            raise ValueError(f"checkpoint: network parameter {name} holds NaN/inf")
     return finger, net

@@ -18,7 +18,7 @@ import torch
 import torch.nn.functional as F
 from torch import nn
 
-from cortex_ik._validate import as_float_tensor, check_last_dim
+from cortex_ik._validate import as_float_tensor, check_finite, check_int, check_last_dim
 
 __all__ = ["DirectNet"]
 
@@ -72,11 +72,15 @@ class DirectNet(nn.Module):
         factory = {"device": device, "dtype": dtype or torch.get_default_dtype()}
         lower = as_float_tensor("lower", lower).to(**factory).reshape(-1)
         upper = as_float_tensor("upper", upper).to(**factory).reshape(-1)
-        if lower.shape != upper.shape or not bool((upper > lower).all()):
+        check_finite("lower", lower)
+        check_finite("upper", upper)
+        if lower.numel() == 0 or lower.shape != upper.shape or not bool((upper > lower).all()):
             raise ValueError(f"lower, upper: expected equal shapes with upper > lower, got {lower} and {upper}")
-        if not isinstance(n_basis, int) or n_basis < 1:
-            raise ValueError(f"n_basis: expected a positive int, got {n_basis!r}")
-        if not (isinstance(width, (int, float)) and math.isfinite(width) and width > 0):
+        check_int("n_basis", n_basis)
+        check_int("n_space", n_space)
+        if generator is not None and not isinstance(generator, torch.Generator):
+            raise ValueError(f"generator: expected a torch.Generator or None, got {type(generator).__name__}")
+        if not (isinstance(width, (int, float)) and not isinstance(width, bool) and math.isfinite(width) and width > 0):
             raise ValueError(f"width: expected a finite positive number, got {width!r}")
         n = lower.numel()
         self.n_joints, self.n_space, self.n_basis = n, n_space, n_basis
@@ -170,6 +174,13 @@ class DirectNet(nn.Module):
             (B, n, 3·K·(1+n)) if per-(i, j), or (B, 1, 3·K·(1+n)) if shared (the same for every i).
             The parameter vector of output i is ``torch.cat([w[i, :, :, None], z[i]], -1).reshape(-1)``.
         """
+        dx = as_float_tensor("dx", dx)
+        check_last_dim("dx", dx, self.n_space, "fingertip displacements, metres")
+        q = self._check(q)
+        if q.ndim != 2 or dx.shape != (q.shape[0], self.n_space):
+            raise ValueError(f"q, dx: expected shapes (B, {self.n_joints}) and (B, {self.n_space}), got "
+                             f"{tuple(q.shape)} and {tuple(dx.shape)}")
+        dx = dx.to(self.w)
         phi, c = self.context(q)
         ones = torch.ones_like(c[..., :1])
         basis = torch.cat([ones, c], dim=-1)  # (B, [n, 3,] K, 1+n)
@@ -182,6 +193,10 @@ class DirectNet(nn.Module):
     @torch.no_grad()
     def set_linear_parameters(self, theta: torch.Tensor) -> None:
         """Write (n, 3·K·(1+n)) solved coefficients back into w and z (see :meth:`features`)."""
+        theta = as_float_tensor("theta", theta)
+        n_feat = self.n_space * self.n_basis * (1 + self.n_joints)
+        if tuple(theta.shape) != (self.n_joints, n_feat):
+            raise ValueError(f"theta: expected shape ({self.n_joints}, {n_feat}), got {tuple(theta.shape)}")
         theta = theta.reshape(self.n_joints, self.n_space, self.n_basis, 1 + self.n_joints)
         self.w.copy_(theta[..., 0])
         self.z.copy_(theta[..., 1:])

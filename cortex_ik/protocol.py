@@ -13,6 +13,8 @@ import math
 
 import torch
 
+from cortex_ik._validate import as_float_tensor, check_finite
+
 __all__ = [
     "Q0_DEG",
     "PLANES",
@@ -45,7 +47,14 @@ def targets(p0: torch.Tensor) -> torch.Tensor:
 
     Returns:
         (18, 3) targets in metres: 1–8 middle, 9–13 back, 14–18 front (DESIGN.md's table).
+
+    Raises:
+        ValueError: ``p0`` is not 3 finite numbers.
     """
+    p0 = as_float_tensor("p0", p0)
+    if p0.numel() != 3:
+        raise ValueError(f"p0: expected shape (3,) (start fingertip, metres), got {tuple(p0.shape)}")
+    check_finite("p0", p0)
     p0 = p0.reshape(3)
     rows = []
     for k in range(8):  # every 45° in the y–z plane, from +y toward +z

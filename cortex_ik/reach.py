@@ -21,7 +21,7 @@ from dataclasses import dataclass
 
 import torch
 
-from cortex_ik._validate import as_float_tensor, check_finite, check_last_dim, check_positive
+from cortex_ik._validate import NonFiniteError, as_float_tensor, check_finite, check_last_dim, check_positive
 from cortex_ik.kinematics import Finger
 
 __all__ = [
@@ -53,6 +53,8 @@ class DirectController:
     name = "direct"
 
     def __init__(self, net):
+        if not callable(net):
+            raise ValueError(f"net: expected a DirectNet (a callable q -> G(q)), got {type(net).__name__}")
         self.net = net
 
     def __call__(self, q: torch.Tensor) -> torch.Tensor:
@@ -65,6 +67,8 @@ class PinvController:
     name = "pinv"
 
     def __init__(self, finger: Finger):
+        if not isinstance(finger, Finger):
+            raise ValueError(f"finger: expected a Finger, got {type(finger).__name__}")
         self.finger = finger
 
     def __call__(self, q: torch.Tensor) -> torch.Tensor:
@@ -78,6 +82,8 @@ class DLSController:
 
     def __init__(self, finger: Finger, damping: float = DLS_DAMPING_M):
         check_positive("damping", damping)
+        if not isinstance(finger, Finger):
+            raise ValueError(f"finger: expected a Finger, got {type(finger).__name__}")
         self.finger = finger
         self.damping = float(damping)
 
@@ -123,6 +129,17 @@ class ReachResult:
         return self.x[-1]
 
 
+def _controller_error(controller) -> ValueError:
+    name = getattr(controller, "name", type(controller).__name__)
+    return ValueError(f"controller: {name!r} produced NaN/inf joint rotations (a network with non-finite weights?)")
+
+
+def _check_controller_output(gain, batch: int, n: int) -> None:
+    if not isinstance(gain, torch.Tensor) or tuple(gain.shape) != (batch, n, 3):
+        got = tuple(gain.shape) if isinstance(gain, torch.Tensor) else type(gain).__name__
+        raise ValueError(f"controller: expected a ({batch}, {n}, 3) matrix G(q) for a ({batch}, {n}) q, got {got}")
+
+
 def reach(
     finger: Finger,
     controller,
@@ -158,7 +175,15 @@ def reach(
     Returns:
         :class:`ReachResult`. Unreachable targets are not errors: the finger stops against its limits
         and the result reports ``reached=False`` with finite numbers.
+
+    Raises:
+        ValueError: a non-finite or wrongly shaped target or q0, a bad option, a controller that returns
+            the wrong shape, or one whose output drove the finger to NaN/inf.
     """
+    if not isinstance(finger, Finger):
+        raise ValueError(f"finger: expected a Finger, got {type(finger).__name__}")
+    if not callable(controller):
+        raise ValueError(f"controller: expected a callable q -> G(q), got {type(controller).__name__}")
     for name, value in (("dt", dt), ("max_duration", max_duration), ("g0", g0), ("beta", beta),
                         ("settle_speed", settle_speed), ("tol_mm", tol_mm)):
         check_positive(name, value)
@@ -196,27 +221,35 @@ def reach(
     steps = torch.zeros(batch, dtype=torch.long, device=device)
     peak = torch.zeros(batch, dtype=dtype, device=device)
     qs, xs = [q], [x]
-    for k in range(n_steps):
-        t = k * dt
-        if open_loop:
-            command = direction * rate[k]  # (B, 3), m/s along the planned line
-        else:
-            command = go_signal(t, g0=g0, beta=beta) * (target - x)  # (B, 3)
-        dq = (controller(q) @ command[..., None])[..., 0] * dt  # (B, n)
-        q_next = finger.clamp(q + dq * active[:, None])
-        peak = torch.maximum(peak, ((q_next - q).abs() / dt).amax(-1))
-        x_next = finger.fk(q_next)
-        steps = steps + active
-        if not open_loop and t + dt >= min_duration:
-            moving = (x_next - x).norm(dim=-1) / dt >= settle_speed
-            active = active & moving
-        q, x = q_next, x_next
-        qs.append(q)
-        xs.append(x)
-        if not open_loop and not bool(active.any()):
-            break
+    try:
+        for k in range(n_steps):
+            t = k * dt
+            if open_loop:
+                command = direction * rate[k]  # (B, 3), m/s along the planned line
+            else:
+                command = go_signal(t, g0=g0, beta=beta) * (target - x)  # (B, 3)
+            gain = controller(q)  # (B, n, 3)
+            if k == 0:
+                _check_controller_output(gain, batch, n)
+            dq = (gain @ command[..., None])[..., 0] * dt  # (B, n)
+            q_next = finger.clamp(q + dq * active[:, None])
+            peak = torch.maximum(peak, ((q_next - q).abs() / dt).amax(-1))
+            x_next = finger.fk(q_next)
+            steps = steps + active
+            if not open_loop and t + dt >= min_duration:
+                moving = (x_next - x).norm(dim=-1) / dt >= settle_speed
+                active = active & moving
+            q, x = q_next, x_next
+            qs.append(q)
+            xs.append(x)
+            if not open_loop and not bool(active.any()):
+                break
+    except NonFiniteError as exc:  # q0 and the target are finite, so the controller's output was not
+        raise _controller_error(controller) from exc
     t_all = torch.arange(len(qs), dtype=dtype, device=device) * dt
     error_mm = (target - x).norm(dim=-1) * 1000.0
+    if not bool(torch.isfinite(error_mm).all() & torch.isfinite(peak).all()):  # one check, after the loop
+        raise _controller_error(controller)
     return ReachResult(
         t=t_all,
         q=torch.stack(qs),

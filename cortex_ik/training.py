@@ -6,6 +6,12 @@
 targets, the open-loop reach error (direction planned once, no visual feedback) and the inverse-model
 error mean ‖J(θ)G(θ) − I‖_F over a fixed probe set spread over the workspace. ``train/babble.py`` is the
 command-line front end; it adds TensorBoard, checkpoints and figures.
+
+Reliability: a run is a pure function of its config on the CPU (same seed, same history, bit for bit);
+:meth:`Trainer.state_dict` / :meth:`Trainer.from_checkpoint` capture and restore everything the rest of
+the run depends on (network, learner and optimiser state, babbling postures, RNG states, evaluation
+history and the last loss), so a resumed run continues exactly where the checkpoint left it. A non-finite
+loss or parameter raises :class:`DivergenceError` before anything bad is saved.
 """
 
 from __future__ import annotations
@@ -17,12 +23,13 @@ from pathlib import Path
 import torch
 
 from cortex_ik import protocol
+from cortex_ik._validate import check_int
 from cortex_ik.babbling import LEARNERS, Babbler, make_learner
 from cortex_ik.direct import DirectNet
 from cortex_ik.kinematics import DEFAULT_TIP, DEFAULT_URDF, Finger
 from cortex_ik.reach import DirectController, reach
 
-__all__ = ["BabbleConfig", "Evaluator", "Trainer", "phase_summary", "PAPER_PHASES_MM"]
+__all__ = ["BabbleConfig", "DivergenceError", "Evaluator", "Trainer", "phase_summary", "PAPER_PHASES_MM"]
 
 #: Gentili et al. (2011), Fig. 2: reach error mean ± SD (mm) in the early, middle and late phases.
 PAPER_PHASES_MM = {"early": (4.17, 2.34), "middle": (0.40, 0.47), "late": (0.40, 0.39)}
@@ -50,20 +57,29 @@ class BabbleConfig:
     device: str = "cpu"
     urdf: str = str(DEFAULT_URDF)
     tip: str = DEFAULT_TIP
+    checkpoint_every: int = 1  # checkpoint every this many evaluations (0: only at the end of the run)
 
     def validate(self) -> None:
         """Raise ``ValueError`` naming the first field that is out of range."""
         for name in ("movements", "batch", "n_basis", "eval_points", "probe_size"):
-            value = getattr(self, name)
-            if not isinstance(value, int) or isinstance(value, bool) or value < 1:
-                raise ValueError(f"{name}: expected a positive integer, got {value!r}")
+            check_int(name, getattr(self, name))
+        check_int("seed", self.seed, minimum=0)
+        if self.seed >= 2**63:
+            raise ValueError(f"seed: expected an integer below 2**63, got {self.seed!r}")
+        check_int("checkpoint_every", self.checkpoint_every, minimum=0)
+        if not isinstance(self.shared_context, bool):
+            raise ValueError(f"shared_context: expected True or False, got {self.shared_context!r}")
+        for name in ("urdf", "tip", "device"):
+            if not isinstance(getattr(self, name), str) or not getattr(self, name):
+                raise ValueError(f"{name}: expected a non-empty string, got {getattr(self, name)!r}")
         if self.learner not in LEARNERS:
             raise ValueError(f"learner: expected one of {', '.join(LEARNERS)}, got {self.learner!r}")
         for name in ("ridge", "width", "step_rad") + (("lr",) if self.lr is not None else ()):
             value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and math.isfinite(value) and value > 0):
+            if not (isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
+                    and value > 0):
                 raise ValueError(f"{name}: expected a finite positive number, got {value!r}")
-        if self.dtype not in _DTYPES:
+        if not isinstance(self.dtype, str) or self.dtype not in _DTYPES:
             raise ValueError(f"dtype: expected one of {', '.join(_DTYPES)}, got {self.dtype!r}")
         try:
             dev = torch.device(self.device)
@@ -75,6 +91,35 @@ class BabbleConfig:
     @property
     def torch_dtype(self) -> torch.dtype:
         return _DTYPES[self.dtype]
+
+    @classmethod
+    def from_dict(cls, data: dict) -> BabbleConfig:
+        """A validated config from :func:`dataclasses.asdict` output (e.g. a checkpoint's ``config``).
+
+        Raises:
+            ValueError: unknown or invalid fields.
+        """
+        if not isinstance(data, dict):
+            raise ValueError(f"config: expected a dict, got {type(data).__name__}")
+        known = {f for f in cls.__dataclass_fields__}
+        unknown = sorted(set(data) - known)
+        if unknown:
+            raise ValueError(f"config: unknown field(s) {', '.join(map(str, unknown))}")
+        cfg = cls(**data)
+        cfg.validate()
+        return cfg
+
+
+class DivergenceError(RuntimeError):
+    """Training produced a non-finite loss or parameter; the run stopped before saving anything from it.
+
+    Attributes:
+        movements: babbling movements when it was detected.
+    """
+
+    def __init__(self, message: str, movements: int):
+        super().__init__(message)
+        self.movements = movements
 
 
 class Evaluator:
@@ -160,6 +205,8 @@ class Trainer:
 
     def __post_init__(self):
         cfg = self.config
+        if not isinstance(cfg, BabbleConfig):
+            raise ValueError(f"config: expected a BabbleConfig, got {type(cfg).__name__}")
         cfg.validate()
         device, dtype = torch.device(cfg.device), cfg.torch_dtype
         self.finger = Finger(Path(cfg.urdf), cfg.tip, device=device, dtype=dtype)
@@ -175,6 +222,79 @@ class Trainer:
         self.schedule = sorted({max(1, round(k * m / p)) for k in range(1, p + 1)})
         self.last_loss = float("nan")
 
+    @classmethod
+    def from_checkpoint(cls, ckpt: dict) -> Trainer:
+        """Rebuild a run from a checkpoint dict (:func:`cortex_ik.checkpoint.load_checkpoint`) to resume it.
+
+        The config is the checkpoint's; its URDF must still hash to the checkpoint's ``urdf_hash``.
+
+        Raises:
+            ValueError: the checkpoint lacks resume state, its config is invalid, or the URDF changed.
+        """
+        try:
+            cfg = BabbleConfig.from_dict(dict(ckpt["config"]))
+        except TypeError as exc:
+            raise ValueError(f"checkpoint: config does not fit BabbleConfig ({exc})") from exc
+        trainer = cls(cfg)
+        trainer.load_state_dict(ckpt)
+        return trainer
+
+    #: Keys of :meth:`state_dict` that resuming needs.
+    RESUME_KEYS = ("net", "learner", "babbler", "generator", "history", "last_loss", "movements")
+
+    def state_dict(self) -> dict:
+        """Everything the rest of the run depends on (tensors stay on their device; the caller copies)."""
+        return {
+            "config": asdict(self.config),
+            "net": self.net.state_dict(),
+            "learner": self.learner.state_dict(),
+            "babbler": self.babbler.state_dict(),
+            "babbler_x": self.babbler.x,
+            "generator": self.generator.get_state(),
+            "torch_rng_state": torch.get_rng_state(),
+            "history": self.history,
+            "last_loss": self.last_loss,
+            "movements": self.movements,
+        }
+
+    def load_state_dict(self, state: dict) -> None:
+        """Restore :meth:`state_dict` output (e.g. a loaded checkpoint) into this trainer.
+
+        Raises:
+            ValueError: a key is missing or a tensor does not fit this trainer's config or URDF.
+        """
+        missing = [k for k in self.RESUME_KEYS if k not in state]
+        if missing:
+            raise ValueError(f"checkpoint: cannot resume, it lacks {', '.join(missing)}")
+        if "urdf_hash" in state and state["urdf_hash"] != self.finger.urdf_hash:
+            raise ValueError(
+                f"urdf: {self.config.urdf!r} (sha256 {self.finger.urdf_hash[:12]}…) is not the URDF this "
+                f"checkpoint was trained on (sha256 {str(state['urdf_hash'])[:12]}…)"
+            )
+        dev = self.finger.lower.device
+        try:
+            self.net.load_state_dict(state["net"])
+            self.learner.load_state_dict(state["learner"])
+            self.babbler.load_state_dict({k: v.to(dev) if isinstance(v, torch.Tensor) else v
+                                          for k, v in state["babbler"].items()})
+            if "babbler_x" in state:  # the exact perceived positions, not a recomputation
+                self.babbler.x = state["babbler_x"].to(self.babbler.q)
+            self.generator.set_state(state["generator"])
+        except (RuntimeError, KeyError, TypeError, AttributeError) as exc:
+            first = (str(exc).strip().splitlines() or [type(exc).__name__])[0][:200]
+            raise ValueError(f"checkpoint: its training state does not fit this run ({first})") from exc
+        if "torch_rng_state" in state:
+            torch.set_rng_state(state["torch_rng_state"])
+        self.history = list(state["history"])
+        self.last_loss = float(state["last_loss"])
+        if int(state["movements"]) != self.movements:
+            raise ValueError(
+                f"checkpoint: inconsistent, {state['movements']} movements recorded, {self.movements} in the babbler"
+            )
+        for name, p in self.net.named_parameters():
+            if not bool(torch.isfinite(p).all()):
+                raise ValueError(f"checkpoint: network parameter {name} holds NaN/inf; it cannot be resumed")
+
     @property
     def movements(self) -> int:
         """Babbling movements so far."""
@@ -184,28 +304,54 @@ class Trainer:
         """One babbling cycle of every finger and one learner update; the loss (detached scalar)."""
         q, dq, dx = self.babbler.cycle()
         loss = self.learner.step(q, dq, dx)
+        if not bool(torch.isfinite(loss)):  # the divergence guard: one scalar check per update
+            raise DivergenceError(
+                f"training diverged: the babbling loss is {float(loss)} after {self.movements} movements",
+                self.movements,
+            )
         return loss
 
+    def check_parameters(self) -> None:
+        """Raise :class:`DivergenceError` if any network parameter is NaN or inf."""
+        bad = [name for name, p in self.net.named_parameters() if not bool(torch.isfinite(p).all())]
+        if bad:
+            raise DivergenceError(
+                f"training diverged: parameter(s) {', '.join(bad)} hold NaN/inf after {self.movements} movements",
+                self.movements,
+            )
+
     def evaluate(self) -> dict:
-        """Evaluate now and append the record to :attr:`history`."""
+        """Evaluate now and append the record to :attr:`history`.
+
+        Raises:
+            DivergenceError: a parameter is not finite (checked here, once per evaluation).
+        """
+        self.check_parameters()
         rec = {"movements": self.movements, "loss": self.last_loss, **self.evaluator(self.net)}
         self.history.append(rec)
         return rec
 
-    def run(self, *, on_eval=None, on_step=None) -> dict:
+    def run(self, *, on_eval=None, on_step=None, on_checkpoint=None) -> dict:
         """Babble until ``config.movements``, evaluating at the start and at each scheduled point.
+
+        A trainer restored with :meth:`from_checkpoint` continues from its checkpoint: the schedule, the
+        history and the last loss carry on as if it had never stopped.
 
         Args:
             on_eval: called with each evaluation record.
             on_step: called with (movements, loss tensor) after every update (e.g. a progress bar).
+            on_checkpoint: called with the trainer after an evaluation, every ``config.checkpoint_every``
+                evaluations (counting the one at the start; never if 0), when its state is consistent and
+                finite: the place to save a checkpoint.
 
         Returns:
             :meth:`summary`.
+
+        Raises:
+            DivergenceError: a non-finite loss or parameter (nothing after the last checkpoint is saved).
         """
         if not self.history:
-            rec = self.evaluate()
-            if on_eval:
-                on_eval(rec)
+            self._evaluate_and_report(on_eval, on_checkpoint)
         pending = [m for m in self.schedule if m > self.movements]
         while self.movements < self.config.movements:
             loss = self.step()
@@ -215,10 +361,16 @@ class Trainer:
                 while pending and self.movements >= pending[0]:
                     pending.pop(0)
                 self.last_loss = float(loss)
-                rec = self.evaluate()
-                if on_eval:
-                    on_eval(rec)
+                self._evaluate_and_report(on_eval, on_checkpoint)
         return self.summary()
+
+    def _evaluate_and_report(self, on_eval, on_checkpoint) -> None:
+        rec = self.evaluate()
+        if on_eval:
+            on_eval(rec)
+        every = self.config.checkpoint_every
+        if on_checkpoint and every > 0 and (len(self.history) - 1) % every == 0:
+            on_checkpoint(self)
 
     def summary(self) -> dict:
         """Final metrics: the phase tables, the last evaluation and the config (JSON-ready)."""

@@ -3,12 +3,19 @@
 Defaults train the Shadow Hand first finger on a CPU in well under a minute. The run folder (``--out``,
 default ``runs/<timestamp>``) gets the TensorBoard events (``tensorboard --logdir runs``),
 ``checkpoint.pt``, ``metrics.json`` and ``center_out.png``.
+
+Crash safety: ``checkpoint.pt`` is rewritten atomically at evaluation points (``--checkpoint-every``), so a
+killed run loses at most the babbling since the last one; ``--resume DIR`` continues it, bit for bit the
+run it would have been. An existing run folder is never overwritten unless ``--overwrite`` (start afresh)
+or ``--resume`` (continue) says so. A non-finite loss or parameter stops the run (exit status 3) and keeps
+the last good checkpoint. Bad options and files give a one-line error and exit status 2.
 """
 
 from __future__ import annotations
 
-import argparse
+import io
 import json
+import math
 import sys
 import time
 from dataclasses import asdict
@@ -18,16 +25,31 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # run from a ch
 
 import torch  # noqa: E402
 
+from cortex_ik._validate import EXIT_DIVERGED, ArgumentParser, run_cli  # noqa: E402
 from cortex_ik.babbling import LEARNERS  # noqa: E402
-from cortex_ik.checkpoint import atomic_write_bytes, save_checkpoint  # noqa: E402
+from cortex_ik.checkpoint import atomic_write_bytes, load_checkpoint, save_checkpoint  # noqa: E402
 from cortex_ik.kinematics import DEFAULT_TIP, DEFAULT_URDF  # noqa: E402
-from cortex_ik.training import PAPER_PHASES_MM, BabbleConfig, Trainer  # noqa: E402
+from cortex_ik.training import PAPER_PHASES_MM, BabbleConfig, DivergenceError, Trainer  # noqa: E402
+
+PROG = "babble.py"
+CHECKPOINT = "checkpoint.pt"
+#: Files a run writes; ``--overwrite`` removes these (and only these) from the old run folder.
+RUN_FILES = (CHECKPOINT, "metrics.json", "center_out.png")
+#: Options that define the run; with ``--resume`` they come from the checkpoint and may not be given.
+RUN_OPTIONS = ("--seed", "--movements", "--batch", "--learner", "--lr", "--n-basis", "--per-pair",
+               "--eval-points", "--device", "--dtype", "--urdf", "--tip", "--checkpoint-every")
 
 
-def parse_args(argv=None) -> argparse.Namespace:
+def build_parser() -> ArgumentParser:
+    import argparse
+
     d = BabbleConfig()
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0], formatter_class=argparse.ArgumentDefaultsHelpFormatter)
+    p = ArgumentParser(prog=PROG, description=__doc__.splitlines()[0], allow_abbrev=False,
+                       formatter_class=argparse.ArgumentDefaultsHelpFormatter)
     p.add_argument("--out", type=Path, default=None, help="run folder (default: runs/<timestamp>)")
+    p.add_argument("--resume", type=Path, default=None, metavar="DIR",
+                   help="continue the run in DIR from its checkpoint (its options come from the checkpoint)")
+    p.add_argument("--overwrite", action="store_true", help="replace an existing run folder's outputs")
     p.add_argument("--seed", type=int, default=d.seed)
     p.add_argument("--movements", type=int, default=d.movements, help="babbling movements in total")
     p.add_argument("--batch", type=int, default=d.batch, help="babbling fingers in parallel (1 = the paper's regime)")
@@ -36,23 +58,86 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--n-basis", type=int, default=d.n_basis, help="Gaussian units per context field")
     p.add_argument("--per-pair", action="store_true", help="one context field per (i, j) as in the paper")
     p.add_argument("--eval-points", type=int, default=d.eval_points)
+    p.add_argument("--checkpoint-every", type=int, default=d.checkpoint_every, metavar="N",
+                   help="save the checkpoint every N evaluations (0: only at the end)")
     p.add_argument("--device", default=d.device)
     p.add_argument("--dtype", choices=("float32", "float64"), default=d.dtype)
     p.add_argument("--urdf", default=str(DEFAULT_URDF))
     p.add_argument("--tip", default=DEFAULT_TIP)
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
-    return p.parse_args(argv)
+    return p
 
 
-def main(argv=None) -> int:
-    args = parse_args(argv)
+def _given(argv: list[str], options) -> list[str]:
+    """The options of ``options`` that appear on the command line (``--opt v`` or ``--opt=v``)."""
+    seen = {a.split("=", 1)[0] for a in argv if a.startswith("--")}
+    return [o for o in options if o in seen]
+
+
+def _prepare(args, argv: list[str]) -> tuple[Trainer, Path, dict | None]:
+    """Validate everything and build the trainer before a single file is written."""
+    if args.resume is not None:
+        if args.overwrite:
+            raise ValueError("--resume and --overwrite: expected at most one of them, got both")
+        out = args.resume
+        if args.out is not None and args.out.resolve() != out.resolve():
+            raise ValueError(f"--out: with --resume the run folder is {str(out)!r}, got --out {str(args.out)!r}")
+        clash = _given(argv, RUN_OPTIONS)
+        if clash:
+            raise ValueError(f"--resume takes the run's options from its checkpoint; drop {', '.join(clash)}")
+        if not out.is_dir():
+            raise ValueError(f"--resume: no such run folder {str(out)!r}")
+        path = out / CHECKPOINT
+        if not path.is_file():
+            raise ValueError(f"--resume: {str(out)!r} holds no {CHECKPOINT} to resume from; start afresh with "
+                             "--overwrite")
+        ckpt = load_checkpoint(path)
+        trainer = Trainer.from_checkpoint(ckpt)
+        for name in RUN_FILES:  # temporary files of a write the crash interrupted
+            for stale in out.glob(f".{name}.*.tmp"):
+                stale.unlink(missing_ok=True)
+        return trainer, out, ckpt
     cfg = BabbleConfig(
         movements=args.movements, batch=args.batch, learner=args.learner, lr=args.lr, n_basis=args.n_basis,
         shared_context=not args.per_pair, seed=args.seed, eval_points=args.eval_points, dtype=args.dtype,
         device=args.device, urdf=str(Path(args.urdf).resolve()), tip=args.tip,
+        checkpoint_every=args.checkpoint_every,
     )
     out = args.out or Path("runs") / time.strftime("%Y%m%d-%H%M%S")
-    trainer = Trainer(cfg)  # validates the config, the URDF and the tip before anything is written
+    if out.exists() and not out.is_dir():
+        raise ValueError(f"--out: {str(out)!r} is a file; expected a run folder")
+    trainer = Trainer(cfg)  # validates the config, the URDF and the tip
+    if out.is_dir() and any(out.iterdir()):
+        if not args.overwrite:
+            raise ValueError(f"--out: run folder {str(out)!r} already exists; pass --resume {out} to continue it "
+                             "or --overwrite to start afresh")
+        for f in [out / name for name in RUN_FILES] + sorted(out.glob("events.out.tfevents.*")):
+            f.unlink(missing_ok=True)
+    return trainer, out, None
+
+
+def _json_ready(obj):
+    """NaN/inf → null (strict JSON); a phase with no evaluation point has no mean."""
+    if isinstance(obj, dict):
+        return {k: _json_ready(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [_json_ready(v) for v in obj]
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
+
+
+def main(argv: list[str] | None = None) -> int:
+    argv = list(sys.argv[1:] if argv is None else argv)
+    args = build_parser().parse_args(argv)
+    trainer, out, ckpt = _prepare(args, argv)
+    cfg = trainer.config
+    resumed_from = trainer.movements if ckpt is not None else None
+    if ckpt is not None:
+        saved = ckpt.get("versions", {}).get("torch")
+        if saved is not None and str(saved) != str(torch.__version__):
+            print(f"{PROG}: warning: checkpoint written with torch {saved}, resuming with {torch.__version__}; "
+                  "the continued run may differ from an uninterrupted one in the last digits", file=sys.stderr)
 
     from tqdm import tqdm
 
@@ -61,8 +146,20 @@ def main(argv=None) -> int:
     from cortex_ik.reach import DirectController, reach
 
     out.mkdir(parents=True, exist_ok=True)
+    ckpt_path = out / CHECKPOINT
+    timing = {"checkpoint_s": 0.0, "checkpoints": 0}
+    last_good = {"movements": resumed_from}
+
+    def checkpoint(tr: Trainer, metrics: dict | None = None) -> None:
+        t = time.perf_counter()
+        save_checkpoint(ckpt_path, tr, metrics=metrics)
+        timing["checkpoint_s"] += time.perf_counter() - t
+        timing["checkpoints"] += 1
+        last_good["movements"] = tr.movements
+
     logger = RunLogger(out, trainer.evaluator.planes)
-    bar = tqdm(total=cfg.movements, unit="mov", desc="babbling", disable=args.no_progress, file=sys.stderr)
+    bar = tqdm(total=cfg.movements, initial=trainer.movements, unit="mov", desc="babbling",
+               disable=args.no_progress, file=sys.stderr)
 
     def on_step(movements, _loss):
         bar.update(movements - bar.n)
@@ -72,25 +169,41 @@ def main(argv=None) -> int:
         bar.set_postfix(reach_mm=f"{float(rec['reach_error_mm'].mean()):.4f}", inv=f"{rec['inverse_error']:.3f}")
 
     t0 = time.perf_counter()
-    summary = trainer.run(on_eval=on_eval, on_step=on_step)
+    try:
+        summary = trainer.run(on_eval=on_eval, on_step=on_step, on_checkpoint=checkpoint)
+    except DivergenceError as exc:
+        bar.close()
+        logger.close()
+        kept = (f"the last good checkpoint {str(ckpt_path)!r} ({last_good['movements']} movements) is kept"
+                if last_good["movements"] is not None else "no checkpoint was written")
+        print(f"{PROG}: error: {exc}; {kept}", file=sys.stderr)
+        return EXIT_DIVERGED
     wall = time.perf_counter() - t0
     bar.close()
-    summary["wall_time_s"] = wall
+    # Everything that depends on how the run was executed, not on what it computed, lives under "timing",
+    # so two runs with the same config (interrupted and resumed or not) have the same metrics otherwise.
+    summary["timing"] = {"wall_time_s": wall, **timing, "resumed_from_movements": resumed_from}
 
     with torch.no_grad():
         final = reach(trainer.finger, DirectController(trainer.net), trainer.evaluator.targets, trainer.evaluator.q0)
     fig = center_out_figure(final, trainer.evaluator.planes, finger=trainer.finger,
                             title=f"Centre-out reaching after {trainer.movements} babbling movements")
-    fig.savefig(out / "center_out.png", dpi=120)
+    png = io.BytesIO()
+    fig.savefig(png, dpi=120, format="png")
+    atomic_write_bytes(out / "center_out.png", png.getvalue())
     logger.log_figure("figures/center_out", fig, trainer.movements)
     hparams = {k: v for k, v in asdict(cfg).items() if k not in ("urdf",)}
     logger.log_summary(summary, trainer.movements, hparams)
     logger.close()
 
-    save_checkpoint(out / "checkpoint.pt", trainer, metrics=summary)
-    atomic_write_bytes(out / "metrics.json", (json.dumps(summary, indent=2) + "\n").encode())
+    checkpoint(trainer, metrics=summary)
+    summary["timing"].update(checkpoint_s=timing["checkpoint_s"], checkpoints=timing["checkpoints"])
+    text = json.dumps(_json_ready(summary), indent=2, allow_nan=False) + "\n"
+    atomic_write_bytes(out / "metrics.json", text.encode())
 
-    print(f"\n{cfg.movements} babbling movements ({cfg.learner}, batch {cfg.batch}) in {wall:.1f} s -> {out}")
+    how = f"resumed at {resumed_from}, " if resumed_from is not None else ""
+    print(f"\n{cfg.movements} babbling movements ({cfg.learner}, batch {cfg.batch}; {how}{wall:.1f} s, "
+          f"{timing['checkpoints']} checkpoints in {timing['checkpoint_s']:.2f} s) -> {out}")
     print(f"{'phase':<8} {'ours (mm)':>20} {'paper (mm)':>16}")
     for phase, row in summary["phases"].items():
         pm, ps = PAPER_PHASES_MM[phase]
@@ -101,15 +214,9 @@ def main(argv=None) -> int:
     return 0
 
 
-def cli() -> int:
-    try:
-        return main()
-    except ValueError as exc:
-        print(f"babble.py: error: {exc}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print("babble.py: interrupted", file=sys.stderr)
-        return 130
+def cli(argv: list[str] | None = None) -> int:
+    """``main`` with bad input turned into a one-line error and exit status 2 (see ``cortex_ik._validate``)."""
+    return run_cli(main, PROG, argv)
 
 
 if __name__ == "__main__":
