@@ -1,0 +1,153 @@
+"""Helpers shared by the evaluation scripts: arguments, loading a run, atomic outputs, the CLI wrapper."""
+
+from __future__ import annotations
+
+import argparse
+import json
+import math
+import os
+import sys
+import tempfile
+from pathlib import Path
+
+REPO = Path(__file__).resolve().parent.parent
+if str(REPO) not in sys.path:
+    sys.path.insert(0, str(REPO))  # run from a checkout without installing
+
+import torch  # noqa: E402
+
+from cortex_ik.checkpoint import atomic_write_bytes, finger_and_net, load_checkpoint  # noqa: E402
+
+__all__ = [
+    "add_io_arguments",
+    "checkpoint_path",
+    "load_run",
+    "save_figure",
+    "write_text",
+    "write_json",
+    "run_cli",
+    "to_jsonable",
+    "fmt",
+]
+
+
+def add_io_arguments(parser: argparse.ArgumentParser, *, out_default: str) -> None:
+    """Add ``--checkpoint PATH`` | ``--run DIR`` (exactly one) and ``--out DIR`` to ``parser``."""
+    src = parser.add_mutually_exclusive_group(required=True)
+    src.add_argument("--checkpoint", type=Path, help="checkpoint.pt written by train/babble.py")
+    src.add_argument("--run", type=Path, help="run folder of train/babble.py (uses RUN/checkpoint.pt)")
+    parser.add_argument("--out", type=Path, default=Path(out_default), help="output folder")
+
+
+def checkpoint_path(args: argparse.Namespace) -> Path:
+    """The checkpoint file named by ``--checkpoint`` or ``--run``.
+
+    Raises:
+        ValueError: ``--run`` is not a folder holding ``checkpoint.pt``.
+    """
+    if args.checkpoint is not None:
+        return Path(args.checkpoint)
+    run = Path(args.run)
+    if not run.is_dir():
+        raise ValueError(f"run: no such folder {str(run)!r}")
+    path = run / "checkpoint.pt"
+    if not path.is_file():
+        raise ValueError(f"run: {str(run)!r} holds no checkpoint.pt")
+    return path
+
+
+def load_run(path: str | Path):
+    """Load a checkpoint and rebuild its finger and network (CPU, the trained dtype).
+
+    Returns:
+        ``(ckpt, finger, net)`` with the network in eval mode and its parameters frozen.
+
+    Raises:
+        ValueError: missing, corrupt or foreign checkpoint, or a URDF mismatch.
+    """
+    # Checkpoints written by torch 2.x record torch.__version__, a TorchVersion (a str subclass) that
+    # torch.load(weights_only=True) refuses by default; allow-listing that one harmless class suffices.
+    from torch.torch_version import TorchVersion
+
+    with torch.serialization.safe_globals([TorchVersion]):
+        ckpt = load_checkpoint(path)
+    finger, net = finger_and_net(ckpt)
+    net.eval().requires_grad_(False)
+    return ckpt, finger, net
+
+
+def save_figure(fig, path: str | Path, *, dpi: int = 120) -> Path:
+    """Save a matplotlib figure as PNG atomically (temporary name in the same folder, then rename); close it."""
+    import matplotlib.pyplot as plt
+
+    path = Path(path)
+    path.parent.mkdir(parents=True, exist_ok=True)
+    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".png", dir=path.parent)
+    os.close(fd)
+    try:
+        fig.savefig(tmp, dpi=dpi, format="png")
+        umask = os.umask(0)
+        os.umask(umask)
+        os.chmod(tmp, 0o666 & ~umask)  # mkstemp creates 0600; give the figure ordinary permissions
+        os.replace(tmp, path)
+    except BaseException:
+        Path(tmp).unlink(missing_ok=True)
+        raise
+    finally:
+        plt.close(fig)
+    return path
+
+
+def write_text(path: str | Path, text: str) -> Path:
+    """Write UTF-8 text atomically."""
+    atomic_write_bytes(path, text.encode("utf-8"))
+    return Path(path)
+
+
+def to_jsonable(obj):
+    """Tensors, numpy values and paths → plain JSON types; non-finite floats → None."""
+    import numpy as np
+
+    if isinstance(obj, torch.Tensor):
+        obj = obj.detach().cpu().tolist()
+    if isinstance(obj, np.ndarray):
+        obj = obj.tolist()
+    if isinstance(obj, np.generic):
+        obj = obj.item()
+    if isinstance(obj, dict):
+        return {str(k): to_jsonable(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [to_jsonable(v) for v in obj]
+    if isinstance(obj, Path):
+        return str(obj)
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
+
+
+def write_json(path: str | Path, obj) -> Path:
+    """Write ``obj`` as indented JSON atomically (see :func:`to_jsonable`)."""
+    return write_text(path, json.dumps(to_jsonable(obj), indent=2) + "\n")
+
+
+def fmt(value: float, digits: int = 3) -> str:
+    """A number for a Markdown table: fixed digits, or scientific when tiny; 'n/a' when not finite."""
+    value = float(value)
+    if not math.isfinite(value):
+        return "n/a"
+    if value != 0 and abs(value) < 10 ** (-digits):
+        return f"{value:.2e}"
+    return f"{value:.{digits}f}"
+
+
+def run_cli(main, prog: str, argv=None) -> int:
+    """Run ``main(argv)``; a ``ValueError`` becomes one line ``prog: error: …`` on stderr and exit code 2."""
+    try:
+        return main(argv)
+    except ValueError as exc:
+        msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
+        print(f"{prog}: error: {msg}", file=sys.stderr)
+        return 2
+    except KeyboardInterrupt:
+        print(f"{prog}: interrupted", file=sys.stderr)
+        return 130

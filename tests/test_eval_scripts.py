@@ -1,0 +1,189 @@
+"""Smoke tests of the evaluation scripts (eval/*.py) on a small trained model, and checks of their measures."""
+
+from __future__ import annotations
+
+import importlib.util
+import json
+import subprocess
+import sys
+from pathlib import Path
+
+import numpy as np
+import pytest
+import torch
+
+from cortex_ik import protocol
+from cortex_ik.checkpoint import save_checkpoint
+from cortex_ik.kinematics import Finger
+from cortex_ik.training import BabbleConfig, Trainer
+
+REPO = Path(__file__).resolve().parent.parent
+EVAL = REPO / "eval"
+PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
+
+
+def load_eval(name: str):
+    spec = importlib.util.spec_from_file_location(f"_test_eval_{name}", EVAL / f"{name}.py")
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
+
+
+@pytest.fixture(scope="session")
+def run_dir(tmp_path_factory) -> Path:
+    """A run folder holding a small babbled model's checkpoint.pt (600 movements, 3 evaluations)."""
+    trainer = Trainer(BabbleConfig(movements=600, eval_points=3, probe_size=16, n_basis=16))
+    summary = trainer.run()
+    out = tmp_path_factory.mktemp("run")
+    save_checkpoint(out / "checkpoint.pt", trainer, metrics=summary)
+    return out
+
+
+@pytest.fixture(scope="session")
+def finger() -> Finger:
+    return Finger(dtype=torch.float64)
+
+
+def assert_png(path: Path) -> None:
+    assert path.is_file(), f"{path} was not written"
+    data = path.read_bytes()
+    assert len(data) > 10_000 and data.startswith(PNG_MAGIC), f"{path} is not a non-empty PNG"
+
+
+# ------------------------------------------------------------------------------------------------ smoke tests
+
+
+@pytest.mark.parametrize(
+    "script, figures, numbers",
+    [
+        ("center_out", ["fig2a_center_out.png", "fig2b_learning.png"], "center_out.json"),
+        ("kinematics", ["fig3_kinematics.png"], "kinematics.json"),
+        ("singularity", ["fig4a_singularity.png"], "singularity.json"),
+        ("triangle", ["fig4b_triangle.png"], "triangle.json"),
+    ],
+)
+def test_script_writes_its_figures_and_numbers(run_dir, tmp_path, script, figures, numbers, capsys):
+    out = tmp_path / "out"
+    assert load_eval(script).main(["--run", str(run_dir), "--out", str(out)]) == 0
+    for name in figures:
+        assert_png(out / name)
+    data = json.loads((out / numbers).read_text())
+    assert data, f"{numbers} is empty"
+    assert capsys.readouterr().out.strip(), "the script printed no summary"
+    assert not list(out.glob(".*")), "a temporary file was left behind"
+
+
+def test_report_writes_one_folder_with_every_figure_and_table(run_dir, tmp_path):
+    out = tmp_path / "report"
+    assert load_eval("report").main(["--checkpoint", str(run_dir / "checkpoint.pt"), "--out", str(out)]) == 0
+    for name in ("fig2a_center_out.png", "fig2b_learning.png", "fig3_kinematics.png", "fig4a_singularity.png",
+                 "fig4b_triangle.png"):
+        assert_png(out / name)
+        assert f"]({name})" in (out / "results.md").read_text(), f"results.md does not show {name}"
+    md = (out / "results.md").read_text()
+    for needle in ("4.17 ± 2.34", "0.40 ± 0.47", "0.40 ± 0.39", "| claim | paper | ours | how measured |",
+                   "peak joint speed (rad/s)", "error at vertex (mm)", "damped least squares"):
+        assert needle in md, f"results.md lacks {needle!r}"
+    assert "nan" not in md.lower().replace("nanogpt", "")
+    summary = json.loads((out / "report.json").read_text())
+    assert set(summary["singularity_goal"]) >= {"met", "calm", "complete", "peak_ratio_vs_pinv"}
+
+
+@pytest.mark.parametrize(
+    "args, message",
+    [
+        (["--checkpoint", "no/such/checkpoint.pt"], "checkpoint: no such file"),
+        (["--run", "no/such/run"], "run: no such folder"),
+    ],
+)
+def test_cli_bad_input_is_one_line_and_exit_2(tmp_path, args, message):
+    proc = subprocess.run([sys.executable, str(EVAL / "center_out.py"), *args, "--out", str(tmp_path / "o")],
+                          capture_output=True, text=True, cwd=tmp_path, timeout=120)
+    assert proc.returncode == 2
+    lines = proc.stderr.strip().splitlines()
+    assert len(lines) == 1 and lines[0].startswith(f"center_out.py: error: {message}"), proc.stderr
+    assert not (tmp_path / "o").exists(), "output written despite the error"
+
+
+def test_corrupt_checkpoint_is_a_value_error(tmp_path):
+    bad = tmp_path / "checkpoint.pt"
+    bad.write_bytes(b"not a checkpoint")
+    with pytest.raises(ValueError, match="checkpoint"):
+        load_eval("singularity").main(["--checkpoint", str(bad), "--out", str(tmp_path / "o")])
+
+
+def test_kinematics_rejects_a_target_out_of_range(run_dir, tmp_path):
+    with pytest.raises(ValueError, match="target: expected an integer 1..18"):
+        load_eval("kinematics").main(["--run", str(run_dir), "--out", str(tmp_path), "--target", "19"])
+
+
+# ------------------------------------------------------------------------------------- measures with known answers
+
+
+def test_kinematic_claims_of_a_straight_minimum_jerk_reach():
+    t = np.linspace(0.0, 1.0, 201)
+    tau = t / 1.0
+    s = 10 * tau**3 - 15 * tau**4 + 6 * tau**5
+    start, delta = np.array([0.03, -0.05, 0.14]), np.array([0.0, 0.01, 0.005])
+    xs = (start + np.outer(s, delta))[:, None, :].repeat(2, axis=1)  # (T, 2, 3)
+    c = load_eval("kinematics").claims(t, xs)
+    assert c["n_movements"] == 2 and c["n_single_peaked"] == 2
+    assert c["r2_min"] > 0.99
+    assert c["time_to_peak_ratio_mean"] == pytest.approx(0.5, abs=0.01)
+    assert c["max_deviation_pct_max"] == pytest.approx(0.0, abs=1e-9)
+
+
+def test_kinematic_claims_see_a_curved_path_and_a_constant_speed_ramp():
+    t = np.linspace(0.0, 1.0, 401)
+    ang = np.pi / 3 * t  # a 60° arc of radius 10 mm at constant speed
+    x = np.stack([np.zeros_like(t), 0.01 * np.sin(ang), 0.01 * (1 - np.cos(ang))], axis=1)[:, None, :]
+    c = load_eval("kinematics").claims(t, x)
+    sagitta_pct = 100 * (1 - np.cos(np.pi / 6)) / (2 * np.sin(np.pi / 6))  # sagitta over chord of the arc
+    assert c["max_deviation_pct_max"] == pytest.approx(sagitta_pct, rel=1e-3)
+    s = 10 * t**3 - 15 * t**4 + 6 * t**5
+    min_jerk = load_eval("kinematics").claims(t, x[-1] * s[:, None, None])
+    assert c["r2_min"] < min_jerk["r2_min"] - 0.005  # a constant-speed ramp is a worse sigmoid than min-jerk
+
+
+def test_best_reachable_point_of_targets_beyond_the_outstretched_finger(finger):
+    sing = load_eval("singularity")
+    targets = protocol.singular_targets()
+    x_best, _ = sing.best_reachable(finger, targets)
+    outstretched = finger.fk(torch.zeros(4, dtype=torch.float64))
+    torch.testing.assert_close(x_best, outstretched.expand(3, 3), atol=1e-6, rtol=0)
+    reachable = protocol.targets(finger.fk(protocol.start_posture()))[:3]
+    torch.testing.assert_close(sing.best_reachable(finger, reachable)[0], reachable, atol=1e-7, rtol=0)
+
+
+def test_singularity_measures_separate_pinv_from_dls(run_dir):
+    sing = load_eval("singularity")
+    _, finger, net = load_eval("report").load_run(run_dir / "checkpoint.pt")
+    data = sing.evaluate(finger, net)
+    p, d = data["measures"]["pinv"], data["measures"]["dls"]
+    for k in (1, 2):  # beyond reach
+        assert p["peak_joint_speed"][k] > 3 * d["peak_joint_speed"][k]  # pinv bursts near the singularity
+        assert d["dist_to_best_mm"][k] < sing.COMPLETE_GOAL_MM  # DLS stretches out fully
+        assert d["error_mm"][k] == pytest.approx(k, abs=0.01)  # 1 and 2 mm beyond: the best possible error
+    assert d["rms_joint_accel"][1] < p["rms_joint_accel"][1]
+    goal = data["goal"]
+    assert goal["dls_calm"] and goal["dls_complete"]
+    assert goal["met"] == (goal["calm"] and goal["complete"])
+
+
+def test_triangle_vertices_and_side_deviation(finger):
+    tri = load_eval("triangle")
+    q0 = protocol.start_posture()
+    v = tri.triangle_vertices(finger, q0)
+    sides = [float((v[(k + 1) % 3] - v[k]).norm()) * 1e3 for k in range(3)]
+    assert min(sides) >= tri.MIN_SIDE_MM
+    assert float(v[2, 0]) == pytest.approx(0.043, abs=1e-9)  # V2 in the front plane
+    torch.testing.assert_close(v[0], finger.fk(q0))
+    # a path bowing 1 mm off a 20 mm side deviates 5 %
+    a, b = torch.tensor([0.0, 0.0, 0.0]), torch.tensor([0.02, 0.0, 0.0])
+    s = torch.linspace(0, 1, 101)
+    path = torch.stack([0.02 * s, 0.001 * 4 * s * (1 - s), torch.zeros_like(s)], dim=1)
+    dev = tri.side_deviation(path, a, b)
+    assert dev["max_deviation_mm"] == pytest.approx(1.0, rel=1e-6)
+    assert dev["max_deviation_pct"] == pytest.approx(5.0, rel=1e-6)
+    with pytest.raises(ValueError, match="side_mm"):
+        tri.triangle_vertices(finger, q0, side_mm=10.0)
