@@ -1,0 +1,148 @@
+"""LimitAware: blocked joints stop, nothing changes away from the limits, and the singular-region stall is gone."""
+
+from __future__ import annotations
+
+import pytest
+import torch
+
+from cortex_ik import protocol
+from cortex_ik.limits import METHODS, LimitAware
+from cortex_ik.reach import DirectController, DLSController, PinvController, go_signal
+
+BEYOND = (1, 2)  # the singular targets the finger cannot reach (1 and 2 mm beyond the outstretched tip)
+BENT = (0.0, 0.0, 0.1, 0.1)  # rad: the posture offset of the stand-in "learned" map
+
+
+def bent_map(finger):
+    """A stand-in learned map: G(θ) = J⁺(θ + δ) with the distal joints bent by δ.
+
+    This is the learned map's fault near the outstretched finger (it approximates J⁺ of a slightly bent nearby
+    posture), reproduced without training: the plain clamped loop stalls millimetres short.
+    """
+    off = torch.tensor(BENT, dtype=finger.lower.dtype)
+    return DirectController(lambda q: torch.linalg.pinv(finger.jacobian(q + off)))
+
+
+def controllers(finger):
+    return {"pinv": PinvController(finger), "dls": DLSController(finger), "learned": bent_map(finger)}
+
+
+def interior_q(finger, n, seed=0):
+    g = torch.Generator().manual_seed(seed)
+    u = 0.1 + 0.8 * torch.rand(n, finger.n_joints, generator=g, dtype=finger.lower.dtype)
+    return finger.lower + u * (finger.upper - finger.lower)
+
+
+def random_command(n, seed=1):
+    g = torch.Generator().manual_seed(seed)
+    return 0.1 * torch.randn(n, 3, generator=g, dtype=torch.float64)
+
+
+def blocked_postures(finger, n, seed=0):
+    """Postures with FFJ2 and FFJ1 on their 0 (straight) limit, FFJ3 on its lower limit in every other row."""
+    q = interior_q(finger, n, seed)
+    q[:, 2:] = finger.lower[2:]
+    q[::2, 1] = finger.lower[1]
+    return q
+
+
+def plain_rate(controller, q, command):
+    return (controller(q) @ command[..., None])[..., 0]
+
+
+def run_loop(finger, controller, target, *, dt=0.005, steps=300):
+    """A minimal GO-gated closed loop (reach()'s integration, fixed length): final tip and peak joint speed."""
+    q = protocol.start_posture(dtype=finger.lower.dtype).expand(target.shape[0], -1)
+    x = finger.fk(q)
+    peak = torch.zeros(target.shape[0], dtype=q.dtype)
+    for k in range(steps):
+        command = go_signal(k * dt) * (target - x)  # (B, 3)
+        if hasattr(controller, "rate"):
+            dq = controller.rate(q, command) * dt
+        else:
+            dq = plain_rate(controller, q, command) * dt
+        q_next = finger.clamp(q + dq)
+        peak = torch.maximum(peak, ((q_next - q).abs() / dt).amax(-1))
+        q, x = q_next, finger.fk(q_next)
+    return x, peak
+
+
+@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("name", ["pinv", "dls", "learned"])
+def test_identical_to_plain_controller_away_from_limits(finger64, name, method):
+    ctrl = controllers(finger64)[name]
+    q, u = interior_q(finger64, 64), random_command(64)
+    wrapped = LimitAware(ctrl, finger64, method=method)
+    assert torch.equal(wrapped.rate(q, u), plain_rate(ctrl, q, u))
+    assert torch.equal(wrapped(q), ctrl(q))  # calling it is the plain G(θ)
+
+
+@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("name", ["pinv", "dls", "learned"])
+def test_joint_on_a_limit_never_pushed_outward(finger64, name, method):
+    ctrl = controllers(finger64)[name]
+    q, u = blocked_postures(finger64, 64), random_command(64)
+    rate = LimitAware(ctrl, finger64, method=method).rate(q, u)
+    plain = plain_rate(ctrl, q, u)
+    at_lower = q <= finger64.lower
+    assert (plain[at_lower] < 0).any()  # the plain plans do push some of them out
+    assert (rate[at_lower] >= 0).all()
+    blocked = at_lower & (plain < 0)
+    assert torch.equal(rate[blocked], torch.zeros_like(rate[blocked]))
+    assert torch.isfinite(rate).all()
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_keep_speed_never_faster_than_plain_plan(finger64, method):
+    ctrl = bent_map(finger64)
+    q, u = blocked_postures(finger64, 64), random_command(64)
+    rate = LimitAware(ctrl, finger64, method=method).rate(q, u)
+    assert (rate.norm(dim=-1) <= plain_rate(ctrl, q, u).norm(dim=-1) * (1 + 1e-12)).all()
+
+
+@pytest.mark.parametrize("method", METHODS)
+@pytest.mark.parametrize("name", ["pinv", "dls", "learned"])
+def test_batched_equals_per_item(finger64, name, method):
+    wrapped = LimitAware(controllers(finger64)[name], finger64, method=method)
+    q = torch.cat([blocked_postures(finger64, 6), interior_q(finger64, 4, seed=3)])
+    u = random_command(10)
+    per_item = torch.cat([wrapped.rate(q[i:i + 1], u[i:i + 1]) for i in range(q.shape[0])])
+    torch.testing.assert_close(wrapped.rate(q, u), per_item)
+
+
+def test_learned_rate_is_differentiable_at_a_blocked_posture(finger64):
+    wrapped = LimitAware(bent_map(finger64), finger64)
+    q = blocked_postures(finger64, 2)
+    u = random_command(2).requires_grad_(True)
+    assert torch.autograd.gradcheck(lambda c: wrapped.rate(q, c), (u,))
+
+
+def test_untrained_map_gives_zero_rate_not_nan(finger64):
+    zero = DirectController(lambda q: q.new_zeros(q.shape[0], 4, 3))
+    rate = LimitAware(zero, finger64).rate(blocked_postures(finger64, 4), random_command(4))
+    assert torch.equal(rate, torch.zeros_like(rate))
+
+
+def test_bad_arguments_raise_value_error(finger64):
+    with pytest.raises(ValueError, match="method"):
+        LimitAware(PinvController(finger64), finger64, method="clip")
+    with pytest.raises(ValueError, match="finger"):
+        LimitAware(PinvController(finger64), "finger")
+    with pytest.raises(ValueError, match="iterations"):
+        LimitAware(PinvController(finger64), finger64, iterations=0)
+    with pytest.raises(ValueError, match="command"):
+        LimitAware(PinvController(finger64), finger64).rate(interior_q(finger64, 2), torch.zeros(3, 3))
+
+
+def test_singular_region_stall_is_gone_and_baselines_stay(finger64):
+    """Beyond reach, the limit-aware loop ends at the outstretched tip for every controller, no faster."""
+    targets = protocol.singular_targets(dtype=torch.float64)
+    best = torch.tensor([0.033, 0.0, 0.191], dtype=torch.float64)  # the outstretched fingertip
+    for name, ctrl in controllers(finger64).items():
+        x_plain, peak_plain = run_loop(finger64, ctrl, targets)
+        x_aware, peak_aware = run_loop(finger64, LimitAware(ctrl, finger64), targets)
+        dist_mm = (x_aware - best).norm(dim=-1) * 1e3
+        assert (dist_mm[list(BEYOND)] <= 0.5).all(), (name, dist_mm)
+        assert (peak_aware[list(BEYOND)] <= 1.05 * peak_plain[list(BEYOND)]).all(), (name, peak_aware, peak_plain)
+        if name == "learned":  # the plain loop stalls millimetres short: the behaviour this module fixes
+            assert ((x_plain - best).norm(dim=-1)[list(BEYOND)] * 1e3 > 2.0).all()
