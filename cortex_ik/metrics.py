@@ -79,7 +79,8 @@ def _check_times(t: Any) -> np.ndarray:
     if not (dt > 0).all():
         i = int(np.argmax(dt <= 0))
         raise ValueError(
-            f"t: expected strictly increasing times, got t[{i}]={float(t[i])!r} followed by t[{i + 1}]={float(t[i + 1])!r}"
+            f"t: expected strictly increasing times, got t[{i}]={float(t[i])!r} "
+            f"followed by t[{i + 1}]={float(t[i + 1])!r}"
         )
     return t
 

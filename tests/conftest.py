@@ -3,12 +3,18 @@
 from __future__ import annotations
 
 import math
+import os
 from pathlib import Path
 
 import pytest
 import torch
 
 from cortex_ik.kinematics import Finger
+
+# The suite works on tiny tensors, where a second intra-op thread only adds contention (measured 10-30x
+# slower on a busy 2-core machine). Subprocesses inherit this through the environment variable.
+torch.set_num_threads(1)
+os.environ.setdefault("OMP_NUM_THREADS", "1")
 
 DATA = Path(__file__).resolve().parent / "data"
 PLANAR_URDF = DATA / "planar3.urdf"

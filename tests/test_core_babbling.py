@@ -30,7 +30,9 @@ def test_same_seed_same_babbling(finger64):
     torch.testing.assert_close(runs[0], runs[1], rtol=0, atol=0)
 
 
-@pytest.mark.parametrize("name,batch,cycles,ratio", [("lstsq", 50, 40, 0.6), ("adam", 50, 60, 0.6), ("sgd", 1, 600, 0.75)])
+@pytest.mark.parametrize(
+    "name,batch,cycles,ratio", [("lstsq", 50, 40, 0.6), ("adam", 50, 60, 0.6), ("sgd", 1, 600, 0.75)]
+)
 def test_babbling_lowers_the_loss(finger64, name, batch, cycles, ratio):
     g = torch.Generator().manual_seed(1)
     net = DirectNet(finger64.lower, finger64.upper, n_basis=16, generator=g, dtype=torch.float64)

@@ -74,7 +74,7 @@ def test_gradcheck_wrt_input_and_parameters(finger64, shared):
     params = [getattr(net, n).detach().clone().requires_grad_(True) for n in names]
 
     def f(*ps):
-        return torch.func.functional_call(net, dict(zip(names, ps)), (q.detach(),))
+        return torch.func.functional_call(net, dict(zip(names, ps, strict=True)), (q.detach(),))
 
     assert torch.autograd.gradcheck(f, tuple(params))
 
