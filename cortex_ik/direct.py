@@ -104,11 +104,13 @@ class DirectNet(nn.Module):
         span = self.upper - self.lower
         centres = self.lower + u * span  # (K, n)
         sigma = (self.width * span / self.n_basis ** (1.0 / self.n_joints)).expand_as(centres)
+        raw = _inv_softplus(sigma - _SIGMA_FLOOR)
+        if not bool(torch.isfinite(raw).all()):
+            raise ValueError(f"width: {self.width!r} gives widths σ that {self.raw_sigma.dtype} cannot hold")
         if not self.shared_context:
             centres = centres.expand(self.n_joints, self.n_space, -1, -1)
-            sigma = sigma.expand(self.n_joints, self.n_space, -1, -1)
         self.mu.copy_(centres)
-        self.raw_sigma.copy_(_inv_softplus(sigma - _SIGMA_FLOOR))
+        self.raw_sigma.copy_(raw if self.shared_context else raw.expand_as(self.raw_sigma))
         self.w.zero_()
         self.z.zero_()
 

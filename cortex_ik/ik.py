@@ -41,7 +41,8 @@ from torch import nn
 from cortex_ik._validate import as_float_tensor, check_finite, check_last_dim, check_positive
 from cortex_ik.direct import DirectNet
 from cortex_ik.kinematics import Finger
-from cortex_ik.reach import go_signal
+from cortex_ik.limits import LimitAware
+from cortex_ik.reach import GO_GAIN, GO_RISE, go_signal
 
 __all__ = ["DirectIK", "direct_matrix", "MODES", "GRADIENTS"]
 
@@ -113,6 +114,8 @@ class DirectIK(nn.Module):
         early_exit: movement mode, stop once every finger has settled (one host sync every
             ``exit_check_every`` steps; skipped under ``torch.compile``, which then runs all
             ``max_duration / dt`` steps — the answer is the same, since settled fingers are frozen).
+        limit_aware: movement mode, plan around joints blocked at a limit as :func:`cortex_ik.reach.reach`
+            does by default (:class:`cortex_ik.limits.LimitAware`); solve mode never does (it is for speed).
         gradient: ``"unrolled"`` or ``"implicit"``.
         device, dtype: factory arguments (default: the finger's).
 
@@ -133,9 +136,10 @@ class DirectIK(nn.Module):
         dt: float = 0.005,
         max_duration: float = 1.5,
         min_duration: float = 0.3,
-        g0: float = 20.0,
-        beta: float = 0.02,
+        g0: float = GO_GAIN,
+        beta: float = GO_RISE,
         settle_speed: float = 1e-5,
+        limit_aware: bool = True,
         early_exit: bool = True,
         exit_check_every: int = 10,
         gradient: str = "unrolled",
@@ -165,6 +169,7 @@ class DirectIK(nn.Module):
         self.dt, self.max_duration, self.min_duration = float(dt), float(max_duration), float(min_duration)
         self.g0, self.beta, self.settle_speed = float(g0), float(beta), float(settle_speed)
         self.early_exit = bool(early_exit)
+        self.limit_aware = bool(limit_aware)
         self.finger, self.net = finger, net
         dtype = dtype or finger.lower.dtype
         device = device or finger.lower.device
@@ -252,10 +257,14 @@ class DirectIK(nn.Module):
         active = torch.ones_like(q[:, :1])  # (B, 1) 1 while moving, 0 once settled
         n_steps = max(1, round(self.max_duration / dt))
         check = self.early_exit and not torch.compiler.is_compiling()
+        limited = LimitAware(lambda v: direct_matrix(self.net, v), self.finger) if self.limit_aware else None
         for k in range(n_steps):
             t = k * dt
             command = go_signal(t, g0=self.g0, beta=self.beta) * (target - x)  # (B, 3)
-            dq = (direct_matrix(self.net, q) @ command[..., None])[..., 0] * dt  # (B, n)
+            if limited is not None:
+                dq = limited.rate(q, command) * dt  # (B, n)
+            else:
+                dq = (direct_matrix(self.net, q) @ command[..., None])[..., 0] * dt  # (B, n)
             q_next = self.finger.clamp(q + dq * active)
             x_next = self.finger.fk(q_next)
             if t + dt >= self.min_duration:

@@ -7,6 +7,9 @@ Bullock & Grossberg 1988):
     g(t) = g0 · t² / (β + t²)                                            (GO signal)
     dθ  = g(t) · G(θ) (x_T − x(θ)) · dt,   θ clamped to the joint limits  (closed loop)
 
+Where joints rest on a limit and the plan pushes them further out, the step is re-planned over the joints
+that can still move (:class:`cortex_ik.limits.LimitAware`, on by default for every controller alike).
+
 Time is simulated seconds. The same loop takes the learned DIRECT map, the Moore–Penrose
 pseudoinverse J⁺ of the forward-kinematics Jacobian, or damped least squares
 Jᵀ(JJᵀ + λ²I)⁻¹, so every comparison is like for like. In *open loop* the spatial direction is
@@ -42,7 +45,14 @@ DLS_DAMPING_M = 0.005
 REACHED_TOL_MM = 0.1
 
 
-def go_signal(t: torch.Tensor | float, *, g0: float = 20.0, beta: float = 0.02):
+#: GO-signal gain g0, 1/s, and rise constant β, s². Chosen by measurement (18 centre-out reaches, learned
+#: map): speed peaks at 0.41–0.43 of the movement time (a bell, not the 0.33 of a fast-rising GO), every
+#: profile single-peaked, movements settle in 0.66–0.77 s, errors ≤ 0.001 mm.
+GO_GAIN = 40.0
+GO_RISE = 0.2
+
+
+def go_signal(t: torch.Tensor | float, *, g0: float = GO_GAIN, beta: float = GO_RISE):
     """VITE's GO signal g(t) = g0·t²/(β + t²), in 1/s; t in seconds."""
     return g0 * t * t / (beta + t * t)
 
@@ -149,11 +159,12 @@ def reach(
     dt: float = 0.005,
     max_duration: float = 1.5,
     min_duration: float = 0.3,
-    g0: float = 20.0,
-    beta: float = 0.02,
+    g0: float = GO_GAIN,
+    beta: float = GO_RISE,
     settle_speed: float = 1e-5,
     open_loop: bool = False,
     tol_mm: float = REACHED_TOL_MM,
+    limit_aware: bool = True,
 ) -> ReachResult:
     """Reach a batch of targets with a GO-gated controller (see the module docstring).
 
@@ -171,6 +182,10 @@ def reach(
         settle_speed: a closed-loop finger has settled once its fingertip moves slower than this, m/s.
         open_loop: plan the spatial direction once at the start; no visual feedback.
         tol_mm: the reached tolerance on the final error, mm.
+        limit_aware: wrap the controller in :class:`cortex_ik.limits.LimitAware` (default), so joints blocked
+            at a limit do not stall the others (e.g. stretching out toward the singular region); away from the
+            limits the movement is bit for bit the plain controller's. A controller with a ``rate`` method is
+            used as it is.
 
     Returns:
         :class:`ReachResult`. Unreachable targets are not errors: the finger stops against its limits
@@ -208,6 +223,11 @@ def reach(
     if q0.ndim > 2 or (q0.ndim == 2 and q0.shape[0] not in (1, batch)):
         raise ValueError(f"q0: expected shape ({n},) or ({batch}, {n}), got {tuple(q0.shape)}")
     check_finite("q0", q0)
+    named = controller  # errors name the caller's controller, not the wrapper
+    if limit_aware and not hasattr(controller, "rate"):
+        from cortex_ik.limits import LimitAware  # lazy: limits imports this module
+
+        controller = LimitAware(controller, finger)
 
     q = finger.clamp(q0.expand(batch, n))
     x = finger.fk(q)
@@ -228,10 +248,15 @@ def reach(
                 command = direction * rate[k]  # (B, 3), m/s along the planned line
             else:
                 command = go_signal(t, g0=g0, beta=beta) * (target - x)  # (B, 3)
-            gain = controller(q)  # (B, n, 3)
-            if k == 0:
-                _check_controller_output(gain, batch, n)
-            dq = (gain @ command[..., None])[..., 0] * dt  # (B, n)
+            if hasattr(controller, "rate"):  # limit-aware (cortex_ik.limits.LimitAware)
+                if k == 0:
+                    _check_controller_output(controller(q), batch, n)
+                dq = controller.rate(q, command) * dt  # (B, n)
+            else:
+                gain = controller(q)  # (B, n, 3)
+                if k == 0:
+                    _check_controller_output(gain, batch, n)
+                dq = (gain @ command[..., None])[..., 0] * dt  # (B, n)
             q_next = finger.clamp(q + dq * active[:, None])
             peak = torch.maximum(peak, ((q_next - q).abs() / dt).amax(-1))
             x_next = finger.fk(q_next)
@@ -245,11 +270,11 @@ def reach(
             if not open_loop and not bool(active.any()):
                 break
     except NonFiniteError as exc:  # q0 and the target are finite, so the controller's output was not
-        raise _controller_error(controller) from exc
+        raise _controller_error(named) from exc
     t_all = torch.arange(len(qs), dtype=dtype, device=device) * dt
     error_mm = (target - x).norm(dim=-1) * 1000.0
     if not bool(torch.isfinite(error_mm).all() & torch.isfinite(peak).all()):  # one check, after the loop
-        raise _controller_error(controller)
+        raise _controller_error(named)
     return ReachResult(
         t=t_all,
         q=torch.stack(qs),

@@ -19,6 +19,7 @@ sys.path.insert(0, str(HERE.parent))  # run from a checkout without installing
 sys.path.insert(0, str(HERE))
 
 from _common import add_io_arguments, checkpoint_path, fmt, load_run, run_cli, write_json, write_text  # noqa: E402
+from cortex_ik.reach import GO_GAIN, GO_RISE  # noqa: E402
 
 
 def _load(name: str):
@@ -52,9 +53,9 @@ def render(ckpt_path: Path, ckpt: dict, co: dict, kin: dict, sing: dict, tri: di
         f"±{cfg.get('step_rad')} rad, seed {cfg.get('seed')}, {cfg.get('dtype')}. "
         f"Generated {time.strftime('%Y-%m-%d %H:%M')} by `eval/report.py`.",
         "",
-        "All reaches use the same GO-gated closed loop (`cortex_ik.reach.reach`, dt = 5 ms, GO g0 = 20/s, β = 0.02 s²) "
-        "from the start posture q0 = (0°, 10°, 60°, 30°); errors are fingertip-to-target distances at the end of the "
-        "movement.",
+        f"All reaches use the same GO-gated closed loop (`cortex_ik.reach.reach`, dt = 5 ms, GO g0 = {GO_GAIN:g}/s, "
+        f"β = {GO_RISE:g} s², joint-limit aware) from the start posture q0 = (0°, 10°, 60°, 30°); errors are "
+        "fingertip-to-target distances at the end of the movement.",
         "",
         "## Fig. 2 — centre-out reaching and learning",
         "",

@@ -68,3 +68,27 @@ def test_bad_inputs(finger64):
         reach(finger64, ctrl, torch.zeros(3), q0=torch.zeros(3))
     with pytest.raises(ValueError, match="dt"):
         reach(finger64, ctrl, torch.zeros(3), dt=0.0)
+
+
+@pytest.fixture(scope="module")
+def trained(finger64):
+    from cortex_ik.training import BabbleConfig, Trainer
+
+    trainer = Trainer(BabbleConfig(movements=4000, eval_points=1, seed=0))
+    trainer.run()
+    return trainer.net
+
+
+def test_learned_map_stretches_fully_and_calmly_into_the_singular_region(finger64, trained):
+    """Fig. 4A: beyond reach, the learned map ends at the outstretched tip at ≤ 1/3 of J⁺'s peak joint speed."""
+    from cortex_ik.reach import DirectController
+
+    targets = protocol.singular_targets()
+    best = finger64.fk(torch.zeros(4, dtype=torch.float64))  # the outstretched tip: nearest reachable point
+    direct = reach(finger64, DirectController(trained), targets)
+    pinv = reach(finger64, PinvController(finger64), targets)
+    for k in (1, 2):  # 1 and 2 mm beyond reach
+        assert float((direct.final_x[k] - best).norm()) * 1e3 <= 0.5
+        assert float(direct.peak_joint_speed[k]) <= float(pinv.peak_joint_speed[k]) / 3
+    plain = reach(finger64, DirectController(trained), targets, limit_aware=False)
+    assert float((plain.final_x[2] - best).norm()) * 1e3 > 1.0  # without limit awareness it stalls short
