@@ -36,7 +36,8 @@ A = G⁺ = (GᵀG)⁻¹Gᵀ (G ≈ J⁺ ⇒ G⁺ ≈ J). With ``keep_speed`` the
 the plain plan's: limit awareness redirects the movement, it does not speed it up. Items with no blocked joint
 get exactly dθ₀, so away from the limits a wrapped controller is the plain controller, bit for bit.
 
-Everything is batched with masks: no per-item Python loop, no host sync. The ``"project"`` plans and the
+Everything is batched with masks: no per-item Python loop; in eager mode one host sync per step skips the
+planning when no joint is blocked (under torch.compile the masks alone decide). The ``"project"`` plans and the
 damped re-plans are smooth in θ, u and the network's parameters (the blocked set itself is piecewise constant);
 the pseudoinverse re-plan uses ``torch.linalg.pinv`` as :class:`~cortex_ik.reach.PinvController` does.
 """
@@ -194,6 +195,10 @@ class LimitAware:
             return (at_lower & (dq < 0)) | (at_upper & (dq > 0))
 
         blocked = outward(plain)  # (B, n)
+        if not torch.compiler.is_compiling() and not bool(blocked.any()):
+            # Nothing blocked: the answer is the plain plan (as the final torch.where would give); skip the
+            # forward model and the solves. Eager only: one host sync, which the reaching loop pays anyway.
+            return plain
         model = self.forward_model(q, gain)  # (B, 3, n)
         if self.method == "project":
             dq = self._project(gain, model, ~blocked, command)

@@ -29,8 +29,8 @@ SCALAR_TAGS = (
 class RunLogger:
     """A SummaryWriter that knows the protocol's planes."""
 
-    def __init__(self, logdir, planes: list[str]):
-        self.writer = SummaryWriter(log_dir=str(logdir))
+    def __init__(self, logdir, planes: list[str], *, purge_step: int | None = None):
+        self.writer = SummaryWriter(log_dir=str(logdir), purge_step=purge_step)
         self.planes = planes
 
     def log_eval(self, rec: dict) -> None:

@@ -64,6 +64,8 @@ def build_parser() -> ArgumentParser:
     p.add_argument("--dtype", choices=("float32", "float64"), default=d.dtype)
     p.add_argument("--urdf", default=str(DEFAULT_URDF))
     p.add_argument("--tip", default=DEFAULT_TIP)
+    p.add_argument("--threads", type=int, default=1,
+                   help="torch intra-op threads (the model's tensors are tiny: a second thread mostly adds contention)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     return p
 
@@ -130,6 +132,9 @@ def _json_ready(obj):
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     args = build_parser().parse_args(argv)
+    if args.threads < 1:
+        raise ValueError(f"--threads: expected a positive integer, got {args.threads}")
+    torch.set_num_threads(args.threads)
     trainer, out, ckpt = _prepare(args, argv)
     cfg = trainer.config
     resumed_from = trainer.movements if ckpt is not None else None
@@ -157,7 +162,8 @@ def main(argv: list[str] | None = None) -> int:
         timing["checkpoints"] += 1
         last_good["movements"] = tr.movements
 
-    logger = RunLogger(out, trainer.evaluator.planes)
+    # On resume, drop events logged after the checkpoint's evaluation (they are logged again, identically).
+    logger = RunLogger(out, trainer.evaluator.planes, purge_step=None if resumed_from is None else resumed_from + 1)
     bar = tqdm(total=cfg.movements, initial=trainer.movements, unit="mov", desc="babbling",
                disable=args.no_progress, file=sys.stderr)
 
