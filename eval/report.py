@@ -112,9 +112,10 @@ def render(ckpt_path: Path, ckpt: dict, co: dict, kin: dict, sing: dict, tri: di
     ]
     out += [_table(["claim", "paper", "ours", "how measured"], rows), ""]
     if c["time_to_peak_ratio_mean"] < 0.45:
-        out += ["The speed profile is single-peaked but skewed: it peaks a third of the way through the movement "
-                "and decelerates slowly, as the GO-gated loop's speed ∝ g(t)·distance decays exponentially near the "
-                "target (human reaches peak near 0.4–0.5).", ""]
+        out += [f"The speed profile is single-peaked but slightly skewed: it peaks at "
+                f"{fmt(c['time_to_peak_ratio_mean'], 2)} of the movement and decelerates a little longer than it "
+                "accelerates, as the GO-gated loop's speed ∝ g(t)·distance decays exponentially near the target "
+                "(a symmetric bell peaks at 0.5; human reaches peak near 0.4–0.5).", ""]
 
     m, g = sing["measures"], sing["goal"]
     out += ["## Fig. 4A — the singular region", "", "![Fig. 4A](fig4a_singularity.png)", "",
