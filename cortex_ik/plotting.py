@@ -8,7 +8,7 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 from matplotlib.ticker import MaxNLocator  # noqa: E402
 
-__all__ = ["PLANE_COLOURS", "center_out_figure", "equal_aspect", "stick_points"]
+__all__ = ["PLANE_COLOURS", "center_out_figure", "equal_aspect", "save_figure", "stick_points"]
 
 #: Colour per protocol plane.
 PLANE_COLOURS = {"back": "tab:blue", "middle": "tab:green", "front": "tab:red", "all": "tab:purple"}
@@ -22,6 +22,25 @@ def stick_points(finger, q):
     frames = finger._chain.forward_kinematics(q, end_only=False)
     pts = [frames[name].get_matrix()[0, :3, 3] for name in finger._chain.get_frame_names(exclude_fixed=False)]
     return torch.stack(pts).detach().cpu().numpy()
+
+
+def save_figure(fig, path, *, dpi: int = 120, close: bool = True):
+    """Write ``fig`` as a PNG atomically (rendered in memory, then :func:`~cortex_ik.checkpoint.atomic_write_bytes`).
+
+    Returns:
+        The path written.
+    """
+    import io
+    from pathlib import Path
+
+    from cortex_ik.checkpoint import atomic_write_bytes
+
+    buf = io.BytesIO()
+    fig.savefig(buf, dpi=dpi, format="png")
+    atomic_write_bytes(path, buf.getvalue())
+    if close:
+        plt.close(fig)
+    return Path(path)
 
 
 def equal_aspect(ax) -> None:

@@ -1,13 +1,13 @@
-"""Helpers shared by the evaluation scripts: arguments, loading a run, atomic outputs, the CLI wrapper."""
+"""Helpers shared by the evaluation scripts: arguments, loading a run, atomic outputs, the CLI wrapper.
+
+``run_cli`` and ``ArgumentParser`` are the library's (one-line errors, exit status 2 on bad input)."""
 
 from __future__ import annotations
 
 import argparse
 import json
 import math
-import os
 import sys
-import tempfile
 from pathlib import Path
 
 REPO = Path(__file__).resolve().parent.parent
@@ -16,6 +16,7 @@ if str(REPO) not in sys.path:
 
 import torch  # noqa: E402
 
+from cortex_ik._validate import ArgumentParser, run_cli  # noqa: E402, F401  (re-exported for the scripts)
 from cortex_ik.checkpoint import atomic_write_bytes, finger_and_net, load_checkpoint  # noqa: E402
 
 __all__ = [
@@ -26,6 +27,7 @@ __all__ = [
     "write_text",
     "write_json",
     "run_cli",
+    "ArgumentParser",
     "to_jsonable",
     "fmt",
 ]
@@ -65,37 +67,17 @@ def load_run(path: str | Path):
     Raises:
         ValueError: missing, corrupt or foreign checkpoint, or a URDF mismatch.
     """
-    # Checkpoints written by torch 2.x record torch.__version__, a TorchVersion (a str subclass) that
-    # torch.load(weights_only=True) refuses by default; allow-listing that one harmless class suffices.
-    from torch.torch_version import TorchVersion
-
-    with torch.serialization.safe_globals([TorchVersion]):
-        ckpt = load_checkpoint(path)
+    ckpt = load_checkpoint(path)
     finger, net = finger_and_net(ckpt)
     net.eval().requires_grad_(False)
     return ckpt, finger, net
 
 
 def save_figure(fig, path: str | Path, *, dpi: int = 120) -> Path:
-    """Save a matplotlib figure as PNG atomically (temporary name in the same folder, then rename); close it."""
-    import matplotlib.pyplot as plt
+    """Save a matplotlib figure as PNG atomically and close it (:func:`cortex_ik.plotting.save_figure`)."""
+    from cortex_ik.plotting import save_figure as _save
 
-    path = Path(path)
-    path.parent.mkdir(parents=True, exist_ok=True)
-    fd, tmp = tempfile.mkstemp(prefix=f".{path.stem}.", suffix=".png", dir=path.parent)
-    os.close(fd)
-    try:
-        fig.savefig(tmp, dpi=dpi, format="png")
-        umask = os.umask(0)
-        os.umask(umask)
-        os.chmod(tmp, 0o666 & ~umask)  # mkstemp creates 0600; give the figure ordinary permissions
-        os.replace(tmp, path)
-    except BaseException:
-        Path(tmp).unlink(missing_ok=True)
-        raise
-    finally:
-        plt.close(fig)
-    return path
+    return _save(fig, path, dpi=dpi)
 
 
 def write_text(path: str | Path, text: str) -> Path:
@@ -138,16 +120,3 @@ def fmt(value: float, digits: int = 3) -> str:
     if value != 0 and abs(value) < 10 ** (-digits):
         return f"{value:.2e}"
     return f"{value:.{digits}f}"
-
-
-def run_cli(main, prog: str, argv=None) -> int:
-    """Run ``main(argv)``; a ``ValueError`` becomes one line ``prog: error: …`` on stderr and exit code 2."""
-    try:
-        return main(argv)
-    except ValueError as exc:
-        msg = str(exc).splitlines()[0] if str(exc) else type(exc).__name__
-        print(f"{prog}: error: {msg}", file=sys.stderr)
-        return 2
-    except KeyboardInterrupt:
-        print(f"{prog}: interrupted", file=sys.stderr)
-        return 130

@@ -8,7 +8,6 @@ beside the paper's) and ``center_out.json`` (every number shown).
 
 from __future__ import annotations
 
-import argparse
 import sys
 from pathlib import Path
 
@@ -17,7 +16,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import torch  # noqa: E402
 
-from _common import add_io_arguments, checkpoint_path, load_run, run_cli, save_figure, write_json  # noqa: E402
+from _common import ArgumentParser, add_io_arguments, checkpoint_path, load_run, run_cli, save_figure, write_json  # noqa: E402
 from cortex_ik import protocol  # noqa: E402
 from cortex_ik.figures import center_out_3d, learning_curves  # noqa: E402
 from cortex_ik.plotting import stick_points  # noqa: E402
@@ -119,7 +118,7 @@ def run(path: str | Path, out: str | Path) -> dict:
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p = ArgumentParser(prog="center_out.py", description=__doc__.splitlines()[0])
     add_io_arguments(p, out_default="report")
     args = p.parse_args(argv)
     numbers = run(checkpoint_path(args), args.out)

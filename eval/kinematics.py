@@ -15,7 +15,6 @@ The numbers go to ``kinematics.json``.
 
 from __future__ import annotations
 
-import argparse
 import sys
 from pathlib import Path
 
@@ -25,7 +24,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
-from _common import add_io_arguments, checkpoint_path, load_run, run_cli, save_figure, write_json  # noqa: E402
+from _common import ArgumentParser, add_io_arguments, checkpoint_path, load_run, run_cli, save_figure, write_json  # noqa: E402
 from cortex_ik import metrics, protocol  # noqa: E402
 from cortex_ik.figures import kinematics_figure  # noqa: E402
 from cortex_ik.reach import DirectController, reach  # noqa: E402
@@ -98,7 +97,7 @@ def run(path: str | Path, out: str | Path, *, target: int = DEFAULT_TARGET) -> d
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p = ArgumentParser(prog="kinematics.py", description=__doc__.splitlines()[0])
     add_io_arguments(p, out_default="report")
     p.add_argument("--target", type=int, default=DEFAULT_TARGET, help="centre-out target 1..18 for the time plots")
     args = p.parse_args(argv)

@@ -8,7 +8,6 @@ measured.
 
 from __future__ import annotations
 
-import argparse
 import importlib.util
 import sys
 import time
@@ -18,7 +17,7 @@ HERE = Path(__file__).resolve().parent
 sys.path.insert(0, str(HERE.parent))  # run from a checkout without installing
 sys.path.insert(0, str(HERE))
 
-from _common import add_io_arguments, checkpoint_path, fmt, load_run, run_cli, write_json, write_text  # noqa: E402
+from _common import ArgumentParser, add_io_arguments, checkpoint_path, fmt, load_run, run_cli, write_json, write_text  # noqa: E402
 from cortex_ik.reach import GO_GAIN, GO_RISE  # noqa: E402
 
 
@@ -200,7 +199,7 @@ def run(path: str | Path, out: str | Path, *, target: int | None = None) -> dict
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p = ArgumentParser(prog="report.py", description=__doc__.splitlines()[0])
     add_io_arguments(p, out_default="report")
     p.add_argument("--target", type=int, default=None, help="centre-out target 1..18 for Fig. 3 (default 11)")
     args = p.parse_args(argv)

@@ -17,7 +17,6 @@ it ends within 0.5 mm of the best reachable point.
 
 from __future__ import annotations
 
-import argparse
 import sys
 from pathlib import Path
 
@@ -26,7 +25,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import torch  # noqa: E402
 
-from _common import add_io_arguments, checkpoint_path, load_run, run_cli, save_figure, write_json  # noqa: E402
+from _common import ArgumentParser, add_io_arguments, checkpoint_path, load_run, run_cli, save_figure, write_json  # noqa: E402
 from cortex_ik import protocol  # noqa: E402
 from cortex_ik.figures import singularity_figure  # noqa: E402
 from cortex_ik.reach import DLS_DAMPING_M, DirectController, DLSController, PinvController, reach  # noqa: E402
@@ -159,7 +158,7 @@ def run(path: str | Path, out: str | Path) -> dict:
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p = ArgumentParser(prog="singularity.py", description=__doc__.splitlines()[0])
     add_io_arguments(p, out_default="report")
     args = p.parse_args(argv)
     numbers = run(checkpoint_path(args), args.out)

@@ -16,7 +16,6 @@ length), with :func:`cortex_ik.metrics.path_curvature` of the executed path as w
 
 from __future__ import annotations
 
-import argparse
 import math
 import sys
 from pathlib import Path
@@ -26,7 +25,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import torch  # noqa: E402
 
-from _common import add_io_arguments, checkpoint_path, load_run, run_cli, save_figure, write_json  # noqa: E402
+from _common import ArgumentParser, add_io_arguments, checkpoint_path, load_run, run_cli, save_figure, write_json  # noqa: E402
 from cortex_ik import metrics, protocol  # noqa: E402
 from cortex_ik.figures import triangle_figure  # noqa: E402
 from cortex_ik.plotting import stick_points  # noqa: E402
@@ -124,7 +123,7 @@ def run(path: str | Path, out: str | Path, *, side_mm: float = DEFAULT_SIDE_MM) 
 
 
 def main(argv=None) -> int:
-    p = argparse.ArgumentParser(description=__doc__.splitlines()[0])
+    p = ArgumentParser(prog="triangle.py", description=__doc__.splitlines()[0])
     add_io_arguments(p, out_default="report")
     p.add_argument("--side-mm", type=float, default=DEFAULT_SIDE_MM, help="length of the flexion side, mm")
     args = p.parse_args(argv)

@@ -13,7 +13,6 @@ the last good checkpoint. Bad options and files give a one-line error and exit s
 
 from __future__ import annotations
 
-import io
 import json
 import math
 import sys
@@ -147,7 +146,7 @@ def main(argv: list[str] | None = None) -> int:
     from tqdm import tqdm
 
     from cortex_ik.logging import RunLogger
-    from cortex_ik.plotting import center_out_figure
+    from cortex_ik.plotting import center_out_figure, save_figure
     from cortex_ik.reach import DirectController, reach
 
     out.mkdir(parents=True, exist_ok=True)
@@ -194,10 +193,8 @@ def main(argv: list[str] | None = None) -> int:
         final = reach(trainer.finger, DirectController(trainer.net), trainer.evaluator.targets, trainer.evaluator.q0)
     fig = center_out_figure(final, trainer.evaluator.planes, finger=trainer.finger,
                             title=f"Centre-out reaching after {trainer.movements} babbling movements")
-    png = io.BytesIO()
-    fig.savefig(png, dpi=120, format="png")
-    atomic_write_bytes(out / "center_out.png", png.getvalue())
     logger.log_figure("figures/center_out", fig, trainer.movements)
+    save_figure(fig, out / "center_out.png")
     hparams = {k: v for k, v in asdict(cfg).items() if k not in ("urdf",)}
     logger.log_summary(summary, trainer.movements, hparams)
     logger.close()
