@@ -23,6 +23,9 @@ from cortex_ik._validate import as_float_tensor, check_finite, check_int, check_
 __all__ = ["DirectNet"]
 
 _SIGMA_FLOOR = 1e-4  # rad; keeps c = (θ − μ)/σ finite whatever the raw parameter does
+#: Batches at least this large of a shared-context network use the factored evaluation (faster there;
+#: below it the direct form's fewer kernel launches win).
+FACTORED_MIN_BATCH = 64
 
 
 def _inv_softplus(y: torch.Tensor) -> torch.Tensor:
@@ -158,13 +161,47 @@ class DirectNet(nn.Module):
 
         Returns:
             (..., n, 3) joint rotation (rad) per metre of fingertip displacement.
+
+        A shared-context network evaluates batches of :data:`FACTORED_MIN_BATCH` or more with
+        :meth:`_g_factored` (the same equation as a few matrix products, 4–5× faster at 4096); smaller
+        batches and per-(i, j) networks with :meth:`_g_direct`. The branch depends on shapes only.
         """
+        q = self._check(q)
+        if self.shared_context and q[..., 0].numel() >= FACTORED_MIN_BATCH:
+            return self._g_factored(q.reshape(-1, self.n_joints)).reshape(*q.shape[:-1], self.n_joints, self.n_space)
+        return self._g_direct(q)
+
+    def _g_direct(self, q: torch.Tensor) -> torch.Tensor:
+        """Equation (3) as written: activations, local coordinates, blend. (..., n) → (..., n, 3)."""
         phi, c = self.context(q)
         if self.shared_context:
             local = self.w + torch.einsum("...km,ijkm->...ijk", c, self.z)  # (..., n, 3, K)
             return torch.einsum("...k,...ijk->...ij", phi, local)
         local = self.w + (c * self.z).sum(-1)  # (..., n, 3, K)
         return (phi * local).sum(-1)
+
+    def _g_factored(self, q: torch.Tensor) -> torch.Tensor:
+        """Equation (3) of a shared context field as (B, K) × (K, ·) products, no (B, n, 3, K) intermediate.
+
+        With s_km = 1/σ_km,
+
+            log A_k = −½ (θ²·s_k² − 2 θ·(μ_k s_k²) + Σ_m μ_km² s_km²)
+            g_ij    = Σ_k φ_k (w_ijk − Σ_m μ_km s_km z_ijkm) + Σ_m θ_m Σ_k φ_k s_km z_ijkm,   φ = softmax_k(log A)
+
+        Equal to :meth:`_g_direct` to rounding (the expanded square cancels a little: ~1e-14 relative in
+        float64). q: (B, n) → (B, n, 3).
+        """
+        n, n_space, k = self.n_joints, self.n_space, self.n_basis
+        inv2 = self.sigma.reciprocal().square()  # (K, n)
+        mu = self.mu  # (K, n)
+        log_a = -0.5 * ((q * q) @ inv2.T - 2.0 * (q @ (mu * inv2).T) + (mu * mu * inv2).sum(-1))  # (B, K)
+        phi = torch.softmax(log_a, dim=-1)  # (B, K)
+        zs = self.z / self.sigma  # (n, 3, K, n): z_ijkm s_km
+        a = self.w - (zs * mu).sum(-1)  # (n, 3, K)
+        g = phi @ a.reshape(n * n_space, k).T  # (B, n·3)
+        h = phi @ zs.permute(2, 3, 0, 1).reshape(k, n * n * n_space)  # (B, n_m · n·3)
+        g = g + (q[:, None, :] @ h.reshape(-1, n, n * n_space))[:, 0]  # Σ_m θ_m h_m
+        return g.reshape(-1, n, n_space)
 
     def features(self, q, dx) -> torch.Tensor:
         """Regressors of the linear-in-(w, z) model: Δθ_i = ⟨features_i, (w_i, z_i)⟩.

@@ -44,7 +44,7 @@ from cortex_ik.kinematics import Finger
 from cortex_ik.limits import LimitAware
 from cortex_ik.reach import GO_GAIN, GO_RISE, go_signal
 
-__all__ = ["DirectIK", "direct_matrix", "MODES", "GRADIENTS"]
+__all__ = ["DirectIK", "MODES", "GRADIENTS"]
 
 #: Accepted ``mode`` values.
 MODES = ("solve", "movement")
@@ -53,43 +53,6 @@ GRADIENTS = ("unrolled", "implicit")
 
 
 #: Below this batch the per-op overhead of the expanded form outweighs its saving; ``net(q)`` is used.
-_SMALL_BATCH = 64
-
-
-def direct_matrix(net: DirectNet, q: torch.Tensor) -> torch.Tensor:
-    """G(θ) of a shared-context :class:`DirectNet`, equal to ``net(q)`` but as a few small matrix products.
-
-    Equation (3) with one context field, expanded so that no (B, n, 3, K) intermediate is formed:
-    with s_km = 1/σ_km,
-
-        log A_k = −½ Σ_m (θ_m − μ_km)² s_km²            = −½ (θ² · s_k² − 2 θ · μ_k s_k² + Σ_m μ_km² s_km²)
-        g_ij    = Σ_k φ_k (w_ijk − Σ_m μ_km s_km z_ijkm) + Σ_m θ_m Σ_k φ_k s_km z_ijkm,   φ = softmax_k(log A)
-
-    so every term is a (B, K) × (K, ·) product. Same value as ``net(q)`` to rounding (the expanded square
-    cancels a little: ~1e-14 relative in float64), differentiable in q and in every parameter. A per-(i, j)
-    network, or a batch below 64, falls back to ``net(q)``.
-
-    Args:
-        net: the network. q: (B, n) joint angles, rad, in the network's dtype.
-
-    Returns:
-        (B, n, 3) joint rotation per metre of fingertip displacement.
-    """
-    if not net.shared_context or q.shape[0] < _SMALL_BATCH:
-        return net(q)
-    n, n_space, k = net.n_joints, net.n_space, net.n_basis
-    inv2 = net.sigma.reciprocal().square()  # (K, n)
-    mu = net.mu  # (K, n)
-    log_a = -0.5 * ((q * q) @ inv2.T - 2.0 * (q @ (mu * inv2).T) + (mu * mu * inv2).sum(-1))  # (B, K)
-    phi = torch.softmax(log_a, dim=-1)  # (B, K)
-    zs = net.z / net.sigma  # (n, 3, K, n): z_ijkm s_km
-    a = net.w - (zs * mu).sum(-1)  # (n, 3, K)
-    g = phi @ a.reshape(n * n_space, k).T  # (B, n·3)
-    h = phi @ zs.permute(2, 3, 0, 1).reshape(k, n * n * n_space)  # (B, n_m · n·3)
-    g = g + (q[:, None, :] @ h.reshape(-1, n, n * n_space))[:, 0]  # Σ_m θ_m h_m
-    return g.reshape(-1, n, n_space)
-
-
 def _check_count(name: str, value, *, minimum: int = 0) -> int:
     if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
         raise ValueError(f"{name}: expected an int >= {minimum}, got {value!r}")
@@ -245,7 +208,7 @@ class DirectIK(nn.Module):
     def _solve(self, q: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
         for _ in range(self.solve_steps):
             err = target - self.finger.fk(q)  # (B, 3)
-            q = self.finger.clamp(q + self.step_size * (direct_matrix(self.net, q) @ err[..., None])[..., 0])
+            q = self.finger.clamp(q + self.step_size * (self.net(q) @ err[..., None])[..., 0])
         for _ in range(self.polish_steps):
             q = self._polish(q, target)
         return q
@@ -257,14 +220,14 @@ class DirectIK(nn.Module):
         active = torch.ones_like(q[:, :1])  # (B, 1) 1 while moving, 0 once settled
         n_steps = max(1, round(self.max_duration / dt))
         check = self.early_exit and not torch.compiler.is_compiling()
-        limited = LimitAware(lambda v: direct_matrix(self.net, v), self.finger) if self.limit_aware else None
+        limited = LimitAware(self.net, self.finger) if self.limit_aware else None
         for k in range(n_steps):
             t = k * dt
             command = go_signal(t, g0=self.g0, beta=self.beta) * (target - x)  # (B, 3)
             if limited is not None:
                 dq = limited.rate(q, command) * dt  # (B, n)
             else:
-                dq = (direct_matrix(self.net, q) @ command[..., None])[..., 0] * dt  # (B, n)
+                dq = (self.net(q) @ command[..., None])[..., 0] * dt  # (B, n)
             q_next = self.finger.clamp(q + dq * active)
             x_next = self.finger.fk(q_next)
             if t + dt >= self.min_duration:
@@ -279,7 +242,7 @@ class DirectIK(nn.Module):
         """q* + G(JG)⁻¹(x_T − FK(q*)) with q* held fixed: ∂q/∂x = G(JG)⁻¹, a right inverse of J."""
         q_star = q_star.detach()
         x, jac = self.finger.fk_and_jacobian(q_star)
-        g = direct_matrix(self.net, q_star)  # (B, n, 3)
+        g = self.net(q_star)  # (B, n, 3)
         y = torch.linalg.solve(jac @ g, (target - x)[..., None])  # (B, 3, 1)
         return self.finger.clamp(q_star + (g @ y)[..., 0])
 

@@ -15,7 +15,7 @@ One run prints a table per section and writes them all to a JSON file:
 4. DirectIK gradients: backpropagation through the unrolled loop against the implicit gradient at the
    solution (time, memory, ‖J ∂q/∂x − I‖, agreement with finite differences, parameter-gradient norm);
 5. the hot paths before and after the fast paths: pytorch_kinematics FK against the product-of-exponentials
-   FK, and ``DirectNet.forward`` against :func:`cortex_ik.ik.direct_matrix`.
+   FK, and equation (3) as written against ``DirectNet.forward``'s factored form for large batches.
 
 Peak memory: ``torch.cuda.max_memory_allocated`` on a GPU; on the CPU the peak of the running sum of the
 allocations torch.profiler records (tensor memory only, not the interpreter). Timings on a shared CPU are
@@ -41,7 +41,7 @@ from cortex_ik import protocol  # noqa: E402
 from cortex_ik.babbling import LEARNERS, Babbler, make_learner  # noqa: E402
 from cortex_ik.checkpoint import atomic_write_bytes, finger_and_net, load_checkpoint  # noqa: E402
 from cortex_ik.direct import DirectNet  # noqa: E402
-from cortex_ik.ik import DirectIK, direct_matrix  # noqa: E402
+from cortex_ik.ik import DirectIK  # noqa: E402
 from cortex_ik.kinematics import Finger  # noqa: E402
 from cortex_ik.reach import DLSController, PinvController, reach  # noqa: E402
 from cortex_ik.training import BabbleConfig, Trainer  # noqa: E402
@@ -319,7 +319,7 @@ def hot_path_bench(finger: Finger, net: DirectNet, device) -> list[dict]:
         q = finger.lower + u * (finger.upper - finger.lower)
         pairs = [("fk", lambda q=q: reference.fk(q), lambda q=q: finger.fk(q)),
                  ("jacobian", lambda q=q: reference.jacobian(q), lambda q=q: finger.jacobian(q)),
-                 ("G(q)", lambda q=q: net(q), lambda q=q: direct_matrix(net, q))]
+                 ("G(q)", lambda q=q: net._g_direct(q), lambda q=q: net(q))]
         for name, before, after in pairs:
             reps = 50 if batch <= 64 else 10
             t_before, _ = timed(before, device, repeats=reps, warmup=2)
@@ -387,7 +387,7 @@ def main(argv=None) -> int:
         ("fd_rel_err_median", "med rel err vs FD", ".1e"), ("param_grad_norm", "‖∂L/∂params‖", ".2e")])
 
     result["hot_paths"] = hot_path_bench(finger, net, device)
-    print_table("Hot paths before (pk FK, DirectNet.forward) and after (PoE FK, direct_matrix)",
+    print_table("Hot paths before (pk FK, equation (3) as written) and after (PoE FK, factored DirectNet.forward)",
                 result["hot_paths"], [
                     ("op", "op", ""), ("batch", "batch", "d"), ("before_ms", "before ms", ".3f"),
                     ("after_ms", "after ms", ".3f"), ("speedup", "speedup", ".1f")])

@@ -9,7 +9,7 @@ from torch.func import functional_call
 from cortex_ik import protocol
 from cortex_ik.babbling import Babbler, LeastSquaresLearner
 from cortex_ik.direct import DirectNet
-from cortex_ik.ik import DirectIK, direct_matrix
+from cortex_ik.ik import DirectIK
 from cortex_ik.kinematics import Finger
 from cortex_ik.reach import DirectController, reach
 
@@ -63,12 +63,12 @@ def error_mm(finger, q, target):
 
 
 # ---------------------------------------------------------------------------------------------------------------
-def test_direct_matrix_equals_network_values_and_gradients(model):
+def test_factored_forward_equals_equation_3_values_and_gradients(model):
     finger, net = model
     gen = torch.Generator().manual_seed(3)
     q = (finger.lower + torch.rand(200, 4, generator=gen, dtype=torch.float64) * (finger.upper - finger.lower))
     q.requires_grad_(True)
-    fast, ref = direct_matrix(net, q), net(q)
+    fast, ref = net(q), net._g_direct(q)  # 200 rows: forward takes the factored form
     torch.testing.assert_close(fast, ref, rtol=1e-11, atol=1e-11)
     weights = torch.randn_like(ref)
     g_fast = torch.autograd.grad((fast * weights).sum(), [q, *net.parameters()])
@@ -77,10 +77,16 @@ def test_direct_matrix_equals_network_values_and_gradients(model):
         torch.testing.assert_close(a, b, rtol=1e-9, atol=1e-9)
 
 
-def test_direct_matrix_falls_back_for_per_pair_networks(finger64):
-    net = babble(finger64, n_basis=8, cycles=3, shared=False)
-    q = finger64.lower + 0.5 * (finger64.upper - finger64.lower) + torch.zeros(100, 4, dtype=torch.float64)
-    torch.testing.assert_close(direct_matrix(net, q), net(q))
+def test_large_batches_equal_small_batches(model, finger64):
+    finger, net = model
+    q = finger.lower + torch.rand(130, 4, generator=torch.Generator().manual_seed(4), dtype=torch.float64) * (
+        finger.upper - finger.lower)
+    with torch.no_grad():
+        torch.testing.assert_close(net(q), torch.cat([net(q[:50]), net(q[50:100]), net(q[100:])]))
+        torch.testing.assert_close(net(q.reshape(13, 10, 4)), net(q).reshape(13, 10, 4, 3))
+    per_pair = babble(finger64, n_basis=8, cycles=3, shared=False)
+    with torch.no_grad():
+        torch.testing.assert_close(per_pair(q), per_pair._g_direct(q), rtol=0, atol=0)
 
 
 def test_solve_mode_reaches_targets_near_the_start_within_a_hundredth_of_a_millimetre(model):
