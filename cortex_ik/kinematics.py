@@ -28,8 +28,15 @@ from cortex_ik._validate import as_float_tensor, check_finite, check_last_dim
 
 __all__ = ["Finger", "DEFAULT_URDF", "DEFAULT_TIP", "urdf_sha256"]
 
-#: The Shadow Hand first finger shipped with the repository.
-DEFAULT_URDF = Path(__file__).resolve().parent.parent / "robots" / "shadow_ff.urdf"
+def _default_urdf() -> Path:
+    # A checkout (or an editable install) has robots/ beside the package; a wheel ships it inside.
+    here = Path(__file__).resolve().parent
+    checkout = here.parent / "robots" / "shadow_ff.urdf"
+    return checkout if checkout.is_file() else here / "robots" / "shadow_ff.urdf"
+
+
+#: The Shadow Hand first finger shipped with the repository (``robots/shadow_ff.urdf``).
+DEFAULT_URDF = _default_urdf()
 #: Its fingertip link.
 DEFAULT_TIP = "rh_fftip"
 

@@ -110,3 +110,21 @@ def test_clamp_keeps_inside_limits(finger64):
     q = torch.full((4,), 10.0, dtype=torch.float64)
     torch.testing.assert_close(finger64.clamp(q), finger64.upper)
     torch.testing.assert_close(finger64.clamp(-q), finger64.lower)
+
+
+def test_wheel_ships_the_default_urdf(tmp_path):
+    """A non-editable install finds robots/shadow_ff.urdf inside the package."""
+    import subprocess
+    import sys
+    import zipfile
+    from pathlib import Path
+
+    pytest.importorskip("setuptools")
+    root = Path(__file__).resolve().parent.parent
+    proc = subprocess.run([sys.executable, "-m", "pip", "wheel", "-q", "--no-deps", "--no-build-isolation",
+                           "-w", str(tmp_path), str(root)], capture_output=True, text=True, timeout=300)
+    assert proc.returncode == 0, proc.stderr[-2000:]
+    (wheel,) = tmp_path.glob("cortex_ik-*.whl")
+    names = zipfile.ZipFile(wheel).namelist()
+    assert "cortex_ik/robots/shadow_ff.urdf" in names
+    assert "cortex_ik/kinematics.py" in names
