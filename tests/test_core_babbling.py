@@ -37,12 +37,12 @@ def test_babbling_lowers_the_loss(finger64, name, batch, cycles, ratio):
     g = torch.Generator().manual_seed(1)
     net = DirectNet(finger64.lower, finger64.upper, n_basis=16, generator=g, dtype=torch.float64)
     held_out = Babbler(finger64, 500, generator=torch.Generator().manual_seed(99)).cycle()
-    before = float(babble_loss(net, *held_out))
+    before = float(babble_loss(net, *held_out).detach())
     bab = Babbler(finger64, batch, generator=g)
     learner = make_learner(name, net)
     for _ in range(cycles):
         learner.step(*bab.cycle())
-    after = float(babble_loss(net, *held_out))
+    after = float(babble_loss(net, *held_out).detach())
     assert after < ratio * before, (before, after)
 
 
