@@ -21,7 +21,8 @@ import torch
 from cortex_ik.direct import DirectNet
 from cortex_ik.kinematics import DEFAULT_URDF, Finger, urdf_sha256
 
-__all__ = ["FORMAT", "save_checkpoint", "load_checkpoint", "finger_and_net", "atomic_write_bytes"]
+__all__ = ["FORMAT", "save_checkpoint", "load_checkpoint", "finger_and_net", "atomic_write_bytes", "json_ready",
+           "write_json"]
 
 #: Identifies the layout; bump it when the layout changes.
 FORMAT = "cortex_ik.checkpoint/1"
@@ -45,6 +46,37 @@ def atomic_write_bytes(path: str | Path, data: bytes) -> None:
     except BaseException:
         Path(tmp).unlink(missing_ok=True)
         raise
+
+
+def json_ready(obj):
+    """Tensors, numpy values and paths → plain JSON types; NaN/inf → None (strict JSON)."""
+    import math
+
+    import numpy as np
+
+    if isinstance(obj, torch.Tensor):
+        obj = obj.detach().cpu().tolist()
+    if isinstance(obj, np.ndarray):
+        obj = obj.tolist()
+    if isinstance(obj, np.generic):
+        obj = obj.item()
+    if isinstance(obj, dict):
+        return {str(k): json_ready(v) for k, v in obj.items()}
+    if isinstance(obj, (list, tuple)):
+        return [json_ready(v) for v in obj]
+    if isinstance(obj, Path):
+        return str(obj)
+    if isinstance(obj, float) and not math.isfinite(obj):
+        return None
+    return obj
+
+
+def write_json(path: str | Path, obj) -> Path:
+    """Write ``obj`` (see :func:`json_ready`) as indented strict JSON, atomically."""
+    import json
+
+    atomic_write_bytes(path, (json.dumps(json_ready(obj), indent=2, allow_nan=False) + "\n").encode())
+    return Path(path)
 
 
 def _umask() -> int:

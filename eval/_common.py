@@ -5,7 +5,6 @@
 from __future__ import annotations
 
 import argparse
-import json
 import math
 import sys
 from pathlib import Path
@@ -14,10 +13,8 @@ REPO = Path(__file__).resolve().parent.parent
 if str(REPO) not in sys.path:
     sys.path.insert(0, str(REPO))  # run from a checkout without installing
 
-import torch  # noqa: E402
-
 from cortex_ik._validate import ArgumentParser, run_cli  # noqa: E402, F401  (re-exported for the scripts)
-from cortex_ik.checkpoint import atomic_write_bytes, finger_and_net, load_checkpoint  # noqa: E402
+from cortex_ik.checkpoint import atomic_write_bytes, finger_and_net, load_checkpoint, write_json  # noqa: E402, F401
 
 __all__ = [
     "add_io_arguments",
@@ -28,10 +25,8 @@ __all__ = [
     "write_json",
     "run_cli",
     "ArgumentParser",
-    "to_jsonable",
     "fmt",
 ]
-
 
 def add_io_arguments(parser: argparse.ArgumentParser, *, out_default: str) -> None:
     """Add ``--checkpoint PATH`` | ``--run DIR`` (exactly one) and ``--out DIR`` to ``parser``."""
@@ -39,7 +34,6 @@ def add_io_arguments(parser: argparse.ArgumentParser, *, out_default: str) -> No
     src.add_argument("--checkpoint", type=Path, help="checkpoint.pt written by train/babble.py")
     src.add_argument("--run", type=Path, help="run folder of train/babble.py (uses RUN/checkpoint.pt)")
     parser.add_argument("--out", type=Path, default=Path(out_default), help="output folder")
-
 
 def checkpoint_path(args: argparse.Namespace) -> Path:
     """The checkpoint file named by ``--checkpoint`` or ``--run``.
@@ -57,7 +51,6 @@ def checkpoint_path(args: argparse.Namespace) -> Path:
         raise ValueError(f"run: {str(run)!r} holds no checkpoint.pt")
     return path
 
-
 def load_run(path: str | Path):
     """Load a checkpoint and rebuild its finger and network (CPU, the trained dtype).
 
@@ -72,45 +65,16 @@ def load_run(path: str | Path):
     net.eval().requires_grad_(False)
     return ckpt, finger, net
 
-
 def save_figure(fig, path: str | Path, *, dpi: int = 120) -> Path:
     """Save a matplotlib figure as PNG atomically and close it (:func:`cortex_ik.plotting.save_figure`)."""
     from cortex_ik.plotting import save_figure as _save
 
     return _save(fig, path, dpi=dpi)
 
-
 def write_text(path: str | Path, text: str) -> Path:
     """Write UTF-8 text atomically."""
     atomic_write_bytes(path, text.encode("utf-8"))
     return Path(path)
-
-
-def to_jsonable(obj):
-    """Tensors, numpy values and paths → plain JSON types; non-finite floats → None."""
-    import numpy as np
-
-    if isinstance(obj, torch.Tensor):
-        obj = obj.detach().cpu().tolist()
-    if isinstance(obj, np.ndarray):
-        obj = obj.tolist()
-    if isinstance(obj, np.generic):
-        obj = obj.item()
-    if isinstance(obj, dict):
-        return {str(k): to_jsonable(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [to_jsonable(v) for v in obj]
-    if isinstance(obj, Path):
-        return str(obj)
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    return obj
-
-
-def write_json(path: str | Path, obj) -> Path:
-    """Write ``obj`` as indented JSON atomically (see :func:`to_jsonable`)."""
-    return write_text(path, json.dumps(to_jsonable(obj), indent=2) + "\n")
-
 
 def fmt(value: float, digits: int = 3) -> str:
     """A number for a Markdown table: fixed digits, or scientific when tiny; 'n/a' when not finite."""

@@ -13,8 +13,6 @@ the last good checkpoint. Bad options and files give a one-line error and exit s
 
 from __future__ import annotations
 
-import json
-import math
 import sys
 import time
 from dataclasses import asdict
@@ -26,7 +24,7 @@ import torch  # noqa: E402
 
 from cortex_ik._validate import EXIT_DIVERGED, ArgumentParser, run_cli  # noqa: E402
 from cortex_ik.babbling import LEARNERS  # noqa: E402
-from cortex_ik.checkpoint import atomic_write_bytes, load_checkpoint, save_checkpoint  # noqa: E402
+from cortex_ik.checkpoint import load_checkpoint, save_checkpoint, write_json  # noqa: E402
 from cortex_ik.kinematics import DEFAULT_TIP, DEFAULT_URDF  # noqa: E402
 from cortex_ik.training import PAPER_PHASES_MM, BabbleConfig, DivergenceError, Trainer  # noqa: E402
 
@@ -117,17 +115,6 @@ def _prepare(args, argv: list[str]) -> tuple[Trainer, Path, dict | None]:
     return trainer, out, None
 
 
-def _json_ready(obj):
-    """NaN/inf → null (strict JSON); a phase with no evaluation point has no mean."""
-    if isinstance(obj, dict):
-        return {k: _json_ready(v) for k, v in obj.items()}
-    if isinstance(obj, (list, tuple)):
-        return [_json_ready(v) for v in obj]
-    if isinstance(obj, float) and not math.isfinite(obj):
-        return None
-    return obj
-
-
 def main(argv: list[str] | None = None) -> int:
     argv = list(sys.argv[1:] if argv is None else argv)
     args = build_parser().parse_args(argv)
@@ -201,8 +188,7 @@ def main(argv: list[str] | None = None) -> int:
 
     checkpoint(trainer, metrics=summary)
     summary["timing"].update(checkpoint_s=timing["checkpoint_s"], checkpoints=timing["checkpoints"])
-    text = json.dumps(_json_ready(summary), indent=2, allow_nan=False) + "\n"
-    atomic_write_bytes(out / "metrics.json", text.encode())
+    write_json(out / "metrics.json", summary)
 
     how = f"resumed at {resumed_from}, " if resumed_from is not None else ""
     print(f"\n{cfg.movements} babbling movements ({cfg.learner}, batch {cfg.batch}; {how}{wall:.1f} s, "
