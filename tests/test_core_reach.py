@@ -85,10 +85,11 @@ def test_learned_map_stretches_fully_and_calmly_into_the_singular_region(finger6
 
     targets = protocol.singular_targets()
     best = finger64.fk(torch.zeros(4, dtype=torch.float64))  # the outstretched tip: nearest reachable point
-    direct = reach(finger64, DirectController(trained), targets)
-    pinv = reach(finger64, PinvController(finger64), targets)
+    with torch.no_grad():
+        direct = reach(finger64, DirectController(trained), targets)
+        pinv = reach(finger64, PinvController(finger64), targets)
+        plain = reach(finger64, DirectController(trained), targets, limit_aware=False)
     for k in (1, 2):  # 1 and 2 mm beyond reach
         assert float((direct.final_x[k] - best).norm()) * 1e3 <= 0.5
         assert float(direct.peak_joint_speed[k]) <= float(pinv.peak_joint_speed[k]) / 3
-    plain = reach(finger64, DirectController(trained), targets, limit_aware=False)
     assert float((plain.final_x[2] - best).norm()) * 1e3 > 1.0  # without limit awareness it stalls short
