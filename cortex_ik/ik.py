@@ -137,12 +137,9 @@ class DirectIK(nn.Module):
         dtype = dtype or finger.lower.dtype
         device = device or finger.lower.device
         if q0 is None:
-            if finger.n_joints == 4:
-                from cortex_ik.protocol import start_posture
+            from cortex_ik.protocol import default_start
 
-                q0 = start_posture(dtype=dtype, device=device)
-            else:
-                q0 = 0.5 * (finger.lower + finger.upper)
+            q0 = default_start(finger)
         q0 = as_float_tensor("q0", q0).to(dtype=dtype, device=device).reshape(-1)
         check_last_dim("q0", q0, finger.n_joints, "start joint angles, rad")
         check_finite("q0", q0)

@@ -19,6 +19,7 @@ __all__ = [
     "Q0_DEG",
     "PLANES",
     "start_posture",
+    "default_start",
     "targets",
     "target_planes",
     "singular_targets",
@@ -37,6 +38,17 @@ _SIDE_STEP = 0.010  # m
 def start_posture(*, dtype=torch.float64, device=None) -> torch.Tensor:
     """(4,) the start posture q0 in rad."""
     return torch.tensor(Q0_DEG, dtype=dtype, device=device).deg2rad()
+
+
+def default_start(finger) -> torch.Tensor:
+    """(n,) where a movement starts when none is given: q0 for a 4-joint finger, else mid-range, rad.
+
+    In the finger's dtype and on its device.
+    """
+    lo = finger.lower
+    if finger.n_joints == len(Q0_DEG):
+        return start_posture(dtype=lo.dtype, device=lo.device)
+    return 0.5 * (lo + finger.upper)
 
 
 def targets(p0: torch.Tensor) -> torch.Tensor:

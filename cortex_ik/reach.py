@@ -212,12 +212,9 @@ def reach(
     target = target.reshape(-1, 3)
     batch, n = target.shape[0], finger.n_joints
     if q0 is None:
-        if n == 4:
-            from cortex_ik.protocol import start_posture
+        from cortex_ik.protocol import default_start  # lazy: protocol is data, reach is mechanism
 
-            q0 = start_posture(dtype=dtype, device=device)
-        else:
-            q0 = 0.5 * (finger.lower + finger.upper)
+        q0 = default_start(finger)
     q0 = as_float_tensor("q0", q0).to(dtype=dtype, device=device)
     check_last_dim("q0", q0, n, "start joint angles, rad")
     if q0.ndim > 2 or (q0.ndim == 2 and q0.shape[0] not in (1, batch)):

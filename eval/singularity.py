@@ -54,7 +54,7 @@ def best_reachable(finger, target, *, iterations: int = 100, damping: float = 1e
     """
     target = torch.as_tensor(target, dtype=finger.lower.dtype).reshape(-1, 3)
     n, b = finger.n_joints, target.shape[0]
-    starts = [protocol.start_posture(dtype=finger.lower.dtype) if n == 4 else 0.5 * (finger.lower + finger.upper),
+    starts = [protocol.default_start(finger),
               finger.clamp(torch.zeros(n, dtype=finger.lower.dtype)), 0.5 * (finger.lower + finger.upper)]
     best_q, best_d = None, None
     eye = torch.eye(3, dtype=finger.lower.dtype)

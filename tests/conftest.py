@@ -12,7 +12,8 @@ import torch
 from cortex_ik.kinematics import Finger
 
 # The suite works on tiny tensors, where a second intra-op thread only adds contention (measured 10-30x
-# slower on a busy 2-core machine). Subprocesses inherit this through the environment variable.
+# slower on a busy 2-core machine), and the bit-exact resume/determinism tests need one fixed thread count.
+# Subprocesses inherit it through the environment variable.
 torch.set_num_threads(1)
 os.environ.setdefault("OMP_NUM_THREADS", "1")
 
@@ -46,6 +47,16 @@ def finger64() -> Finger:
 @pytest.fixture(scope="session")
 def planar64() -> Finger:
     return Finger(PLANAR_URDF, "tool", dtype=torch.float64)
+
+
+def load_script(path: Path, name: str | None = None):
+    """Import a script (``train/``, ``eval/``, ``examples/``) as a module, to call its ``main`` in-process."""
+    import importlib.util
+
+    spec = importlib.util.spec_from_file_location(name or f"_script_{path.stem}", path)
+    module = importlib.util.module_from_spec(spec)
+    spec.loader.exec_module(module)
+    return module
 
 
 def random_q(finger: Finger, n: int, seed: int = 0) -> torch.Tensor:

@@ -2,21 +2,19 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
 from pathlib import Path
 
 import pytest
 import torch
 
+from conftest import load_script
+
 BENCH = Path(__file__).resolve().parent.parent / "eval" / "bench.py"
 
 
 def load_bench():
-    spec = importlib.util.spec_from_file_location("bench", BENCH)
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script(BENCH, "bench")
 
 
 def test_tiny_bench_run_writes_every_section(tmp_path, capsys):

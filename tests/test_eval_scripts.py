@@ -2,7 +2,6 @@
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import subprocess
 import sys
@@ -12,6 +11,7 @@ import numpy as np
 import pytest
 import torch
 
+from conftest import load_script
 from cortex_ik import protocol
 from cortex_ik.checkpoint import save_checkpoint
 from cortex_ik.kinematics import Finger
@@ -23,10 +23,7 @@ PNG_MAGIC = b"\x89PNG\r\n\x1a\n"
 
 
 def load_eval(name: str):
-    spec = importlib.util.spec_from_file_location(f"_test_eval_{name}", EVAL / f"{name}.py")
-    module = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(module)
-    return module
+    return load_script(EVAL / f"{name}.py", f"_test_eval_{name}")
 
 
 @pytest.fixture(scope="session")

@@ -6,6 +6,7 @@ import pytest
 import torch
 from torch.func import functional_call
 
+from conftest import load_script
 from cortex_ik import protocol
 from cortex_ik.babbling import Babbler, LeastSquaresLearner
 from cortex_ik.direct import DirectNet
@@ -15,15 +16,6 @@ from cortex_ik.reach import DirectController, reach
 
 CUDA = torch.cuda.is_available()
 
-
-@pytest.fixture(autouse=True, scope="module")
-def one_thread():
-    # These are tiny tensors: intra-op threads only add synchronisation, and on a shared CPU a second
-    # thread waiting for a busy core made the movement-mode tests ~30x slower.
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
 
 
 def babble(finger: Finger, *, n_basis: int = 64, cycles: int = 40, shared: bool = True, seed: int = 0) -> DirectNet:
@@ -329,13 +321,10 @@ def test_cuda_matches_cpu(model):
 
 
 def test_example_learns_targets_from_a_joint_space_loss_through_the_layer():
-    import importlib.util
     from pathlib import Path
 
     path = Path(__file__).resolve().parent.parent / "examples" / "command_to_target.py"
-    spec = importlib.util.spec_from_file_location("command_to_target", path)
-    example = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(example)
+    example = load_script(path, "command_to_target")
     layer = example.quick_layer(movements=1500)
     history = example.train(layer, steps=60, batch=32, lr=1e-2, log_every=20, verbose=False)
     assert history["target_error_mm"][-1] < 0.5 * history["target_error_mm"][0]

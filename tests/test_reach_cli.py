@@ -8,7 +8,6 @@ one-line message and that no output file appears.
 from __future__ import annotations
 
 import csv
-import importlib.util
 import math
 import os
 import random
@@ -19,6 +18,7 @@ from pathlib import Path
 import pytest
 import torch
 
+from conftest import load_script
 from cortex_ik import protocol
 from cortex_ik.checkpoint import save_checkpoint
 from cortex_ik.kinematics import DEFAULT_URDF, Finger
@@ -31,23 +31,8 @@ COLUMNS = ["x", "y", "z", "rh_FFJ4", "rh_FFJ3", "rh_FFJ2", "rh_FFJ1", "tip_x", "
 ENV = {**os.environ, "OMP_NUM_THREADS": "1"}  # a shared 2-core box: oversubscribed threads cost 10x or more
 
 
-def _load_script():
-    spec = importlib.util.spec_from_file_location("reach_script", SCRIPT)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+reach_script = load_script(SCRIPT, "reach_script")
 
-
-reach_script = _load_script()
-
-
-@pytest.fixture(autouse=True, scope="module")
-def one_thread():
-    """Tiny tensors: extra intra-op threads only add contention on a shared CPU."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
 
 
 @pytest.fixture(scope="module")

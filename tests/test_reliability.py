@@ -6,7 +6,6 @@ checked on the CPU with one thread, where it is a guarantee rather than a coinci
 
 from __future__ import annotations
 
-import importlib.util
 import json
 import os
 import signal
@@ -18,6 +17,7 @@ from pathlib import Path
 import pytest
 import torch
 
+from conftest import load_script
 from cortex_ik import babbling, checkpoint
 from cortex_ik.checkpoint import atomic_write_bytes, finger_and_net, load_checkpoint, save_checkpoint
 from cortex_ik.kinematics import DEFAULT_URDF, Finger
@@ -30,23 +30,8 @@ ENV = {**os.environ, "OMP_NUM_THREADS": "1"}
 TINY = ["--movements", "600", "--eval-points", "3", "--n-basis", "16", "--no-progress"]
 
 
-def _load_babble():
-    spec = importlib.util.spec_from_file_location("babble_script", BABBLE)
-    mod = importlib.util.module_from_spec(spec)
-    spec.loader.exec_module(mod)
-    return mod
+babble = load_script(BABBLE, "babble_script")
 
-
-babble = _load_babble()
-
-
-@pytest.fixture(autouse=True, scope="module")
-def one_thread():
-    """Bit-exact comparisons (and speed on a shared CPU) need the same, single, intra-op thread."""
-    before = torch.get_num_threads()
-    torch.set_num_threads(1)
-    yield
-    torch.set_num_threads(before)
 
 
 def run_babble(argv) -> int:
