@@ -47,6 +47,15 @@ def _equal_3d(ax, pts: np.ndarray) -> None:
     ax.set_box_aspect((1, 1, 1))
 
 
+def _finish_3d(ax, pts: np.ndarray) -> None:
+    """Equal mm scale around ``pts`` (N, 3), the common view, and axis labels."""
+    _equal_3d(ax, pts)
+    ax.view_init(elev=18, azim=-35)
+    ax.set_xlabel("x (mm)")
+    ax.set_ylabel("y (mm)")
+    ax.set_zlabel("z (mm)")
+
+
 def center_out_3d(x, target, planes, *, stick=None, title: str = "Centre-out reaching"):
     """Fig. 2A: the centre-out fingertip paths in 3-D, coloured by plane, with the three planes and the start posture.
 
@@ -98,11 +107,7 @@ def _center_out_axes(ax, x, tgt, planes, stick) -> None:
         s = s[np.linalg.norm(s, axis=1) > 0] if len(s) > 2 else s  # from the knuckle: drop the palm origin
         ax.plot(s[:, 0], s[:, 1], s[:, 2], "-o", color="0.35", ms=3, lw=2.5, label="start posture q0")
         pts.append(s)
-    _equal_3d(ax, np.concatenate(pts))
-    ax.view_init(elev=18, azim=-35)
-    ax.set_xlabel("x (mm)")
-    ax.set_ylabel("y (mm)")
-    ax.set_zlabel("z (mm)")
+    _finish_3d(ax, np.concatenate(pts))
 
 
 def _band(ax, m, mean, sd, colour, label, floor):
@@ -319,11 +324,7 @@ def triangle_figure(x, vertices, *, stick=None, front_x=None, title: str = "Tria
         s = _np(stick) * 1e3
         ax.plot(s[:, 0], s[:, 1], s[:, 2], "-o", color="0.35", ms=3, lw=2.5, label="start posture")
         pts.append(s)
-    _equal_3d(ax, np.concatenate(pts))
-    ax.view_init(elev=18, azim=-35)
-    ax.set_xlabel("x (mm)")
-    ax.set_ylabel("y (mm)")
-    ax.set_zlabel("z (mm)")
+    _finish_3d(ax, np.concatenate(pts))
     ax.legend(fontsize=8, loc="upper left")
     # the triangle's own plane: u along V0→V1, w the part of V0→V2 orthogonal to it
     u = (v[1] - v[0]) / np.linalg.norm(v[1] - v[0])
