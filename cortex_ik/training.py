@@ -43,9 +43,10 @@ class BabbleConfig:
 
     movements: int = 10_000  # babbling movements in total, over all fingers
     batch: int = 100  # babbling fingers in parallel (B); 1 = the paper's one movement at a time
-    learner: str = "lstsq"  # "lstsq" (ridge regression of w, z), "adam" or "sgd" (all parameters)
+    learner: str = "lstsq"  # "lstsq" (ridge regression of w, z), "adam" or "sgd" (all parameters), "lstsq-adam"
     lr: float | None = None  # gradient learners' step size (None: the learner's default)
     ridge: float = 1e-3  # lstsq: relative Tikhonov weight
+    switch_after: int = 10_000  # lstsq-adam: movements fitted by least squares before Adam takes over
     n_basis: int = 64  # K Gaussian units per context field
     shared_context: bool = True  # one context field for every (i, j) instead of one per (i, j)
     width: float = 1.0  # initial σ relative to the centre spacing
@@ -67,6 +68,7 @@ class BabbleConfig:
         if self.seed >= 2**63:
             raise ValueError(f"seed: expected an integer below 2**63, got {self.seed!r}")
         check_int("checkpoint_every", self.checkpoint_every, minimum=0)
+        check_int("switch_after", self.switch_after, minimum=0)
         if not isinstance(self.shared_context, bool):
             raise ValueError(f"shared_context: expected True or False, got {self.shared_context!r}")
         for name in ("urdf", "tip", "device"):
@@ -215,7 +217,8 @@ class Trainer:
                              shared_context=cfg.shared_context, width=cfg.width,
                              generator=self.generator, device=device, dtype=dtype)
         self.babbler = Babbler(self.finger, cfg.batch, step_rad=cfg.step_rad, generator=self.generator)
-        kwargs = {"ridge": cfg.ridge} if cfg.learner == "lstsq" else {}
+        kwargs = {"lstsq": {"ridge": cfg.ridge}, "lstsq-adam": {"ridge": cfg.ridge, "switch_after": cfg.switch_after}}
+        kwargs = kwargs.get(cfg.learner, {})
         self.learner = make_learner(cfg.learner, self.net, lr=cfg.lr, **kwargs)
         self.evaluator = Evaluator(self.finger, probe_size=cfg.probe_size)
         m, p = cfg.movements, cfg.eval_points

@@ -38,7 +38,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # run from a ch
 import torch  # noqa: E402
 
 from cortex_ik import protocol  # noqa: E402
-from cortex_ik.babbling import LEARNERS, Babbler, make_learner  # noqa: E402
+from cortex_ik.babbling import Babbler, make_learner  # noqa: E402
 from cortex_ik.checkpoint import atomic_write_bytes, finger_and_net, load_checkpoint  # noqa: E402
 from cortex_ik.direct import DirectNet  # noqa: E402
 from cortex_ik.ik import DirectIK  # noqa: E402
@@ -136,7 +136,7 @@ def print_table(title: str, rows: list[dict], columns: list[tuple[str, str, str]
 def babbling_throughput(args, device, dtype) -> list[dict]:
     rows = []
     for shared in (True, False):
-        for learner_name in LEARNERS:
+        for learner_name in ("lstsq", "adam", "sgd"):  # lstsq-adam is these two in turn
             finger = Finger(device=device, dtype=dtype)
             gen = torch.Generator(device=device).manual_seed(args.seed)
             net = DirectNet(finger.lower, finger.upper, shared_context=shared, generator=gen,

@@ -78,3 +78,25 @@ def test_bad_learner_arguments(finger64):
         LeastSquaresLearner(net, forgetting=0.0)
     with pytest.raises(ValueError, match="batch"):
         Babbler(finger64, 0)
+
+
+def test_hybrid_learner_solves_then_adapts_the_context(finger64):
+    from cortex_ik.babbling import HybridLearner
+
+    net = DirectNet(finger64.lower, finger64.upper, n_basis=8, shared_context=False, dtype=torch.float64,
+                    generator=torch.Generator().manual_seed(3))
+    bab = Babbler(finger64, 100, generator=torch.Generator().manual_seed(4))
+    learner = make_learner("lstsq-adam", net, switch_after=300)
+    assert isinstance(learner, HybridLearner)
+    mu0 = net.mu.detach().clone()
+    for _ in range(3):  # least squares: w, z solved, the centres stay
+        learner.step(*bab.cycle())
+    assert torch.equal(net.mu, mu0) and learner.seen == 300
+    solved = net.linear_parameters().detach().clone()
+    for _ in range(3):  # Adam: every parameter moves, the per-(i, j) centres apart from each other
+        learner.step(*bab.cycle())
+    assert not torch.equal(net.mu, mu0)
+    assert not torch.equal(net.mu[0, 0], net.mu[1, 2])
+    assert not torch.equal(net.linear_parameters(), solved)
+    with pytest.raises(ValueError, match="switch_after"):
+        make_learner("lstsq-adam", net, switch_after=-1)

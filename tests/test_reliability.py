@@ -62,9 +62,11 @@ class _Crash(Exception):
     pass
 
 
-@pytest.mark.parametrize("learner", ["lstsq", "adam"])
+@pytest.mark.parametrize("learner", ["lstsq", "adam", "lstsq-adam"])
 def test_trainer_resumed_from_a_checkpoint_continues_bit_for_bit(learner, tmp_path):
     cfg = dict(learner=learner, movements=800, eval_points=4, batch=50, seed=4)
+    if learner == "lstsq-adam":
+        cfg["switch_after"] = 300  # switches before the crash at 400: the Adam state must survive too
     reference = Trainer(tiny_config(**cfg))
     expected = reference.run()
     path = tmp_path / "ck.pt"

@@ -33,7 +33,7 @@ CHECKPOINT = "checkpoint.pt"
 #: Files a run writes; ``--overwrite`` removes these (and only these) from the old run folder.
 RUN_FILES = (CHECKPOINT, "metrics.json", "center_out.png")
 #: Options that define the run; with ``--resume`` they come from the checkpoint and may not be given.
-RUN_OPTIONS = ("--seed", "--movements", "--batch", "--learner", "--lr", "--n-basis", "--per-pair",
+RUN_OPTIONS = ("--seed", "--movements", "--batch", "--learner", "--lr", "--switch-after", "--n-basis", "--per-pair",
                "--eval-points", "--device", "--dtype", "--urdf", "--tip", "--checkpoint-every")
 
 
@@ -52,6 +52,8 @@ def build_parser() -> ArgumentParser:
     p.add_argument("--batch", type=int, default=d.batch, help="babbling fingers in parallel (1 = the paper's regime)")
     p.add_argument("--learner", choices=LEARNERS, default=d.learner)
     p.add_argument("--lr", type=float, default=d.lr, help="gradient learners' step size")
+    p.add_argument("--switch-after", type=int, default=d.switch_after, metavar="M",
+                   help="lstsq-adam: movements fitted by least squares before Adam takes over")
     p.add_argument("--n-basis", type=int, default=d.n_basis, help="Gaussian units per context field")
     p.add_argument("--per-pair", action="store_true", help="one context field per (i, j) as in the paper")
     p.add_argument("--eval-points", type=int, default=d.eval_points)
@@ -98,6 +100,7 @@ def _prepare(args, argv: list[str]) -> tuple[Trainer, Path, dict | None]:
         return trainer, out, ckpt
     cfg = BabbleConfig(
         movements=args.movements, batch=args.batch, learner=args.learner, lr=args.lr, n_basis=args.n_basis,
+        switch_after=args.switch_after,
         shared_context=not args.per_pair, seed=args.seed, eval_points=args.eval_points, dtype=args.dtype,
         device=args.device, urdf=str(Path(args.urdf).resolve()), tip=args.tip,
         checkpoint_every=args.checkpoint_every,
