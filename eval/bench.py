@@ -157,6 +157,21 @@ def babbling_throughput(args, device, dtype) -> list[dict]:
     return rows
 
 
+def _threshold_points(curve: list[dict], thr: float) -> tuple[dict | None, dict | None]:
+    """The first evaluation at or below ``thr`` mm, and the first from which every later one stays there.
+
+    Early least-squares solutions can dip below a threshold and bounce back (one badly served target), so
+    the table reports when the error *stays* below; the JSON also has the first dip (``first_mov_*``).
+    """
+    first = next((p for p in curve if p["err"] <= thr), None)
+    stays = None
+    for p in reversed(curve):
+        if p["err"] > thr:
+            break
+        stays = p
+    return first, stays
+
+
 def training_runs(args, device, dtype) -> tuple[list[dict], Trainer]:
     """Train each learner (and lstsq per-(i, j)); the first run is the default config."""
     rows, default_trainer = [], None
@@ -177,15 +192,13 @@ def training_runs(args, device, dtype) -> tuple[list[dict], Trainer]:
             return rec
 
         trainer.evaluate = timed_evaluate
-        reached: dict[float, dict] = {}
+        curve: list[dict] = []  # one point per evaluation
         t_start = time.perf_counter()
 
-        def on_eval(rec, reached=reached, eval_s=eval_s, t_start=t_start):
-            err = float(rec["reach_error_mm"].mean())
+        def on_eval(rec, curve=curve, eval_s=eval_s, t_start=t_start):
             wall = time.perf_counter() - t_start
-            for thr in THRESHOLDS_MM:
-                if thr not in reached and err <= thr:
-                    reached[thr] = {"movements": rec["movements"], "babble_s": wall - eval_s[0], "wall_s": wall}
+            curve.append({"movements": rec["movements"], "err": float(rec["reach_error_mm"].mean()),
+                          "babble_s": wall - eval_s[0], "wall_s": wall})
 
         trainer.run(on_eval=on_eval)
         wall = time.perf_counter() - t_start
@@ -194,10 +207,11 @@ def training_runs(args, device, dtype) -> tuple[list[dict], Trainer]:
                "final_mm": float(trainer.history[-1]["reach_error_mm"].mean()),
                "inverse_error": trainer.history[-1]["inverse_error"]}
         for thr in THRESHOLDS_MM:
-            hit = reached.get(thr)
-            row[f"mov_{thr}"] = hit["movements"] if hit else None
-            row[f"babble_s_{thr}"] = hit["babble_s"] if hit else None
-            row[f"wall_s_{thr}"] = hit["wall_s"] if hit else None
+            first, stays = _threshold_points(curve, thr)
+            row[f"first_mov_{thr}"] = first["movements"] if first else None
+            row[f"mov_{thr}"] = stays["movements"] if stays else None
+            row[f"babble_s_{thr}"] = stays["babble_s"] if stays else None
+            row[f"wall_s_{thr}"] = stays["wall_s"] if stays else None
         rows.append(row)
         if default_trainer is None:
             default_trainer = trainer
@@ -360,11 +374,13 @@ def main(argv=None) -> int:
         result["training"], trainer = training_runs(args, device, dtype)
         cols = [("learner", "learner", ""), ("context", "context", ""), ("batch", "batch", "d")]
         for thr in THRESHOLDS_MM:
-            cols += [(f"mov_{thr}", f"mov→{thr}mm", "d"), (f"wall_s_{thr}", f"s→{thr}mm", ".1f")]
+            cols += [(f"first_mov_{thr}", f"first≤{thr}", "d"), (f"mov_{thr}", f"stays≤{thr}", "d"),
+                     (f"wall_s_{thr}", f"s→stays≤{thr}", ".1f")]
         cols += [("wall_s", "total s", ".1f"), ("eval_s", "of it eval s", ".1f"), ("final_mm", "final mm", ".4f"),
                  ("inverse_error", "‖JG−I‖", ".3f")]
-        print_table(f"Training to a mean reach error on the 18 targets ({args.movements} movements, "
-                    f"{args.eval_points} evaluations; s = wall seconds incl. evaluation)", result["training"], cols)
+        print_table(f"Training to a mean reach error (mm) on the 18 targets ({args.movements} movements, "
+                    f"{args.eval_points} evaluations; movements when the error first dips below and from when it "
+                    "stays below; s = wall seconds incl. evaluation)", result["training"], cols)
 
     if args.checkpoint is not None:
         finger, net = finger_and_net(load_checkpoint(args.checkpoint), device=device, dtype=dtype)

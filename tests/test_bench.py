@@ -67,3 +67,13 @@ def test_bad_arguments_exit_with_a_one_line_error(capsys):
         bench.main(["--goals", "0"])
     with pytest.raises(ValueError, match="--skip-training"):
         bench.main(["--skip-training"])
+
+
+def test_threshold_points_separate_a_first_dip_from_staying_below():
+    bench = load_bench()
+    curve = [{"movements": m, "err": e} for m, e in ((0, 14.0), (100, 0.3), (400, 1.5), (700, 0.001), (1000, 0.001))]
+    first, stays = bench._threshold_points(curve, 0.4)
+    assert first["movements"] == 100 and stays["movements"] == 700
+    assert bench._threshold_points(curve, 1e-6) == (None, None)
+    curve[-1]["err"] = 0.5  # ends above: it never stays below
+    assert bench._threshold_points(curve, 0.4)[1] is None
