@@ -8,6 +8,11 @@ that G(θ)Δx ≈ θ^R, loss ‖G(θ)Δx − θ^R‖².
 
 For an isotropic θ^R the least-squares solution of that regression is G = J⁺ (the minimum-norm
 inverse), which is why babbling recovers the pseudoinverse without ever computing a Jacobian.
+
+A hand babbles every finger at once: the babbler's postures are (B, F, W) (each finger random-walks in its own
+joint box; padded slots stay at 0), and the learners fit a hand network (one network per finger, stacked along
+the finger axis) in the same calls: the least-squares learner solves every finger's normal equations in one
+batched Cholesky factorisation.
 """
 
 from __future__ import annotations
@@ -16,7 +21,6 @@ import torch
 
 from cortex_ik._validate import as_float_tensor, check_finite, check_int, check_last_dim, check_positive
 from cortex_ik.direct import DirectNet
-from cortex_ik.kinematics import Finger
 
 __all__ = [
     "Babbler",
@@ -33,22 +37,22 @@ LEARNERS = ("lstsq", "adam", "sgd", "lstsq-adam")
 
 
 class Babbler:
-    """The ERG: ``batch`` fingers random-walking through the joint space.
+    """The ERG: ``batch`` fingers (or hands) random-walking through the joint space.
 
     Args:
-        finger: the kinematic chain.
-        batch: B, fingers babbling in parallel (one movement each per cycle).
+        finger: the plant, a :class:`~cortex_ik.kinematics.Finger` or a :class:`~cortex_ik.hand.Hand`.
+        batch: B, fingers (hands) babbling in parallel (one movement each per cycle).
         step_rad: each joint's displacement is uniform in [−step_rad, step_rad].
         generator: a seeded torch.Generator for reproducible babbling (on the finger's device).
-        q_init: (B, n) or (n,) start postures; default uniform inside the limits.
+        q_init: (B, *C, n) or (*C, n) start postures; default uniform inside the limits.
 
     Displacements that would leave the limits are reflected (the joint moves the other way by the same
     amount), so every |θ^R_m| keeps its distribution and the walk never sticks to a limit.
     """
 
-    def __init__(self, finger: Finger, batch: int = 100, *, step_rad: float = 0.1, generator=None, q_init=None):
-        if not isinstance(finger, Finger):
-            raise ValueError(f"finger: expected a Finger, got {type(finger).__name__}")
+    def __init__(self, finger, batch: int = 100, *, step_rad: float = 0.1, generator=None, q_init=None):
+        if not (hasattr(finger, "fk") and hasattr(finger, "chain_shape")):
+            raise ValueError(f"finger: expected a Finger or Hand, got {type(finger).__name__}")
         check_int("batch", batch)
         check_positive("step_rad", step_rad)
         if generator is not None and not isinstance(generator, torch.Generator):
@@ -56,16 +60,18 @@ class Babbler:
         self.finger, self.batch, self.step_rad = finger, batch, float(step_rad)
         self.generator = generator
         lo, hi = finger.lower, finger.upper
+        item = (*finger.chain_shape, finger.width)
         if q_init is None:
-            u = torch.rand(batch, finger.n_joints, generator=generator, dtype=lo.dtype, device=lo.device)
+            u = torch.rand(batch, *item, generator=generator, dtype=lo.dtype, device=lo.device)
             q_init = lo + u * (hi - lo)
         q_init = as_float_tensor("q_init", q_init).to(dtype=lo.dtype, device=lo.device)
-        check_last_dim("q_init", q_init, finger.n_joints, "start joint angles, rad")
-        if q_init.ndim > 2 or (q_init.ndim == 2 and q_init.shape[0] not in (1, batch)):
-            raise ValueError(f"q_init: expected shape ({finger.n_joints},) or ({batch}, {finger.n_joints}), "
-                             f"got {tuple(q_init.shape)}")
+        check_last_dim("q_init", q_init, finger.width, "start joint angles, rad")
+        ok = tuple(q_init.shape[-len(item):]) == item and (
+            q_init.ndim == len(item) or (q_init.ndim == len(item) + 1 and q_init.shape[0] in (1, batch)))
+        if not ok:
+            raise ValueError(f"q_init: expected shape {item} or {(batch, *item)}, got {tuple(q_init.shape)}")
         check_finite("q_init", q_init)
-        self.q = finger.clamp(q_init.expand(batch, -1).clone())
+        self.q = finger.clamp(q_init.expand(batch, *item).clone())
         self.x = finger.fk(self.q)
         self.movements = 0
 
@@ -83,18 +89,18 @@ class Babbler:
         """One action–perception cycle of every finger.
 
         Returns:
-            ``q`` (B, n) posture before the movement, rad; ``dq`` (B, n) the random displacement θ^R, rad;
-            ``dx`` (B, 3) the fingertip displacement it caused, metres.
+            ``q`` (B, *C, n) posture before the movement, rad; ``dq`` (B, *C, n) the random displacement θ^R,
+            rad; ``dx`` (B, *C, 3) the fingertip displacement it caused, metres.
         """
         lo, hi = self.finger.lower, self.finger.upper
         q = self.q
         u = torch.rand(q.shape, generator=self.generator, dtype=q.dtype, device=q.device)
-        dq = (2.0 * u - 1.0) * self.step_rad  # (B, n)
+        dq = (2.0 * u - 1.0) * self.step_rad  # (B, *C, n)
         outside = (q + dq > hi) | (q + dq < lo)
         dq = torch.where(outside, -dq, dq)
         q_next = self.finger.clamp(q + dq)  # only bites when a joint's range is below step_rad
         dq = q_next - q
-        x_next = self.finger.fk(q_next)
+        x_next = self.finger._fk(q_next)
         dx = x_next - self.x
         self.q, self.x = q_next, x_next
         self.movements += self.batch
@@ -102,19 +108,24 @@ class Babbler:
 
 
 def _check_batch(net: DirectNet, q, dq, dx) -> None:
-    """Shapes of a babbling minibatch: q, dq (B, n), dx (B, 3); metadata only, no host sync."""
-    for name, t, size in (("q", q, net.n_joints), ("dq", dq, net.n_joints), ("dx", dx, net.n_space)):
+    """Shapes of a babbling minibatch: q, dq (B, *F, n), dx (B, *F, 3); metadata only, no host sync."""
+    item = (*net.chain_shape, net.n_joints)
+    for name, t in (("q", q), ("dq", dq), ("dx", dx)):
         if not isinstance(t, torch.Tensor) or not t.is_floating_point():
             raise ValueError(f"{name}: expected a floating-point tensor, got {getattr(t, 'dtype', type(t).__name__)}")
-        if t.ndim != 2 or t.shape[-1] != size or t.shape[0] != q.shape[0]:
-            raise ValueError(f"q, dq, dx: expected shapes (B, {net.n_joints}), (B, {net.n_joints}), "
-                             f"(B, {net.n_space}), got {tuple(q.shape)}, {tuple(dq.shape)}, {tuple(dx.shape)}")
+    ok = (q.ndim == len(item) + 1 and tuple(q.shape[1:]) == item and dq.shape == q.shape
+          and tuple(dx.shape) == (*q.shape[:-1], net.n_space))
+    if not ok:
+        shape = ", ".join(["B", *map(str, net.chain_shape)])
+        raise ValueError(f"q, dq, dx: expected shapes ({shape}, {net.n_joints}), ({shape}, {net.n_joints}), "
+                         f"({shape}, {net.n_space}), got {tuple(q.shape)}, {tuple(dq.shape)}, {tuple(dx.shape)}")
 
 
 def babble_loss(net: DirectNet, q: torch.Tensor, dq: torch.Tensor, dx: torch.Tensor) -> torch.Tensor:
-    """Mean over the batch of ‖G(θ)Δx − θ^R‖², rad²."""
-    pred = (net(q) @ dx[..., None])[..., 0]  # (B, n)
-    return ((pred - dq) ** 2).sum(-1).mean()
+    """Mean over the batch of ‖G(θ)Δx − θ^R‖², rad² (summed over a hand's fingers)."""
+    pred = (net(q) @ dx[..., None])[..., 0]  # (B, *F, n)
+    err = ((pred - dq) ** 2).sum(-1)  # (B, *F)
+    return err.reshape(err.shape[0], -1).sum(-1).mean()
 
 
 class GradientLearner:
@@ -172,11 +183,11 @@ class LeastSquaresLearner:
     The model is linear in (w, z) once μ, σ are fixed (DESIGN.md), so the learner accumulates the normal
     equations ΦᵀΦ and ΦᵀΘ^R over every movement seen and solves them after each minibatch: after N
     movements (w, z) is the ridge solution on all N, exactly. Memory is O(F²) with F = 3·K·(1+n),
-    independent of N.
+    independent of N. A hand network's fingers are solved together: one batched factorisation.
 
     Args:
         net: the network (its w and z are overwritten).
-        ridge: Tikhonov weight relative to the mean diagonal of ΦᵀΦ (scale-free).
+        ridge: Tikhonov weight relative to the mean diagonal of ΦᵀΦ over the features the finger has (scale-free).
         forgetting: factor in (0, 1] applied to the accumulated statistics before each minibatch
             (1 = remember everything; below 1 lets μ, σ adapt without stale statistics).
         adapt_lr: if > 0, an Adam step of this size on μ, σ after each solve ("slowly adapted" context).
@@ -193,8 +204,12 @@ class LeastSquaresLearner:
         n_out = 1 if net.shared_context else net.n_joints
         n_feat = net.linear_parameters().shape[-1]
         factory = {"dtype": net.w.dtype, "device": net.w.device}
-        self.gram = torch.zeros(n_out, n_feat, n_feat, **factory)  # ΦᵀΦ per output group
-        self.moment = torch.zeros(n_out, n_feat, net.n_joints, **factory)  # ΦᵀΘ^R
+        f = net.chain_shape
+        self.gram = torch.zeros(*f, n_out, n_feat, n_feat, **factory)  # ΦᵀΦ per (finger and) output group
+        self.moment = torch.zeros(*f, n_out, n_feat, net.n_joints, **factory)  # ΦᵀΘ^R
+        mask = net.feature_mask()  # (*F, n_feat)
+        self._padded = not bool(mask.all())
+        self._n_real = mask.sum(-1).to(net.w.dtype)[..., None]  # (*F, 1) features each finger really has
         self.context_optimizer = (
             torch.optim.Adam([net.mu, net.raw_sigma], lr=adapt_lr) if adapt_lr > 0 else None
         )
@@ -203,12 +218,14 @@ class LeastSquaresLearner:
         """Add a minibatch to the normal equations and re-solve; returns the loss before the update."""
         _check_batch(self.net, q, dq, dx)
         with torch.no_grad():
-            feats = self.net.features(q, dx)  # (B, g, F), g = 1 (shared) or n
-            pred = torch.einsum("bgf,if->bgi", feats, self.net.linear_parameters())
-            pred = pred[:, 0] if self.net.shared_context else torch.diagonal(pred, dim1=1, dim2=2)
-            loss = ((pred - dq) ** 2).sum(-1).mean()
-            self.gram.mul_(self.forgetting).add_(torch.einsum("bgf,bgh->gfh", feats, feats))
-            self.moment.mul_(self.forgetting).add_(torch.einsum("bgf,bi->gfi", feats, dq))
+            feats = self.net.features(q, dx)  # (B, *F, g, X), g = 1 (shared) or n
+            theta = self.net.linear_parameters()  # (*F, n, X)
+            pred = torch.einsum("...gx,...ix->...gi", feats, theta)  # (B, *F, g, n)
+            pred = pred[..., 0, :] if self.net.shared_context else torch.diagonal(pred, dim1=-2, dim2=-1)
+            err = ((pred - dq) ** 2).sum(-1)  # (B, *F)
+            loss = err.reshape(err.shape[0], -1).sum(-1).mean()
+            self.gram.mul_(self.forgetting).add_(torch.einsum("b...gx,b...gy->...gxy", feats, feats))
+            self.moment.mul_(self.forgetting).add_(torch.einsum("b...gx,b...i->...gxi", feats, dq))
             self.net.set_linear_parameters(self.solve())
         if self.context_optimizer is not None:
             self.context_optimizer.zero_grad(set_to_none=True)
@@ -218,16 +235,18 @@ class LeastSquaresLearner:
         return loss
 
     def solve(self) -> torch.Tensor:
-        """(n, F) the ridge solution of the accumulated normal equations."""
+        """(*F, n, X) the ridge solution of the accumulated normal equations."""
         n_feat = self.gram.shape[-1]
-        scale = torch.diagonal(self.gram, dim1=-2, dim2=-1).mean(-1).clamp_min(torch.finfo(self.gram.dtype).tiny)
+        diag = torch.diagonal(self.gram, dim1=-2, dim2=-1)  # (*F, g, X)
+        scale = diag.sum(-1) / self._n_real if self._padded else diag.mean(-1)
+        scale = scale.clamp_min(torch.finfo(self.gram.dtype).tiny)
         eye = torch.eye(n_feat, dtype=self.gram.dtype, device=self.gram.device)
-        a = self.gram + (self.ridge * scale)[:, None, None] * eye
+        a = self.gram + (self.ridge * scale)[..., None, None] * eye
         chol, info = torch.linalg.cholesky_ex(a)
-        sol = torch.cholesky_solve(self.moment, chol)  # (g, F, n)
+        sol = torch.cholesky_solve(self.moment, chol)  # (*F, g, X, n)
         if self.net.shared_context:
-            return sol[0].transpose(0, 1)  # (n, F)
-        return torch.diagonal(sol, dim1=0, dim2=2).transpose(0, 1)  # (n, F): output i from group i
+            return sol[..., 0, :, :].transpose(-1, -2)  # (*F, n, X)
+        return torch.diagonal(sol, dim1=-3, dim2=-1).transpose(-1, -2)  # (*F, n, X): output i from group i
 
     def state_dict(self) -> dict:
         state = {"gram": self.gram.clone(), "moment": self.moment.clone()}

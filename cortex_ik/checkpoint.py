@@ -1,9 +1,11 @@
 """Checkpoints: atomic, self-describing, and safe to load (``torch.load(weights_only=True)``).
 
 A checkpoint is a plain dict of tensors, numbers, strings, lists and dicts, so loading it can never run
-code. It records the run's config, the SHA-256 of the URDF it was trained on, the library and torch
-versions, the network, and (for resuming) the learner and optimiser state, the babbling postures, the RNG
-states, the evaluation history and the last loss (:meth:`cortex_ik.training.Trainer.state_dict`).
+code. It records the run's config, the SHA-256 of the URDF it was trained on, the hand it was trained for (tips,
+base, every actuated joint by name, the start posture), the library and torch versions, the networks (one per
+finger, stacked), and (for resuming) the learner and optimiser state, the babbling postures, the RNG states, the
+evaluation history and the last loss (:meth:`cortex_ik.training.Trainer.state_dict`). A one-finger checkpoint
+is a one-tip hand's; files of the first format (one finger, before hands) still load.
 
 It is written to a temporary file beside the target, flushed to disk and renamed into place, so a crash at
 any moment leaves either the previous checkpoint or the new one, never a half-written file.
@@ -19,14 +21,16 @@ from pathlib import Path
 import torch
 
 from cortex_ik.direct import DirectNet
-from cortex_ik.kinematics import DEFAULT_URDF, Finger, urdf_sha256
+from cortex_ik.kinematics import DEFAULT_URDF, RobotModel
 
-__all__ = ["FORMAT", "save_checkpoint", "load_checkpoint", "finger_and_net", "atomic_write_bytes", "json_ready",
-           "write_json"]
+__all__ = ["FORMAT", "save_checkpoint", "load_checkpoint", "hand_and_net", "finger_and_net", "atomic_write_bytes",
+           "json_ready", "write_json"]
 
 #: Identifies the layout; bump it when the layout changes.
-FORMAT = "cortex_ik.checkpoint/1"
-_REQUIRED = ("format", "config", "net", "net_args", "urdf_hash", "joint_names")
+FORMAT = "cortex_ik.checkpoint/2"
+#: Earlier layouts that :func:`load_checkpoint` still reads (converted to :data:`FORMAT`).
+OLD_FORMATS = ("cortex_ik.checkpoint/1",)
+_REQUIRED = ("format", "config", "net", "net_args", "urdf_hash", "joint_names", "tips")
 
 
 def atomic_write_bytes(path: str | Path, data: bytes) -> None:
@@ -101,22 +105,45 @@ def save_checkpoint(path: str | Path, trainer, *, metrics: dict | None = None) -
 
     from cortex_ik import __version__
 
-    net, finger = trainer.net, trainer.finger
+    net, hand = trainer.net, trainer.hand
     state = {
         **trainer.state_dict(),  # config, net, learner, babbler, RNG states, history, last_loss, movements
         "format": FORMAT,
         "config": asdict(trainer.config),
         "net_args": {"n_basis": net.n_basis, "shared_context": net.shared_context, "width": net.width},
-        "urdf_hash": finger.urdf_hash,
-        "urdf_name": finger.urdf_path.name,
-        "tip": finger.tip,
-        "joint_names": list(finger.joint_names),
+        "urdf_hash": hand.urdf_hash,
+        "urdf_name": hand.urdf_path.name,
+        "tips": list(hand.tips),
+        "base": hand.base,
+        "joint_names": list(hand.joint_names),
+        "start_rad": hand.pack(trainer.q0),  # (n,) by joint_names
         "versions": {"cortex_ik": str(__version__), "torch": str(torch.__version__)},  # plain str: weights_only
         "metrics": metrics or {},
     }
     buf = io.BytesIO()
     torch.save(_to_cpu(state), buf)
     atomic_write_bytes(path, buf.getvalue())
+
+
+def _upgrade(ckpt: dict) -> dict:
+    """A format-1 checkpoint (one finger, before hands) in the current layout."""
+    ckpt = dict(ckpt)
+    config = dict(ckpt.get("config", {}))
+    tip = ckpt.get("tip", config.get("tip"))
+    if "tip" in config:
+        config["tips"] = [config.pop("tip")]
+    ckpt["config"] = config
+    ckpt["tips"] = [tip]
+    net = ckpt.get("net")
+    if isinstance(net, dict) and all(isinstance(v, torch.Tensor) for v in net.values()):
+        net = {k: v[None] for k, v in net.items()}  # the one finger's axis
+        if "lower" in net:
+            net["joint_mask"] = torch.ones(net["lower"].shape, dtype=torch.bool)
+        ckpt["net"] = net
+    for key in ("learner", "babbler", "babbler_x", "generator", "history"):
+        ckpt.pop(key, None)  # the training state of format 1 cannot resume in format 2
+    ckpt["format"] = FORMAT
+    return ckpt
 
 
 def load_checkpoint(path: str | Path) -> dict:
@@ -148,6 +175,8 @@ def load_checkpoint(path: str | Path) -> dict:
             ) from exc
         first = (text.strip().splitlines() or [type(exc).__name__])[0][:200]
         raise ValueError(f"checkpoint: {str(path)!r} is truncated or corrupt ({first})") from exc
+    if isinstance(ckpt, dict) and ckpt.get("format") in OLD_FORMATS:
+        ckpt = _upgrade(ckpt)
     if not isinstance(ckpt, dict) or ckpt.get("format") != FORMAT:
         raise ValueError(f"checkpoint: {str(path)!r} is not a {FORMAT} file")
     missing = [k for k in _REQUIRED if k not in ckpt]
@@ -160,8 +189,8 @@ def load_checkpoint(path: str | Path) -> dict:
     return ckpt
 
 
-def finger_and_net(ckpt: dict, *, urdf: str | Path | None = None, device=None, dtype=None):
-    """Rebuild the :class:`Finger` and trained :class:`DirectNet` of a loaded checkpoint.
+def hand_and_net(ckpt: dict, *, urdf: str | Path | None = None, device=None, dtype=None):
+    """Rebuild the :class:`~cortex_ik.hand.Hand`, its trained :class:`DirectNet` and start posture of a checkpoint.
 
     Args:
         ckpt: from :func:`load_checkpoint`.
@@ -169,9 +198,15 @@ def finger_and_net(ckpt: dict, *, urdf: str | Path | None = None, device=None, d
             Its SHA-256 must equal the checkpoint's.
         device, dtype: where to build them (default: CPU, the dtype trained in).
 
+    Returns:
+        ``(hand, net, q0)``: the hand, the hand network (one finger per tip) and the (F, W) start posture, rad.
+
     Raises:
-        ValueError: the URDF differs from the one the checkpoint was trained on.
+        ValueError: the URDF differs from the one the checkpoint was trained on, or the weights do not fit.
     """
+    from cortex_ik import protocol
+    from cortex_ik.hand import Hand
+
     cfg = ckpt["config"]
     if urdf is None:
         urdf = Path(cfg.get("urdf", DEFAULT_URDF))
@@ -180,25 +215,26 @@ def finger_and_net(ckpt: dict, *, urdf: str | Path | None = None, device=None, d
     urdf = Path(urdf)
     if not urdf.is_file():
         raise ValueError(f"urdf: no such file {str(urdf)!r}")
-    digest = urdf_sha256(urdf)
-    if digest != ckpt["urdf_hash"]:
+    model = RobotModel(urdf)
+    if model.sha256 != ckpt["urdf_hash"]:
         raise ValueError(
-            f"urdf: {str(urdf)!r} (sha256 {digest[:12]}…) is not the URDF this checkpoint was trained on "
+            f"urdf: {str(urdf)!r} (sha256 {model.sha256[:12]}…) is not the URDF this checkpoint was trained on "
             f"(sha256 {ckpt['urdf_hash'][:12]}…)"
         )
     state = ckpt["net"]
     if "w" not in state or not state["w"].is_floating_point():
         raise ValueError("checkpoint: network weights lack a floating-point 'w'")
     dtype = dtype or state["w"].dtype
-    finger = Finger(urdf, ckpt.get("tip", cfg.get("tip")), device=device, dtype=dtype)
-    if list(ckpt["joint_names"]) != finger.joint_names:
+    hand = Hand(urdf, list(ckpt["tips"]), base=ckpt.get("base"), model=model, device=device, dtype=dtype)
+    if list(ckpt["joint_names"]) != hand.joint_names:
         raise ValueError(
-            f"checkpoint: trained for joints {list(ckpt['joint_names'])}, the finger has {finger.joint_names}"
+            f"checkpoint: trained for joints {list(ckpt['joint_names'])}, the hand has {hand.joint_names}"
         )
     unknown = sorted(set(ckpt["net_args"]) - {"n_basis", "shared_context", "width"})
     if unknown:
         raise ValueError(f"checkpoint: net_args has unknown field(s) {', '.join(map(str, unknown))}")
-    net = DirectNet(finger.lower, finger.upper, device=device, dtype=dtype, **ckpt["net_args"])
+    net = DirectNet(hand.lower, hand.upper, joint_mask=hand.joint_mask, device=device, dtype=dtype,
+                    **ckpt["net_args"])
     try:
         net.load_state_dict({k: v.to(dtype) if v.is_floating_point() else v for k, v in state.items()})
     except RuntimeError as exc:
@@ -206,4 +242,24 @@ def finger_and_net(ckpt: dict, *, urdf: str | Path | None = None, device=None, d
     for name, p in net.named_parameters():
         if not bool(torch.isfinite(p).all()):
             raise ValueError(f"checkpoint: network parameter {name} holds NaN/inf")
-    return finger, net
+    start = ckpt.get("start_rad")
+    if isinstance(start, torch.Tensor) and start.shape == (hand.n_joints,):
+        q0 = hand.unpack(start.to(dtype=hand.lower.dtype, device=hand.lower.device))
+    else:
+        q0 = protocol.start_from_names(hand, cfg.get("start") or {}, name="start")
+    return hand, net, q0
+
+
+def finger_and_net(ckpt: dict, *, urdf: str | Path | None = None, device=None, dtype=None):
+    """The :class:`~cortex_ik.kinematics.Finger` and single-finger :class:`DirectNet` of a one-finger checkpoint.
+
+    The paper's evaluation scripts reproduce the one-finger model; they take this form (see :func:`hand_and_net`).
+
+    Raises:
+        ValueError: as :func:`hand_and_net`, or a checkpoint of several fingers.
+    """
+    hand, net, _ = hand_and_net(ckpt, urdf=urdf, device=device, dtype=dtype)
+    if hand.n_fingers != 1:
+        raise ValueError(f"checkpoint: holds {hand.n_fingers} fingers ({', '.join(hand.tips)}); this needs a "
+                         "one-finger checkpoint")
+    return hand.fingers[0], net.finger(0)

@@ -23,9 +23,6 @@ from cortex_ik._validate import as_float_tensor, check_finite, check_int, check_
 __all__ = ["DirectNet"]
 
 _SIGMA_FLOOR = 1e-4  # rad; keeps c = (θ − μ)/σ finite whatever the raw parameter does
-#: Batches at least this large of a shared-context network use the factored evaluation (faster there;
-#: below it the direct form's fewer kernel launches win).
-FACTORED_MIN_BATCH = 64
 
 
 def _inv_softplus(y: torch.Tensor) -> torch.Tensor:
@@ -36,7 +33,11 @@ class DirectNet(nn.Module):
     """Radial-basis network G(θ): (..., n) joint angles → (..., n, 3) joint rotation per unit displacement.
 
     Args:
-        lower, upper: (n,) joint limits in rad; the centres are initialised inside them.
+        lower, upper: (n,) joint limits in rad; the centres are initialised inside them. (F, W) limits make a
+            *hand* network: F independent networks, one per finger, stacked along a leading finger axis and
+            padded to W joints (see ``joint_mask``); it maps (..., F, W) postures to (..., F, W, 3).
+        joint_mask: (F, W) bool, True on each finger's real joints (default: all); padded joints have
+            ``lower = upper = 0``, are held at 0 and take no part in any finger's network.
         n_basis: K, the number of Gaussian units per context field.
         n_space: workspace dimensions (3).
         shared_context: if True, one set of K centres and widths serves every (i, j) pair (μ_km, σ_km),
@@ -47,12 +48,16 @@ class DirectNet(nn.Module):
         generator: torch.Generator for the initialisation (seeds the Sobol scramble).
         device, dtype: factory arguments.
 
-    Parameters (learnable): ``mu`` (n, 3, K, n) or (K, n); ``raw_sigma`` of the same shape with
-    ``sigma = softplus(raw_sigma) + 1e-4``; ``w`` (n, 3, K); ``z`` (n, 3, K, n).
+    Parameters (learnable), with ``*F`` the finger axis of a hand network: ``mu`` (*F, n, 3, K, n) or
+    (*F, K, n); ``raw_sigma`` of the same shape with ``sigma = softplus(raw_sigma) + 1e-4``; ``w`` (*F, n, 3, K);
+    ``z`` (*F, n, 3, K, n).
 
     Initialisation (:meth:`reset_parameters`): the centres are a scrambled Sobol sample of the joint box,
     the same K points for every (i, j) (so a fresh per-(i, j) network equals a fresh shared one); σ is
-    ``width × range / K^(1/n)`` per joint; w = z = 0, so G = 0 and the untrained finger does not move.
+    ``width × range / K^(1/n)`` per joint; w = z = 0, so G = 0 and the untrained finger does not move. Each
+    finger of a hand network draws its own sample in its own joint box; a padded joint's centres are 0 and its
+    coordinate c is 0 at every posture, so it changes no activation and, with its rows and columns of w and z at
+    0 (which every learner keeps), a hand network's finger equals the finger's own network (:meth:`finger`).
 
     Activations are normalised with a log-domain softmax over k, so far from every centre they stay
     finite instead of dividing 0 by 0.
@@ -63,6 +68,7 @@ class DirectNet(nn.Module):
         lower,
         upper,
         *,
+        joint_mask=None,
         n_basis: int = 64,
         n_space: int = 3,
         shared_context: bool = True,
@@ -73,11 +79,21 @@ class DirectNet(nn.Module):
     ):
         super().__init__()
         factory = {"device": device, "dtype": dtype or torch.get_default_dtype()}
-        lower = as_float_tensor("lower", lower).to(**factory).reshape(-1)
-        upper = as_float_tensor("upper", upper).to(**factory).reshape(-1)
+        lower = as_float_tensor("lower", lower).to(**factory)
+        upper = as_float_tensor("upper", upper).to(**factory)
+        if lower.ndim == 0 or lower.ndim > 2:
+            lower, upper = lower.reshape(-1), upper.reshape(-1)
         check_finite("lower", lower)
         check_finite("upper", upper)
-        if lower.numel() == 0 or lower.shape != upper.shape or not bool((upper > lower).all()):
+        if joint_mask is None:
+            mask = torch.ones(lower.shape, dtype=torch.bool, device=lower.device)
+        else:
+            mask = torch.as_tensor(joint_mask, device=lower.device)
+            if mask.dtype != torch.bool or mask.shape != lower.shape:
+                raise ValueError(f"joint_mask: expected a bool tensor of shape {tuple(lower.shape)}, "
+                                 f"got {mask.dtype} {tuple(mask.shape)}")
+        if (lower.numel() == 0 or lower.shape != upper.shape or not bool((upper > lower)[mask].all())
+                or not bool(mask.any(-1).all())):
             raise ValueError(f"lower, upper: expected equal shapes with upper > lower, got {lower} and {upper}")
         check_int("n_basis", n_basis)
         check_int("n_space", n_space)
@@ -85,35 +101,57 @@ class DirectNet(nn.Module):
             raise ValueError(f"generator: expected a torch.Generator or None, got {type(generator).__name__}")
         if not (isinstance(width, (int, float)) and not isinstance(width, bool) and math.isfinite(width) and width > 0):
             raise ValueError(f"width: expected a finite positive number, got {width!r}")
-        n = lower.numel()
+        n = lower.shape[-1]
+        self.chain_shape: tuple[int, ...] = tuple(lower.shape[:-1])  # () or (F,)
         self.n_joints, self.n_space, self.n_basis = n, n_space, n_basis
         self.shared_context = bool(shared_context)
         self.width = float(width)
-        self.register_buffer("lower", lower)
-        self.register_buffer("upper", upper)
-        ctx = (n_basis, n) if self.shared_context else (n, n_space, n_basis, n)
+        self.register_buffer("lower", torch.where(mask, lower, torch.zeros_like(lower)))
+        self.register_buffer("upper", torch.where(mask, upper, torch.zeros_like(upper)))
+        self.register_buffer("joint_mask", mask)
+        f = self.chain_shape
+        ctx = (*f, n_basis, n) if self.shared_context else (*f, n, n_space, n_basis, n)
         self.mu = nn.Parameter(torch.empty(ctx, **factory))
         self.raw_sigma = nn.Parameter(torch.empty(ctx, **factory))
-        self.w = nn.Parameter(torch.empty(n, n_space, n_basis, **factory))
-        self.z = nn.Parameter(torch.empty(n, n_space, n_basis, n, **factory))
+        self.w = nn.Parameter(torch.empty(*f, n, n_space, n_basis, **factory))
+        self.z = nn.Parameter(torch.empty(*f, n, n_space, n_basis, n, **factory))
+        p = "f" if f else ""  # the einsum letter of the finger axis, if any
+        self._eq_local = f"...{p}km,{p}ijkm->...{p}ijk"
+        self._eq_blend = f"...{p}k,...{p}ijk->...{p}ij"
         self.reset_parameters(generator=generator)
+
+    @property
+    def n_fingers(self) -> int | None:
+        """F for a hand network, None for a single finger's."""
+        return self.chain_shape[0] if self.chain_shape else None
 
     @torch.no_grad()
     def reset_parameters(self, generator: torch.Generator | None = None) -> None:
         """Sobol centres in the joint box, σ from their spacing, w = z = 0 (see the class docstring)."""
-        seed = int(torch.randint(0, 2**31 - 1, (1,), generator=generator).item())
-        sobol = torch.quasirandom.SobolEngine(self.n_joints, scramble=True, seed=seed)
-        u = sobol.draw(self.n_basis, dtype=torch.float64).to(self.lower)  # (K, n) in [0, 1)
-        span = self.upper - self.lower
-        centres = self.lower + u * span  # (K, n)
-        sigma = (self.width * span / self.n_basis ** (1.0 / self.n_joints)).expand_as(centres)
+        lower = self.lower.reshape(-1, self.n_joints)  # (F', n), F' = 1 for a single finger
+        upper = self.upper.reshape(-1, self.n_joints)
+        mask = self.joint_mask.reshape(-1, self.n_joints)
+        centres = torch.zeros(lower.shape[0], self.n_basis, self.n_joints, dtype=lower.dtype, device=lower.device)
+        sigma = torch.ones_like(centres)
+        for f in range(lower.shape[0]):
+            real = int(mask[f].sum())  # padded joints come last
+            seed = int(torch.randint(0, 2**31 - 1, (1,), generator=generator).item())
+            sobol = torch.quasirandom.SobolEngine(real, scramble=True, seed=seed)
+            u = sobol.draw(self.n_basis, dtype=torch.float64).to(lower)  # (K, n_f) in [0, 1)
+            span = upper[f, :real] - lower[f, :real]
+            centres[f, :, :real] = lower[f, :real] + u * span
+            sigma[f, :, :real] = (self.width * span / self.n_basis ** (1.0 / real)).expand(self.n_basis, real)
         raw = _inv_softplus(sigma - _SIGMA_FLOOR)
         if not bool(torch.isfinite(raw).all()):
             raise ValueError(f"width: {self.width!r} gives widths σ that {self.raw_sigma.dtype} cannot hold")
+        centres = centres.reshape(*self.chain_shape, self.n_basis, self.n_joints)
+        raw = raw.reshape(*self.chain_shape, self.n_basis, self.n_joints)
         if not self.shared_context:
-            centres = centres.expand(self.n_joints, self.n_space, -1, -1)
+            expand = (*self.chain_shape, self.n_joints, self.n_space, self.n_basis, self.n_joints)
+            centres = centres[..., None, None, :, :].expand(expand)
+            raw = raw[..., None, None, :, :].expand(expand)
         self.mu.copy_(centres)
-        self.raw_sigma.copy_(raw if self.shared_context else raw.expand_as(self.raw_sigma))
+        self.raw_sigma.copy_(raw)
         self.w.zero_()
         self.z.zero_()
 
@@ -133,6 +171,9 @@ class DirectNet(nn.Module):
     def _check(self, q) -> torch.Tensor:
         q = as_float_tensor("q", q)
         check_last_dim("q", q, self.n_joints, "joint angles, rad")
+        if self.chain_shape and (q.ndim < 2 or q.shape[-2] != self.chain_shape[0]):
+            raise ValueError(f"q: expected shape (..., {self.chain_shape[0]}, {self.n_joints}) (one row per finger, "
+                             f"rad), got {tuple(q.shape)}")
         return q.to(self.w)
 
     def context(self, q) -> tuple[torch.Tensor, torch.Tensor]:
@@ -143,7 +184,8 @@ class DirectNet(nn.Module):
 
         Returns:
             ``phi``: (..., K) if shared else (..., n, 3, K), the normalised activations A/ΣA;
-            ``c``: (..., K, n) if shared else (..., n, 3, K, n), the coordinates (θ_m − μ)/σ.
+            ``c``: (..., K, n) if shared else (..., n, 3, K, n), the coordinates (θ_m − μ)/σ
+            (with a hand network's finger axis before K, or before the first n).
         """
         q = self._check(q)
         if self.shared_context:
@@ -157,31 +199,64 @@ class DirectNet(nn.Module):
         """G(θ), equation (3).
 
         Args:
-            q: (..., n) joint angles, rad (cast to the module's dtype and device).
+            q: (..., n) joint angles, rad, or (..., F, W) for a hand network (cast to the module's dtype and
+                device).
 
         Returns:
-            (..., n, 3) joint rotation (rad) per metre of fingertip displacement.
+            (..., n, 3) joint rotation (rad) per metre of fingertip displacement ((..., F, W, 3) for a hand).
 
-        A shared-context network evaluates batches of :data:`FACTORED_MIN_BATCH` or more with
-        :meth:`_g_factored` (the same equation as a few matrix products, 4–5× faster at 4096); smaller
-        batches and per-(i, j) networks with :meth:`_g_direct`. The branch depends on shapes only.
+        A shared-context network evaluates equation (3) in the factored form of :meth:`_g_factored` (a few
+        batched matrix products over the fingers, no (B, n, 3, K) intermediate: 4–5× faster than the direct
+        form at 4096 postures, and as fast at 18); per-(i, j) networks use :meth:`_g_direct`.
         """
         q = self._check(q)
-        if self.shared_context and q[..., 0].numel() >= FACTORED_MIN_BATCH:
-            return self._g_factored(q.reshape(-1, self.n_joints)).reshape(*q.shape[:-1], self.n_joints, self.n_space)
+        if self.shared_context:
+            return self._g_factored(q)
         return self._g_direct(q)
 
     def _g_direct(self, q: torch.Tensor) -> torch.Tensor:
         """Equation (3) as written: activations, local coordinates, blend. (..., n) → (..., n, 3)."""
         phi, c = self.context(q)
         if self.shared_context:
-            local = self.w + torch.einsum("...km,ijkm->...ijk", c, self.z)  # (..., n, 3, K)
-            return torch.einsum("...k,...ijk->...ij", phi, local)
-        local = self.w + (c * self.z).sum(-1)  # (..., n, 3, K)
+            local = self.w + torch.einsum(self._eq_local, c, self.z)  # (..., *F, n, 3, K)
+            return torch.einsum(self._eq_blend, phi, local)
+        local = self.w + (c * self.z).sum(-1)  # (..., *F, n, 3, K)
         return (phi * local).sum(-1)
 
+    def _factors(self) -> tuple[torch.Tensor, ...]:
+        """The parameter side of :meth:`_g_factored`, finger-major (F = 1 for a single finger's network).
+
+        Cached while no gradient is being recorded and no parameter has changed (their version counters), so
+        a reaching loop under ``torch.no_grad`` computes them once per movement, not once per step.
+        """
+        params = (self.mu, self.raw_sigma, self.w, self.z)
+        key = tuple((p.data_ptr(), p._version) for p in params)
+        caching = not torch.is_grad_enabled() and not torch.compiler.is_compiling()
+        if caching and getattr(self, "_factor_cache", (None,))[0] == key:
+            return self._factor_cache[1]
+        n, n_space, k = self.n_joints, self.n_space, self.n_basis
+        one = not self.chain_shape
+        mu = self.mu[None] if one else self.mu  # (F, K, n)
+        sigma = self.sigma[None] if one else self.sigma
+        w = self.w[None] if one else self.w  # (F, n, 3, K)
+        z = self.z[None] if one else self.z  # (F, n, 3, K, n)
+        n_f = mu.shape[0]
+        inv2 = sigma.reciprocal().square()  # (F, K, n): s_km²
+        zs = z / sigma[:, None, None]  # (F, n, 3, K, n): z_ijkm s_km
+        a = w - (zs * mu[:, None, None]).sum(-1)  # (F, n, 3, K)
+        factors = (
+            inv2.mT,  # (F, n, K)
+            (mu * inv2).mT,  # (F, n, K)
+            (mu * mu * inv2).sum(-1)[:, None, :],  # (F, 1, K)
+            a.reshape(n_f, n * n_space, k).mT,  # (F, K, n·3)
+            zs.permute(0, 3, 4, 1, 2).reshape(n_f, k, n * n * n_space),  # (F, K, n_m·n·3)
+        )
+        if caching:
+            self._factor_cache = (key, factors)
+        return factors
+
     def _g_factored(self, q: torch.Tensor) -> torch.Tensor:
-        """Equation (3) of a shared context field as (B, K) × (K, ·) products, no (B, n, 3, K) intermediate.
+        """Equation (3) of a shared context field as batched (F, B, K) × (F, K, ·) products.
 
         With s_km = 1/σ_km,
 
@@ -189,61 +264,93 @@ class DirectNet(nn.Module):
             g_ij    = Σ_k φ_k (w_ijk − Σ_m μ_km s_km z_ijkm) + Σ_m θ_m Σ_k φ_k s_km z_ijkm,   φ = softmax_k(log A)
 
         Equal to :meth:`_g_direct` to rounding (the expanded square cancels a little: ~1e-14 relative in
-        float64). q: (B, n) → (B, n, 3).
+        float64). q: (..., *F, n) → (..., *F, n, 3); the fingers are the batch axis of every product.
         """
-        n, n_space, k = self.n_joints, self.n_space, self.n_basis
-        inv2 = self.sigma.reciprocal().square()  # (K, n)
-        mu = self.mu  # (K, n)
-        log_a = -0.5 * ((q * q) @ inv2.T - 2.0 * (q @ (mu * inv2).T) + (mu * mu * inv2).sum(-1))  # (B, K)
-        phi = torch.softmax(log_a, dim=-1)  # (B, K)
-        zs = self.z / self.sigma  # (n, 3, K, n): z_ijkm s_km
-        a = self.w - (zs * mu).sum(-1)  # (n, 3, K)
-        g = phi @ a.reshape(n * n_space, k).T  # (B, n·3)
-        h = phi @ zs.permute(2, 3, 0, 1).reshape(k, n * n * n_space)  # (B, n_m · n·3)
-        g = g + (q[:, None, :] @ h.reshape(-1, n, n * n_space))[:, 0]  # Σ_m θ_m h_m
-        return g.reshape(-1, n, n_space)
+        n, n_space = self.n_joints, self.n_space
+        inv2_t, mu_inv2_t, mu2, a_t, zs_p = self._factors()
+        n_f = inv2_t.shape[0]
+        lead = q.shape[: q.ndim - 1 - len(self.chain_shape)]
+        qf = q.reshape(-1, n_f, n).transpose(0, 1)  # (F, B, n)
+        log_a = -0.5 * ((qf * qf) @ inv2_t - 2.0 * (qf @ mu_inv2_t) + mu2)  # (F, B, K)
+        phi = torch.softmax(log_a, dim=-1)
+        g = phi @ a_t  # (F, B, n·3)
+        h = (phi @ zs_p).reshape(n_f, -1, n, n * n_space)  # (F, B, n_m, n·3)
+        g = g + (qf[..., None, :] @ h)[..., 0, :]  # Σ_m θ_m h_m
+        return g.transpose(0, 1).reshape(*lead, *self.chain_shape, n, n_space)
 
     def features(self, q, dx) -> torch.Tensor:
         """Regressors of the linear-in-(w, z) model: Δθ_i = ⟨features_i, (w_i, z_i)⟩.
 
         Args:
-            q: (B, n) joint angles, rad. dx: (B, 3) fingertip displacements, metres.
+            q: (B, *F, n) joint angles, rad. dx: (B, *F, 3) fingertip displacements, metres.
 
         Returns:
-            (B, n, 3·K·(1+n)) if per-(i, j), or (B, 1, 3·K·(1+n)) if shared (the same for every i).
-            The parameter vector of output i is ``torch.cat([w[i, :, :, None], z[i]], -1).reshape(-1)``.
+            (B, *F, n, 3·K·(1+n)) if per-(i, j), or (B, *F, 1, 3·K·(1+n)) if shared (the same for every i).
+            The parameter vector of output i is ``torch.cat([w[..., i, :, :, None], z[..., i, :, :, :]], -1)``
+            flattened, as :meth:`linear_parameters` lays it out.
         """
         dx = as_float_tensor("dx", dx)
         check_last_dim("dx", dx, self.n_space, "fingertip displacements, metres")
         q = self._check(q)
-        if q.ndim != 2 or dx.shape != (q.shape[0], self.n_space):
-            raise ValueError(f"q, dx: expected shapes (B, {self.n_joints}) and (B, {self.n_space}), got "
+        item = len(self.chain_shape) + 1
+        if q.ndim != item + 1 or tuple(dx.shape) != (*q.shape[:-1], self.n_space):
+            shape = ", ".join(["B", *map(str, self.chain_shape)])
+            raise ValueError(f"q, dx: expected shapes ({shape}, {self.n_joints}) and ({shape}, {self.n_space}), got "
                              f"{tuple(q.shape)} and {tuple(dx.shape)}")
         dx = dx.to(self.w)
         phi, c = self.context(q)
         ones = torch.ones_like(c[..., :1])
-        basis = torch.cat([ones, c], dim=-1)  # (B, [n, 3,] K, 1+n)
+        basis = torch.cat([ones, c], dim=-1)  # (B, *F, [n, 3,] K, 1+n)
         if self.shared_context:
-            f = dx[:, :, None, None] * (phi[..., None] * basis)[:, None]  # (B, 3, K, 1+n)
-            return f.reshape(f.shape[0], 1, -1)
-        f = dx[:, None, :, None, None] * phi[..., None] * basis  # (B, n, 3, K, 1+n)
-        return f.reshape(f.shape[0], self.n_joints, -1)
+            f = dx[..., :, None, None] * (phi[..., None] * basis)[..., None, :, :]  # (B, *F, 3, K, 1+n)
+            return f.reshape(*f.shape[:-3], 1, -1)
+        f = dx[..., None, :, None, None] * phi[..., None] * basis  # (B, *F, n, 3, K, 1+n)
+        return f.reshape(*f.shape[:-4], self.n_joints, -1)
 
     @torch.no_grad()
     def set_linear_parameters(self, theta: torch.Tensor) -> None:
-        """Write (n, 3·K·(1+n)) solved coefficients back into w and z (see :meth:`features`)."""
+        """Write (*F, n, 3·K·(1+n)) solved coefficients back into w and z (see :meth:`features`)."""
         theta = as_float_tensor("theta", theta)
         n_feat = self.n_space * self.n_basis * (1 + self.n_joints)
-        if tuple(theta.shape) != (self.n_joints, n_feat):
-            raise ValueError(f"theta: expected shape ({self.n_joints}, {n_feat}), got {tuple(theta.shape)}")
-        theta = theta.reshape(self.n_joints, self.n_space, self.n_basis, 1 + self.n_joints)
+        if tuple(theta.shape) != (*self.chain_shape, self.n_joints, n_feat):
+            raise ValueError(f"theta: expected shape {(*self.chain_shape, self.n_joints, n_feat)}, "
+                             f"got {tuple(theta.shape)}")
+        theta = theta.reshape(*theta.shape[:-1], self.n_space, self.n_basis, 1 + self.n_joints)
         self.w.copy_(theta[..., 0])
         self.z.copy_(theta[..., 1:])
 
     def linear_parameters(self) -> torch.Tensor:
-        """(n, 3·K·(1+n)) the current (w, z), laid out as :meth:`features` expects."""
-        return torch.cat([self.w[..., None], self.z], dim=-1).reshape(self.n_joints, -1)
+        """(*F, n, 3·K·(1+n)) the current (w, z), laid out as :meth:`features` expects."""
+        return torch.cat([self.w[..., None], self.z], dim=-1).reshape(*self.chain_shape, self.n_joints, -1)
+
+    def feature_mask(self) -> torch.Tensor:
+        """(*F, 3·K·(1+n)) bool: True on the features a finger really has (its padded joints' are always 0)."""
+        basis = torch.cat([self.joint_mask.new_ones(*self.chain_shape, 1), self.joint_mask], dim=-1)  # (*F, 1+n)
+        return basis[..., None, None, :].expand(*self.chain_shape, self.n_space, self.n_basis, -1).reshape(
+            *self.chain_shape, -1)
+
+    def finger(self, index: int) -> DirectNet:
+        """Finger ``index`` of a hand network as its own single-finger network (a copy, its real joints only)."""
+        if not self.chain_shape:
+            raise ValueError("finger: this is a single finger's network; it has no finger axis")
+        if not (isinstance(index, int) and 0 <= index < self.chain_shape[0]):
+            raise ValueError(f"finger: expected an index in [0, {self.chain_shape[0]}), got {index!r}")
+        n = int(self.joint_mask[index].sum())
+        net = DirectNet(self.lower[index, :n], self.upper[index, :n], n_basis=self.n_basis, n_space=self.n_space,
+                        shared_context=self.shared_context, width=self.width, device=self.w.device,
+                        dtype=self.w.dtype)
+        with torch.no_grad():
+            if self.shared_context:
+                net.mu.copy_(self.mu[index, :, :n])
+                net.raw_sigma.copy_(self.raw_sigma[index, :, :n])
+            else:
+                net.mu.copy_(self.mu[index, :n, :, :, :n])
+                net.raw_sigma.copy_(self.raw_sigma[index, :n, :, :, :n])
+            net.w.copy_(self.w[index, :n])
+            net.z.copy_(self.z[index, :n, :, :, :n])
+        return net
 
     def extra_repr(self) -> str:
         kind = "shared" if self.shared_context else "per-(i,j)"
-        return f"n_joints={self.n_joints}, n_space={self.n_space}, n_basis={self.n_basis}, context={kind}"
+        fingers = f"n_fingers={self.chain_shape[0]}, " if self.chain_shape else ""
+        return f"{fingers}n_joints={self.n_joints}, n_space={self.n_space}, n_basis={self.n_basis}, context={kind}"

@@ -1,7 +1,9 @@
-"""DirectIK: the trained DIRECT network as a batched, differentiable inverse-kinematics layer.
+"""DirectIK: the trained DIRECT networks as a batched, differentiable inverse-kinematics layer.
 
 ``q = DirectIK(finger, net)(target)`` maps (B, 3) fingertip targets to (B, n) joint angles by running the
-network inside a closed loop, in one of two modes:
+network inside a closed loop; ``DirectIK(hand, hand_net)(targets)`` maps whole-hand frames (B, F, 3), one target
+per fingertip in ``layer.tips`` order, to (B, n) angles of every actuated joint in ``layer.joint_names`` order, all
+fingers in one call. Two modes:
 
 * ``"solve"`` (default), for speed: the fixed-point iteration
 
@@ -13,8 +15,9 @@ network inside a closed loop, in one of two modes:
   finger's own Jacobian; with ``polish_steps > 0`` the layer is a *hybrid* (learned map, then exact steps).
 * ``"movement"``: the GO-gated reach of the paper (:func:`cortex_ik.reach.reach` with the DIRECT
   controller), dθ = g(t) G(θ)(x_T − x(θ)) dt, clamped, each finger freezing once it has settled; the result
-  equals ``reach(finger, DirectController(net), target, q0).final_q``. Slower (≈ 140–300 steps of 5 ms) but
-  the trajectory is the human-like one of the model.
+  equals ``reach(finger, DirectController(net), target, q0).final_q`` (the same :func:`cortex_ik.reach.rollout`
+  and :class:`cortex_ik.reach.ReachSettings`). Slower (≈ 140–300 steps of 5 ms) but the trajectory is the
+  human-like one of the model.
 
 Gradients (``gradient=``):
 
@@ -33,16 +36,16 @@ Gradients (``gradient=``):
 
 from __future__ import annotations
 
+import copy
 from pathlib import Path
 
 import torch
 from torch import nn
 
-from cortex_ik._validate import as_float_tensor, check_finite, check_last_dim, check_positive
+from cortex_ik._validate import as_float_tensor, check_finite, check_positive
+from cortex_ik.controllers import damped_step
 from cortex_ik.direct import DirectNet
-from cortex_ik.kinematics import Finger
-from cortex_ik.limits import LimitAware
-from cortex_ik.reach import GO_GAIN, GO_RISE, go_signal
+from cortex_ik.reach import ReachSettings, check_targets, rollout
 
 __all__ = ["DirectIK", "MODES", "GRADIENTS"]
 
@@ -52,7 +55,6 @@ MODES = ("solve", "movement")
 GRADIENTS = ("unrolled", "implicit")
 
 
-#: Below this batch the per-op overhead of the expanded form outweighs its saving; ``net(q)`` is used.
 def _check_count(name: str, value, *, minimum: int = 0) -> int:
     if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
         raise ValueError(f"{name}: expected an int >= {minimum}, got {value!r}")
@@ -60,34 +62,39 @@ def _check_count(name: str, value, *, minimum: int = 0) -> int:
 
 
 class DirectIK(nn.Module):
-    """Fingertip targets (B, 3) → joint angles (B, n) through the learned DIRECT map (see the module docstring).
+    """Fingertip targets → joint angles through the learned DIRECT map (see the module docstring).
 
     Args:
-        finger: the kinematic chain (its joint limits clamp every step).
-        net: the trained :class:`~cortex_ik.direct.DirectNet` G(θ), (B, n) → (B, n, 3).
-        q0: (n,) default start posture, rad (default: the protocol's start posture for a 4-joint finger,
-            else the middle of the joint range); held as the buffer ``q0``.
+        finger: the plant: a :class:`~cortex_ik.kinematics.Finger` (targets (B, 3)) or a
+            :class:`~cortex_ik.hand.Hand` (targets (B, F, 3); a one-tip hand also takes (B, 3)).
+        net: the trained :class:`~cortex_ik.direct.DirectNet` G(θ) of that plant (a hand network for a hand).
+        q0: default start posture, rad: (n,) actuated angles in :attr:`joint_names` order (default: the protocol's
+            start posture, :func:`cortex_ik.protocol.default_start`); held as the buffer ``q0``.
         mode: ``"solve"`` or ``"movement"`` (default for :meth:`forward`).
         solve_steps: DIRECT fixed-point steps in solve mode.
         polish_steps: exact Gauss–Newton (pseudoinverse) steps after them, solve mode (0 = pure DIRECT).
         step_size: α of the solve-mode DIRECT steps.
         damping: λ, metres, of the polishing steps Jᵀ(JJᵀ + λ²I)⁻¹ (tiny: it only guards exact singularity).
-        dt, max_duration, min_duration, g0, beta, settle_speed: movement mode, as :func:`cortex_ik.reach.reach`
-            (s, s, s, 1/s, s², m/s).
+        settings: movement mode's loop parameters (:class:`cortex_ik.reach.ReachSettings`, default its defaults);
+            its fields may also be given one by one (``dt=``, ``max_duration=``, ``limit_aware=``...).
+            ``limit_aware`` plans around joints blocked at a limit as :func:`cortex_ik.reach.reach` does; solve
+            mode never does (it is for speed).
         early_exit: movement mode, stop once every finger has settled (one host sync every
             ``exit_check_every`` steps; skipped under ``torch.compile``, which then runs all
             ``max_duration / dt`` steps — the answer is the same, since settled fingers are frozen).
-        limit_aware: movement mode, plan around joints blocked at a limit as :func:`cortex_ik.reach.reach`
-            does by default (:class:`cortex_ik.limits.LimitAware`); solve mode never does (it is for speed).
         gradient: ``"unrolled"`` or ``"implicit"``.
-        device, dtype: factory arguments (default: the finger's).
+        device, dtype: where the layer lives (default: the plant's). If they differ from the plant's and the
+            network's, the layer holds converted copies: the caller's modules are never moved.
+
+    Attributes:
+        tips: the fingertip links, in target order. joint_names: the actuated joints, in output order.
 
     The output dtype and device are the module's (``.to``); targets are cast to them.
     """
 
     def __init__(
         self,
-        finger: Finger,
+        finger,
         net: DirectNet,
         *,
         q0=None,
@@ -96,26 +103,22 @@ class DirectIK(nn.Module):
         polish_steps: int = 0,
         step_size: float = 1.0,
         damping: float = 1e-6,
-        dt: float = 0.005,
-        max_duration: float = 1.5,
-        min_duration: float = 0.3,
-        g0: float = GO_GAIN,
-        beta: float = GO_RISE,
-        settle_speed: float = 1e-5,
-        limit_aware: bool = True,
+        settings: ReachSettings | None = None,
         early_exit: bool = True,
         exit_check_every: int = 10,
         gradient: str = "unrolled",
         device=None,
         dtype=None,
+        **options,
     ):
         super().__init__()
-        if not isinstance(finger, Finger):
-            raise ValueError(f"finger: expected a cortex_ik Finger, got {type(finger).__name__}")
+        if not (hasattr(finger, "fk") and hasattr(finger, "chain_shape")):
+            raise ValueError(f"finger: expected a cortex_ik Finger or Hand, got {type(finger).__name__}")
         if not isinstance(net, DirectNet):
             raise ValueError(f"net: expected a cortex_ik DirectNet, got {type(net).__name__}")
-        if net.n_joints != finger.n_joints:
-            raise ValueError(f"net: expected {finger.n_joints} joints like the finger, got {net.n_joints}")
+        if tuple(net.chain_shape) != tuple(finger.chain_shape) or net.n_joints != finger.width:
+            raise ValueError(f"net: expected a network for {(*finger.chain_shape, finger.width)} postures like the "
+                             f"{type(finger).__name__.lower()}'s, got {(*net.chain_shape, net.n_joints)}")
         self.mode = self._check_mode(mode)
         if gradient not in GRADIENTS:
             raise ValueError(f"gradient: expected one of {', '.join(GRADIENTS)}, got {gradient!r}")
@@ -123,28 +126,29 @@ class DirectIK(nn.Module):
         self.solve_steps = _check_count("solve_steps", solve_steps)
         self.polish_steps = _check_count("polish_steps", polish_steps)
         self.exit_check_every = _check_count("exit_check_every", exit_check_every, minimum=1)
-        for name, value in (("step_size", step_size), ("damping", damping), ("dt", dt),
-                            ("max_duration", max_duration), ("g0", g0), ("beta", beta),
-                            ("settle_speed", settle_speed)):
-            check_positive(name, value)
-        check_positive("min_duration", min_duration, allow_zero=True)
+        check_positive("step_size", step_size)
+        check_positive("damping", damping)
         self.step_size, self.damping = float(step_size), float(damping)
-        self.dt, self.max_duration, self.min_duration = float(dt), float(max_duration), float(min_duration)
-        self.g0, self.beta, self.settle_speed = float(g0), float(beta), float(settle_speed)
+        self.settings = (settings or ReachSettings()).with_options(**options)
         self.early_exit = bool(early_exit)
-        self.limit_aware = bool(limit_aware)
-        self.finger, self.net = finger, net
         dtype = dtype or finger.lower.dtype
-        device = device or finger.lower.device
+        device = torch.device(device) if device is not None else finger.lower.device
+        if finger.lower.dtype != dtype or finger.lower.device != device:
+            finger = copy.deepcopy(finger).to(device=device, dtype=dtype)
+        if net.w.dtype != dtype or net.w.device != device:
+            net = copy.deepcopy(net).to(device=device, dtype=dtype)
+        self.plant, self.net = finger, net
+        self._hand = hasattr(finger, "fingers")
         if q0 is None:
             from cortex_ik.protocol import default_start
 
-            q0 = default_start(finger)
+            q0 = self._flat(default_start(finger))
         q0 = as_float_tensor("q0", q0).to(dtype=dtype, device=device).reshape(-1)
-        check_last_dim("q0", q0, finger.n_joints, "start joint angles, rad")
+        if q0.shape != (self.n_joints,):
+            raise ValueError(f"q0: expected shape ({self.n_joints},) (start joint angles, rad, order "
+                             f"{', '.join(self.joint_names)}), got {tuple(q0.shape)}")
         check_finite("q0", q0)
         self.register_buffer("q0", q0)
-        self.to(device=device, dtype=dtype)
 
     @staticmethod
     def _check_mode(mode: str) -> str:
@@ -154,106 +158,116 @@ class DirectIK(nn.Module):
 
     @classmethod
     def from_checkpoint(cls, path: str | Path, *, urdf=None, device=None, dtype=None, **options) -> DirectIK:
-        """The layer of a ``train/babble.py`` checkpoint.
+        """The layer of a ``train/babble.py`` checkpoint (a finger's or a whole hand's).
 
         Args:
             path: the ``checkpoint.pt`` file.
             urdf: the robot file (default: the one the checkpoint names, else the shipped finger).
             device, dtype: where to build it (default: CPU, the dtype it was trained in).
-            **options: keyword options of :class:`DirectIK` (``mode``, ``solve_steps``, ...).
+            **options: keyword options of :class:`DirectIK` (``mode``, ``solve_steps``, ...); ``q0`` defaults to
+                the posture the checkpoint was trained from.
 
         Raises:
             ValueError: missing, corrupt or foreign checkpoint, or a URDF other than the one it was trained on.
         """
-        from cortex_ik.checkpoint import finger_and_net, load_checkpoint
+        from cortex_ik.checkpoint import hand_and_net, load_checkpoint
 
-        finger, net = finger_and_net(load_checkpoint(path), urdf=urdf, device=device, dtype=dtype)
-        return cls(finger, net, device=device, dtype=dtype, **options)
+        hand, net, q0 = hand_and_net(load_checkpoint(path), urdf=urdf, device=device, dtype=dtype)
+        options.setdefault("q0", hand.pack(q0))
+        return cls(hand, net, device=device, dtype=dtype, **options)
+
+    # ---------------------------------------------------------------------------------------------- shapes
+    @property
+    def finger(self):
+        """The :class:`~cortex_ik.kinematics.Finger` of a one-finger layer."""
+        if not self._hand:
+            return self.plant
+        if self.plant.n_fingers != 1:
+            raise ValueError(f"finger: this layer drives {self.plant.n_fingers} fingers; use layer.hand")
+        return self.plant.fingers[0]
+
+    @property
+    def hand(self):
+        """The :class:`~cortex_ik.hand.Hand` of a hand layer (None for a bare finger)."""
+        return self.plant if self._hand else None
+
+    @property
+    def tips(self) -> list[str]:
+        """Fingertip links, in the order of the targets' finger axis."""
+        return list(self.plant.tips) if self._hand else [self.plant.tip]
+
+    @property
+    def joint_names(self) -> list[str]:
+        """Actuated joints, in the output's order."""
+        return list(self.plant.joint_names)
 
     @property
     def n_joints(self) -> int:
-        """Number of joints n."""
-        return self.finger.n_joints
+        """Number of actuated joints n (the output's last axis)."""
+        return len(self.plant.joint_names)
+
+    def _flat(self, q: torch.Tensor) -> torch.Tensor:
+        return self.plant.pack(q) if self._hand else q
+
+    def _padded(self, q: torch.Tensor) -> torch.Tensor:
+        return self.plant.unpack(q) if self._hand else q
 
     # ----------------------------------------------------------------------------------------------------------
     def _inputs(self, target, q0) -> tuple[torch.Tensor, torch.Tensor, bool]:
         dtype, device = self.q0.dtype, self.q0.device
         target = as_float_tensor("target", target).to(dtype=dtype, device=device)
-        check_last_dim("target", target, 3, "fingertip targets, metres")
-        if target.ndim > 2:
-            raise ValueError(f"target: expected shape (B, 3) or (3,), got {tuple(target.shape)}")
-        single = target.ndim == 1
-        target = target.reshape(-1, 3)
-        n, batch = self.n_joints, target.shape[0]
+        if self._hand and self.plant.n_fingers == 1 and target.ndim in (1, 2) and target.shape[-1] == 3:
+            target = target[..., None, :]  # a one-tip hand takes (B, 3) like a finger
+            squeeze = target.ndim == 2
+        else:
+            squeeze = target.ndim == 1 + len(self.plant.chain_shape)
+        n = self.n_joints
         q0 = self.q0 if q0 is None else as_float_tensor("q0", q0).to(dtype=dtype, device=device)
-        check_last_dim("q0", q0, n, "start joint angles, rad")
-        if q0.ndim > 2 or (q0.ndim == 2 and q0.shape[0] not in (1, batch)):
-            raise ValueError(f"q0: expected shape ({n},) or ({batch}, {n}), got {tuple(q0.shape)}")
-        if not torch.compiler.is_compiling():  # a host sync: once per call, never inside the loop
-            check_finite("target", target)
-            check_finite("q0", q0)
-        return target, self.finger.clamp(q0.expand(batch, n)), single
+        if q0.shape[-1:] != (n,) or q0.ndim > 2:
+            raise ValueError(f"q0: expected shape ({n},) or (B, {n}) (start joint angles, rad, order "
+                             f"{', '.join(self.joint_names)}), got {tuple(q0.shape)}")
+        target, q, _ = check_targets(self.plant, target, self._padded(q0), dtype=dtype, device=device)
+        return target, q, squeeze
 
     def _polish(self, q: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
         """One exact Gauss–Newton step q + Jᵀ(JJᵀ + λ²I)⁻¹ (x_T − FK(q)), clamped."""
-        x, jac = self.finger.fk_and_jacobian(q)  # (B, 3), (B, 3, n)
-        eye = torch.eye(3, dtype=q.dtype, device=q.device)
-        jjt = jac @ jac.transpose(-1, -2) + self.damping**2 * eye  # (B, 3, 3)
-        y = torch.linalg.solve(jjt, (target - x)[..., None])  # (B, 3, 1)
-        return self.finger.clamp(q + (jac.transpose(-1, -2) @ y)[..., 0])
+        x, jac = self.plant._fk_and_jacobian(q)  # (B, *C, 3), (B, *C, 3, n)
+        return self.plant.clamp(q + damped_step(jac, target - x, self.damping))
 
     def _solve(self, q: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
         for _ in range(self.solve_steps):
-            err = target - self.finger.fk(q)  # (B, 3)
-            q = self.finger.clamp(q + self.step_size * (self.net(q) @ err[..., None])[..., 0])
+            err = target - self.plant._fk(q)  # (B, *C, 3)
+            q = self.plant.clamp(q + self.step_size * (self.net(q) @ err[..., None])[..., 0])
         for _ in range(self.polish_steps):
             q = self._polish(q, target)
         return q
 
     def _movement(self, q: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
-        # The loop of cortex_ik.reach.reach (closed loop, DIRECT controller), without storing the trajectory.
-        dt = self.dt
-        x = self.finger.fk(q)
-        active = torch.ones_like(q[:, :1])  # (B, 1) 1 while moving, 0 once settled
-        n_steps = max(1, round(self.max_duration / dt))
-        check = self.early_exit and not torch.compiler.is_compiling()
-        limited = LimitAware(self.net, self.finger) if self.limit_aware else None
-        for k in range(n_steps):
-            t = k * dt
-            command = go_signal(t, g0=self.g0, beta=self.beta) * (target - x)  # (B, 3)
-            if limited is not None:
-                dq = limited.rate(q, command) * dt  # (B, n)
-            else:
-                dq = (self.net(q) @ command[..., None])[..., 0] * dt  # (B, n)
-            q_next = self.finger.clamp(q + dq * active)
-            x_next = self.finger.fk(q_next)
-            if t + dt >= self.min_duration:
-                moving = (x_next - x).detach().norm(dim=-1, keepdim=True) / dt >= self.settle_speed
-                active = active * moving.to(active.dtype)
-            q, x = q_next, x_next
-            if check and (k + 1) % self.exit_check_every == 0 and not bool(active.any()):
-                break
-        return q
+        every = self.exit_check_every if self.early_exit else 0
+        qs, _, _, _ = rollout(self.plant, self.net, target, q, self.settings, record=False, exit_check_every=every)
+        return qs[-1]
 
     def _implicit(self, q_star: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
         """q* + G(JG)⁻¹(x_T − FK(q*)) with q* held fixed: ∂q/∂x = G(JG)⁻¹, a right inverse of J."""
         q_star = q_star.detach()
-        x, jac = self.finger.fk_and_jacobian(q_star)
-        g = self.net(q_star)  # (B, n, 3)
-        y = torch.linalg.solve(jac @ g, (target - x)[..., None])  # (B, 3, 1)
-        return self.finger.clamp(q_star + (g @ y)[..., 0])
+        x, jac = self.plant._fk_and_jacobian(q_star)
+        g = self.net(q_star)  # (B, *C, n, 3)
+        y = torch.linalg.solve(jac @ g, (target - x)[..., None])  # (B, *C, 3, 1)
+        return self.plant.clamp(q_star + (g @ y)[..., 0])
 
     def forward(self, target, q0=None, *, mode: str | None = None) -> torch.Tensor:
-        """Joint angles that put the fingertip on ``target``.
+        """Joint angles that put the fingertips on ``target``.
 
         Args:
-            target: (B, 3) or (3,) fingertip targets, metres, root frame.
-            q0: (n,) or (B, n) start postures, rad (default: the ``q0`` buffer).
+            target: (B, 3) or (3,) fingertip targets of a finger, or (B, F, 3) / (F, 3) whole-hand frames in
+                :attr:`tips` order; metres, base frame.
+            q0: (n,) or (B, n) start postures, rad, :attr:`joint_names` order (default: the ``q0`` buffer).
             mode: ``"solve"`` or ``"movement"`` (default: the module's ``mode``).
 
         Returns:
-            (B, n) joint angles, rad, inside the joint limits ((n,) for a (3,) target). An unreachable
-            target gives the finite posture the loop stops at.
+            (B, n) joint angles, rad, inside the joint limits ((n,) for an unbatched target). An unreachable
+            target gives the finite posture the loop stops at: for a hand frame the closest posture the
+            loop finds, each finger on its own.
 
         Raises:
             ValueError: wrong shape, non-finite values, or an unknown mode.
@@ -267,8 +281,9 @@ class DirectIK(nn.Module):
             q = self._implicit(q, target)
         else:
             q = run(q, target)
+        q = self._flat(q)
         return q[0] if single else q
 
     def extra_repr(self) -> str:
-        return (f"mode={self.mode!r}, solve_steps={self.solve_steps}, polish_steps={self.polish_steps}, "
-                f"gradient={self.gradient!r}")
+        return (f"tips={self.tips}, mode={self.mode!r}, solve_steps={self.solve_steps}, "
+                f"polish_steps={self.polish_steps}, gradient={self.gradient!r}")

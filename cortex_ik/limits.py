@@ -29,17 +29,19 @@ and, where B is not empty, replaces dθ₀ by one of two plans (``method``):
   refining the blocked set ``iterations − 1`` times (a free joint the re-plan pushes out joins it; a blocked
   joint along which the remaining error pulls inward, (Aᵀ(u − A dθ))_i, leaves it).
 
-A (3, n) is the controller's forward model: the true Jacobian J(θ) for the Jacobian baselines
-(:class:`~cortex_ik.reach.PinvController`, whose re-plan has λ = 0, and :class:`~cortex_ik.reach.DLSController`,
-with its own λ), and for a learned map, which has no Jacobian, the network's own forward-model estimate
-A = G⁺ = (GᵀG)⁻¹Gᵀ (G ≈ J⁺ ⇒ G⁺ ≈ J). With ``keep_speed`` the limit-aware rate is never faster (2-norm) than
-the plain plan's: limit awareness redirects the movement, it does not speed it up. Items with no blocked joint
+A (3, n) is the controller's own forward model and λ its own re-plan damping (:mod:`cortex_ik.controllers`):
+the true Jacobian J(θ) for the Jacobian baselines (:class:`~cortex_ik.controllers.PinvController`, whose re-plan
+has λ = 0, and :class:`~cortex_ik.controllers.DLSController`, with its own λ), and for a learned map, which has no
+Jacobian, the network's own forward-model estimate A = G⁺ = (GᵀG)⁻¹Gᵀ (G ≈ J⁺ ⇒ G⁺ ≈ J). With ``keep_speed``
+the limit-aware rate is never faster (2-norm) than the plain plan's: limit awareness redirects the movement, it
+does not speed it up. Items with no blocked joint
 get exactly dθ₀, so away from the limits a wrapped controller is the plain controller, bit for bit.
 
 Everything is batched with masks: no per-item Python loop; in eager mode one host sync per step skips the
 planning when no joint is blocked (under torch.compile the masks alone decide). The ``"project"`` plans and the
 damped re-plans are smooth in θ, u and the network's parameters (the blocked set itself is piecewise constant);
-the pseudoinverse re-plan uses ``torch.linalg.pinv`` as :class:`~cortex_ik.reach.PinvController` does.
+the pseudoinverse re-plan uses ``torch.linalg.pinv`` as :class:`~cortex_ik.controllers.PinvController` does.
+Shapes follow the plant: (B, n) for a finger, (B, F, W) for a hand.
 """
 
 from __future__ import annotations
@@ -47,16 +49,12 @@ from __future__ import annotations
 import torch
 
 from cortex_ik._validate import check_int, check_positive
-from cortex_ik.kinematics import Finger
-from cortex_ik.reach import DLS_DAMPING_M, DLSController, PinvController
+from cortex_ik.controllers import LEARNED_DAMPING_M, forward_model, replan_damping
 
 __all__ = ["LimitAware", "METHODS", "LEARNED_DAMPING_M", "PROJECTION_DAMPING_M", "LIMIT_TOL_RAD"]
 
 #: The ways :class:`LimitAware` can plan around blocked joints (see the module docstring).
 METHODS = ("project", "replan")
-#: Damping λ, metres, of a learned map's ``"replan"``: the DLS baseline's, so the re-plan stays bounded where
-#: A·S loses rank (the blocked joints were the only ones that could move the tip some way).
-LEARNED_DAMPING_M = DLS_DAMPING_M
 #: ε, metres, of the ``"project"`` range projection: small beside the free columns' ~0.01–0.1 m/rad, it only
 #: keeps the projection smooth and finite where A·S loses rank.
 PROJECTION_DAMPING_M = 1e-4
@@ -64,23 +62,9 @@ PROJECTION_DAMPING_M = 1e-4
 LIMIT_TOL_RAD = 1e-9
 
 
-def _learned_forward_model(gain: torch.Tensor) -> torch.Tensor:
-    """A = G⁺ = (GᵀG)⁻¹Gᵀ, (B, 3, n), of a learned map G (B, n, 3).
-
-    A ridge of machine-epsilon size relative to GᵀG keeps a rank-deficient G (an untrained network's G = 0)
-    finite: A = 0, and every plan built on it is then 0 too.
-    """
-    gt = gain.transpose(-1, -2)  # (B, 3, n)
-    gtg = gt @ gain  # (B, 3, 3)
-    eye = torch.eye(3, dtype=gain.dtype, device=gain.device)
-    scale = gtg.diagonal(dim1=-2, dim2=-1).mean(-1)[..., None, None]  # (B, 1, 1)
-    ridge = torch.finfo(gain.dtype).eps * scale + torch.finfo(gain.dtype).tiny
-    return torch.linalg.solve(gtg + ridge * eye, gt)  # (B, 3, n)
-
-
 def _speed_scale(dq: torch.Tensor, plain: torch.Tensor) -> torch.Tensor:
-    """min(1, ‖plain‖/‖dq‖), (B, 1), from squared norms, with a finite gradient where it is 1."""
-    d2 = dq.pow(2).sum(-1, keepdim=True)  # (B, 1)
+    """min(1, ‖plain‖/‖dq‖), (..., 1), from squared norms, with a finite gradient where it is 1."""
+    d2 = dq.pow(2).sum(-1, keepdim=True)  # (..., 1)
     p2 = plain.pow(2).sum(-1, keepdim=True)
     tiny = torch.finfo(dq.dtype).tiny
     ratio = torch.where(d2 > p2, p2 / d2.clamp_min(tiny), torch.ones_like(d2))
@@ -91,13 +75,13 @@ class LimitAware:
     """A controller that plans around the joints blocked at their limits (see the module docstring).
 
     Args:
-        controller: a callable (B, n) joint angles → (B, n, 3) matrix G, e.g.
-            :class:`~cortex_ik.reach.DirectController`, :class:`~cortex_ik.reach.PinvController`,
-            :class:`~cortex_ik.reach.DLSController`.
-        finger: the kinematic chain whose limits (and, for the Jacobian baselines, Jacobian) are used.
+        controller: a callable (..., n) joint angles → (..., n, 3) matrix G, e.g.
+            :class:`~cortex_ik.controllers.DirectController`, :class:`~cortex_ik.controllers.PinvController`,
+            :class:`~cortex_ik.controllers.DLSController`.
+        finger: the plant (a :class:`~cortex_ik.kinematics.Finger` or :class:`~cortex_ik.hand.Hand`) whose limits
+            are used.
         method: ``"project"`` (default) or ``"replan"``, see :data:`METHODS`.
-        damping: λ of a learned map's ``"replan"``, metres (default :data:`LEARNED_DAMPING_M`); the Jacobian
-            baselines use their own (0 for the pseudoinverse, the controller's λ for DLS).
+        damping: λ of the ``"replan"`` solves, metres (default: the controller's own, 0 for the pseudoinverse).
         iterations: plans per step (≥ 1); each one after the first refines the blocked set once.
         keep_speed: scale a limit-aware rate down to the plain plan's 2-norm where it is faster.
         tol_rad: distance from a limit, rad, within which a joint counts as on it.
@@ -109,12 +93,12 @@ class LimitAware:
         ValueError: a bad argument.
     """
 
-    def __init__(self, controller, finger: Finger, *, method: str = "project", damping: float | None = None,
+    def __init__(self, controller, finger, *, method: str = "project", damping: float | None = None,
                  iterations: int = 2, keep_speed: bool = True, tol_rad: float = LIMIT_TOL_RAD):
         if not callable(controller):
             raise ValueError(f"controller: expected a callable q -> G(q), got {type(controller).__name__}")
-        if not isinstance(finger, Finger):
-            raise ValueError(f"finger: expected a Finger, got {type(finger).__name__}")
+        if not (hasattr(finger, "lower") and hasattr(finger, "upper") and hasattr(finger, "fk")):
+            raise ValueError(f"finger: expected a Finger or Hand, got {type(finger).__name__}")
         if method not in METHODS:
             raise ValueError(f"method: expected one of {', '.join(METHODS)}, got {method!r}")
         if damping is not None:
@@ -129,77 +113,71 @@ class LimitAware:
         self.iterations = int(iterations)
         self.keep_speed = keep_speed
         self.tol_rad = float(tol_rad)
-        if isinstance(controller, PinvController):
-            self.model, self.damping = "jacobian", 0.0
-        elif isinstance(controller, DLSController):
-            self.model, self.damping = "jacobian", controller.damping
-        else:
-            self.model = "learned"
-            self.damping = LEARNED_DAMPING_M if damping is None else float(damping)
+        self.damping = replan_damping(controller) if damping is None else float(damping)
         self.name = f"{getattr(controller, 'name', type(controller).__name__)}+limits"
 
     def __call__(self, q: torch.Tensor) -> torch.Tensor:
-        """The plain controller's G(θ), (B, n, 3)."""
+        """The plain controller's G(θ), (..., n, 3)."""
         return self.controller(q)
 
     def forward_model(self, q: torch.Tensor, gain: torch.Tensor | None = None) -> torch.Tensor:
-        """The forward model A(θ), (B, 3, n) m/rad: J(θ), or G(θ)⁺ for a learned map (``gain``: G if known)."""
-        if self.model == "jacobian":
-            return self.finger.jacobian(q)
-        return _learned_forward_model(self.controller(q) if gain is None else gain)
+        """The controller's forward model A(θ), (..., 3, n) m/rad (``gain``: G if known)."""
+        return forward_model(self.controller, q, gain)
 
     def _project(self, gain, model, free, command) -> torch.Tensor:
-        """dθ = S G P u, P the ε-damped projection onto the range of A·S, (B, n)."""
-        s = free.to(model.dtype)  # (B, n)
-        masked = model * s[:, None, :]  # (B, 3, n) A·S
-        mmt = masked @ masked.transpose(-1, -2)  # (B, 3, 3)
+        """dθ = S G P u, P the ε-damped projection onto the range of A·S, (..., n)."""
+        s = free.to(model.dtype)  # (..., n)
+        masked = model * s[..., None, :]  # (..., 3, n) A·S
+        mmt = masked @ masked.transpose(-1, -2)  # (..., 3, 3)
         eye = torch.eye(3, dtype=model.dtype, device=model.device)
-        reachable = mmt @ torch.linalg.solve(mmt + PROJECTION_DAMPING_M**2 * eye, command[..., None])  # (B, 3, 1)
+        reachable = mmt @ torch.linalg.solve(mmt + PROJECTION_DAMPING_M**2 * eye, command[..., None])  # (..., 3, 1)
         return (gain @ reachable)[..., 0] * s
 
     def _replan(self, model, free, command) -> torch.Tensor:
-        """dθ = S Aᵀ(A S Aᵀ + λ²I)⁻¹ u (λ = 0: (A S)⁺ u), (B, n)."""
-        masked = model * free[:, None, :].to(model.dtype)  # (B, 3, n) A·S
+        """dθ = S Aᵀ(A S Aᵀ + λ²I)⁻¹ u (λ = 0: (A S)⁺ u), (..., n)."""
+        masked = model * free[..., None, :].to(model.dtype)  # (..., 3, n) A·S
         if self.damping == 0.0:
             return (torch.linalg.pinv(masked) @ command[..., None])[..., 0]
         eye = torch.eye(3, dtype=model.dtype, device=model.device)
-        a = masked @ masked.transpose(-1, -2) + self.damping**2 * eye  # (B, 3, 3)
+        a = masked @ masked.transpose(-1, -2) + self.damping**2 * eye  # (..., 3, 3)
         return (masked.transpose(-1, -2) @ torch.linalg.solve(a, command[..., None]))[..., 0]
 
-    def rate(self, q: torch.Tensor, command: torch.Tensor) -> torch.Tensor:
+    def rate(self, q: torch.Tensor, command: torch.Tensor, gain: torch.Tensor | None = None) -> torch.Tensor:
         """The limit-aware joint rate for a spatial command.
 
         Args:
-            q: (B, n) joint angles, rad.
-            command: (B, 3) spatial velocity command u, m/s (in the loop, g(t)(x_T − x)).
+            q: (B, *chain, n) joint angles, rad (``*chain`` = the hand's finger axis, if any).
+            command: (B, *chain, 3) spatial velocity command u, m/s (in the loop, g(t)(x_T − x)).
+            gain: G(θ) if the caller already has it.
 
         Returns:
-            (B, n) joint rates dθ/dt, rad/s: G(θ) u where no joint is blocked, otherwise the ``method``'s plan
-            over the free joints; a joint on a limit never gets a rate pushing it further out.
+            (B, *chain, n) joint rates dθ/dt, rad/s: G(θ) u where no joint is blocked, otherwise the ``method``'s
+            plan over the free joints; a joint on a limit never gets a rate pushing it further out.
 
         Raises:
             ValueError: ``q`` or ``command`` of the wrong shape.
         """
-        n = self.finger.n_joints
-        if q.ndim != 2 or q.shape[-1] != n:
-            raise ValueError(f"q: expected shape (B, {n}) (joint angles, rad), got {tuple(q.shape)}")
-        if tuple(command.shape) != (q.shape[0], 3):
-            raise ValueError(f"command: expected shape ({q.shape[0]}, 3) (spatial velocity, m/s), "
+        item = (*self.finger.chain_shape, self.finger.width)
+        if q.ndim != len(item) + 1 or tuple(q.shape[1:]) != item:
+            shape = ", ".join(["B", *map(str, item)])
+            raise ValueError(f"q: expected shape ({shape}) (joint angles, rad), got {tuple(q.shape)}")
+        if tuple(command.shape) != (*q.shape[:-1], 3):
+            raise ValueError(f"command: expected shape {(*q.shape[:-1], 3)} (spatial velocity, m/s), "
                              f"got {tuple(command.shape)}")
-        gain = self.controller(q)  # (B, n, 3)
-        plain = (gain @ command[..., None])[..., 0]  # (B, n)
-        at_lower = q <= self.finger.lower + self.tol_rad  # (B, n)
+        gain = self.controller(q) if gain is None else gain  # (..., n, 3)
+        plain = (gain @ command[..., None])[..., 0]  # (..., n)
+        at_lower = q <= self.finger.lower + self.tol_rad  # (..., n)
         at_upper = q >= self.finger.upper - self.tol_rad
 
         def outward(dq):
             return (at_lower & (dq < 0)) | (at_upper & (dq > 0))
 
-        blocked = outward(plain)  # (B, n)
+        blocked = outward(plain)  # (..., n)
         if not torch.compiler.is_compiling() and not bool(blocked.any()):
             # Nothing blocked: the answer is the plain plan (as the final torch.where would give); skip the
             # forward model and the solves. Eager only: one host sync, which the reaching loop pays anyway.
             return plain
-        model = self.forward_model(q, gain)  # (B, 3, n)
+        model = self.forward_model(q, gain)  # (..., 3, n)
         if self.method == "project":
             dq = self._project(gain, model, ~blocked, command)
             for _ in range(self.iterations - 1):  # a free joint the new plan pushes out is blocked too
@@ -208,8 +186,8 @@ class LimitAware:
         else:
             dq = self._replan(model, ~blocked, command)
             for _ in range(self.iterations - 1):
-                residual = command - (model @ dq[..., None])[..., 0]  # (B, 3)
-                descent = (model.transpose(-1, -2) @ residual[..., None])[..., 0]  # (B, n)
+                residual = command - (model @ dq[..., None])[..., 0]  # (..., 3)
+                descent = (model.transpose(-1, -2) @ residual[..., None])[..., 0]  # (..., n)
                 blocked = (blocked & outward(descent)) | outward(dq)
                 dq = self._replan(model, ~blocked, command)
         dq = torch.where(outward(dq), torch.zeros_like(dq), dq)  # whatever still pushes out is stopped

@@ -1,14 +1,16 @@
 """TensorBoard logging of a babbling run: the tags ``train/babble.py`` writes.
 
 Scalars (step = babbling movements so far):
-``reach_error_mm/all``, ``/back``, ``/middle``, ``/front`` (closed-loop mean over the plane's targets),
-``reach_error_mm/all_sd``, ``reach_error_mm/open_loop``, ``inverse_error/jg_minus_i``, ``babbling/loss``;
-at the end ``phase/{early,middle,late}_{mean,sd}_mm``, the hparams with the final metrics, and the figure
-``figures/center_out``.
+``reach_error_mm/all``, ``/back``, ``/middle``, ``/front`` (closed-loop mean over the plane's targets, every
+finger pooled), ``reach_error_mm/<tip>`` (each finger's own mean), ``reach_error_mm/all_sd``,
+``reach_error_mm/open_loop``, ``inverse_error/jg_minus_i`` (mean over fingers), ``inverse_error/<tip>``,
+``babbling/loss``; at the end ``phase/{early,middle,late}_{mean,sd}_mm``, the hparams with the final metrics,
+and the figure ``figures/center_out`` (``figures/hand`` for several fingers).
 """
 
 from __future__ import annotations
 
+import torch
 from torch.utils.tensorboard import SummaryWriter
 
 __all__ = ["RunLogger", "SCALAR_TAGS"]
@@ -27,22 +29,33 @@ SCALAR_TAGS = (
 
 
 class RunLogger:
-    """A SummaryWriter that knows the protocol's planes."""
+    """A SummaryWriter that knows the protocol's planes and the hand's tips.
 
-    def __init__(self, logdir, planes: list[str], *, purge_step: int | None = None):
+    Args:
+        logdir: the run folder.
+        planes: per finger, the plane label of each of its targets (:attr:`cortex_ik.training.Evaluator.planes`).
+        tips: the fingers' tip links, in the records' finger order.
+        purge_step: drop events at or after this step (a resumed run).
+    """
+
+    def __init__(self, logdir, planes: list[list[str]], tips: list[str], *, purge_step: int | None = None):
         self.writer = SummaryWriter(log_dir=str(logdir), purge_step=purge_step)
         self.planes = planes
+        self.tips = list(tips)
 
     def log_eval(self, rec: dict) -> None:
-        """Log one evaluation record of :class:`~cortex_ik.training.Trainer`."""
+        """Log one evaluation record of :class:`~cortex_ik.training.Trainer` (errors (T, F))."""
         step, err = rec["movements"], rec["reach_error_mm"]
         w = self.writer
         w.add_scalar("reach_error_mm/all", float(err.mean()), step)
         w.add_scalar("reach_error_mm/all_sd", float(err.std(unbiased=False)), step)
         for plane in ("back", "middle", "front"):
-            sel = [i for i, p in enumerate(self.planes) if p == plane]
-            if sel:
-                w.add_scalar(f"reach_error_mm/{plane}", float(err[sel].mean()), step)
+            vals = [err[t, f] for f, labels in enumerate(self.planes) for t, p in enumerate(labels) if p == plane]
+            if vals:
+                w.add_scalar(f"reach_error_mm/{plane}", float(torch.stack(vals).mean()), step)
+        for f, tip in enumerate(self.tips):
+            w.add_scalar(f"reach_error_mm/{tip}", float(err[:, f].mean()), step)
+            w.add_scalar(f"inverse_error/{tip}", float(rec["inverse_error_fingers"][f]), step)
         w.add_scalar("reach_error_mm/open_loop", float(rec["open_loop_error_mm"].mean()), step)
         w.add_scalar("inverse_error/jg_minus_i", rec["inverse_error"], step)
         if rec["loss"] == rec["loss"]:  # NaN before the first update

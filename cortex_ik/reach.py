@@ -9,6 +9,8 @@ Bullock & Grossberg 1988):
 
 Where joints rest on a limit and the plan pushes them further out, the step is re-planned over the joints
 that can still move (:class:`cortex_ik.limits.LimitAware`, on by default for every controller alike).
+The loop's parameters live in one :class:`ReachSettings`, shared with :class:`cortex_ik.ik.DirectIK`'s movement
+mode, which runs the same :func:`rollout`.
 
 Time is simulated seconds. The same loop takes the learned DIRECT map, the Moore–Penrose
 pseudoinverse J⁺ of the forward-kinematics Jacobian, or damped least squares
@@ -16,35 +18,39 @@ Jᵀ(JJᵀ + λ²I)⁻¹, so every comparison is like for like. In *open loop* t
 planned once at the start, d = x_T − x(0), and executed without visual feedback:
 dθ = G(θ) · d · ṡ(t) dt with ṡ = g / ∫g, so a perfect inverse map lands exactly on the target and
 the end error measures the map itself.
+
+The plant is a :class:`~cortex_ik.kinematics.Finger` ((B, n) postures, (B, 3) targets) or a
+:class:`~cortex_ik.hand.Hand` ((B, F, W) padded postures, (B, F, 3) targets: every finger reaches its own target
+at once); the loop is the same, written on the trailing axes.
 """
 
 from __future__ import annotations
 
-from dataclasses import dataclass
+from dataclasses import dataclass, fields, replace
 
 import torch
 
 from cortex_ik._validate import NonFiniteError, as_float_tensor, check_finite, check_last_dim, check_positive
-from cortex_ik.kinematics import Finger
+from cortex_ik.controllers import DLS_DAMPING_M, DirectController, DLSController, PinvController
+from cortex_ik.limits import LimitAware
 
 __all__ = [
     "ReachResult",
+    "ReachSettings",
     "go_signal",
     "reach",
+    "rollout",
     "DirectController",
     "PinvController",
     "DLSController",
     "DLS_DAMPING_M",
     "REACHED_TOL_MM",
+    "GO_GAIN",
+    "GO_RISE",
 ]
 
-#: Damped-least-squares damping λ in metres (J is in m/rad): small beside the finger's
-#: ~0.1 m reach, so away from singularities DLS ≈ J⁺, yet it bounds ‖G‖ ≤ 1/(2λ) rad/m.
-DLS_DAMPING_M = 0.005
 #: A target counts as reached when the final fingertip error is within this many millimetres.
 REACHED_TOL_MM = 0.1
-
-
 #: GO-signal gain g0, 1/s, and rise constant β, s². Chosen by measurement (18 centre-out reaches, learned
 #: map): speed peaks at 0.41–0.43 of the movement time (a bell, not the 0.33 of a fast-rising GO), every
 #: profile single-peaked, movements settle in 0.66–0.77 s, errors ≤ 0.001 mm.
@@ -57,66 +63,58 @@ def go_signal(t: torch.Tensor | float, *, g0: float = GO_GAIN, beta: float = GO_
     return g0 * t * t / (beta + t * t)
 
 
-class DirectController:
-    """G(θ) from a trained :class:`~cortex_ik.direct.DirectNet`."""
+@dataclass(frozen=True)
+class ReachSettings:
+    """The reaching loop's parameters, one place for :func:`reach`, :class:`~cortex_ik.ik.DirectIK` and the scripts."""
 
-    name = "direct"
+    dt: float = 0.005  # integration step, s
+    max_duration: float = 1.5  # the longest movement, s (open loop: its exact duration)
+    min_duration: float = 0.3  # a closed-loop movement cannot settle before this, s (the GO signal starts at 0)
+    g0: float = GO_GAIN  # GO signal gain, 1/s
+    beta: float = GO_RISE  # GO signal rise constant, s²
+    settle_speed: float = 1e-5  # a finger has settled once its fingertip moves slower than this, m/s
+    tol_mm: float = REACHED_TOL_MM  # the reached tolerance on the final error, mm
+    limit_aware: bool = True  # plan around joints blocked at a limit (cortex_ik.limits.LimitAware)
 
-    def __init__(self, net):
-        if not callable(net):
-            raise ValueError(f"net: expected a DirectNet (a callable q -> G(q)), got {type(net).__name__}")
-        self.net = net
+    def __post_init__(self):
+        for name in ("dt", "max_duration", "g0", "beta", "settle_speed", "tol_mm"):
+            check_positive(name, getattr(self, name))
+        check_positive("min_duration", self.min_duration, allow_zero=True)
+        if not isinstance(self.limit_aware, bool):
+            raise ValueError(f"limit_aware: expected True or False, got {self.limit_aware!r}")
 
-    def __call__(self, q: torch.Tensor) -> torch.Tensor:
-        return self.net(q)  # (B, n, 3)
+    @classmethod
+    def names(cls) -> tuple[str, ...]:
+        return tuple(f.name for f in fields(cls))
 
+    def with_options(self, **options) -> ReachSettings:
+        """A copy with some fields replaced (validated); unknown names are a ``ValueError``."""
+        unknown = sorted(set(options) - set(self.names()))
+        if unknown:
+            raise ValueError(f"{unknown[0]}: not a reaching option (expected one of {', '.join(self.names())})")
+        return replace(self, **options) if options else self
 
-class PinvController:
-    """G(θ) = J⁺(θ), the Moore–Penrose pseudoinverse of the positional Jacobian."""
-
-    name = "pinv"
-
-    def __init__(self, finger: Finger):
-        if not isinstance(finger, Finger):
-            raise ValueError(f"finger: expected a Finger, got {type(finger).__name__}")
-        self.finger = finger
-
-    def __call__(self, q: torch.Tensor) -> torch.Tensor:
-        return torch.linalg.pinv(self.finger.jacobian(q))  # (B, n, 3)
-
-
-class DLSController:
-    """G(θ) = Jᵀ(JJᵀ + λ²I)⁻¹, damped least squares with damping λ metres (default :data:`DLS_DAMPING_M`)."""
-
-    name = "dls"
-
-    def __init__(self, finger: Finger, damping: float = DLS_DAMPING_M):
-        check_positive("damping", damping)
-        if not isinstance(finger, Finger):
-            raise ValueError(f"finger: expected a Finger, got {type(finger).__name__}")
-        self.finger = finger
-        self.damping = float(damping)
-
-    def __call__(self, q: torch.Tensor) -> torch.Tensor:
-        jac = self.finger.jacobian(q)  # (B, 3, n)
-        eye = torch.eye(jac.shape[-2], dtype=jac.dtype, device=jac.device)
-        jjt = jac @ jac.transpose(-1, -2) + self.damping**2 * eye  # (B, 3, 3)
-        return torch.linalg.solve(jjt, jac).transpose(-1, -2)  # (B, n, 3)
+    @property
+    def n_steps(self) -> int:
+        """Integration steps of the longest movement."""
+        return max(1, round(self.max_duration / self.dt))
 
 
 @dataclass
 class ReachResult:
     """Trajectories and outcome of a batch of reaches.
 
+    ``*C`` below is the plant's chain shape: () for a finger, (F,) for a hand (one reach per finger and item).
+
     Attributes:
         t: (T,) times, s (t[0] = 0 is the start).
-        q: (T, B, n) joint angles, rad; a finger that settled early holds its final posture.
-        x: (T, B, 3) fingertip positions, metres.
-        target: (B, 3) targets, metres.
-        error_mm: (B,) final fingertip–target distance, mm.
-        reached: (B,) bool, ``error_mm <= tol_mm``.
-        steps: (B,) integration steps until the finger settled (or the maximum).
-        peak_joint_speed: (B,) largest absolute joint angular velocity over the movement, rad/s.
+        q: (T, B, *C, n) joint angles, rad; a finger that settled early holds its final posture.
+        x: (T, B, *C, 3) fingertip positions, metres.
+        target: (B, *C, 3) targets, metres (the last target of a schedule).
+        error_mm: (B, *C) final fingertip–target distance, mm.
+        reached: (B, *C) bool, ``error_mm <= tol_mm``.
+        steps: (B, *C) integration steps until the finger settled (or the maximum).
+        peak_joint_speed: (B, *C) largest absolute joint angular velocity over the movement, rad/s.
     """
 
     t: torch.Tensor
@@ -130,12 +128,12 @@ class ReachResult:
 
     @property
     def final_q(self) -> torch.Tensor:
-        """(B, n) final joint angles, rad."""
+        """(B, *C, n) final joint angles, rad."""
         return self.q[-1]
 
     @property
     def final_x(self) -> torch.Tensor:
-        """(B, 3) final fingertip positions, metres."""
+        """(B, *C, 3) final fingertip positions, metres."""
         return self.x[-1]
 
 
@@ -144,48 +142,142 @@ def _controller_error(controller) -> ValueError:
     return ValueError(f"controller: {name!r} produced NaN/inf joint rotations (a network with non-finite weights?)")
 
 
-def _check_controller_output(gain, batch: int, n: int) -> None:
-    if not isinstance(gain, torch.Tensor) or tuple(gain.shape) != (batch, n, 3):
+def _check_controller_output(gain, q: torch.Tensor) -> None:
+    want = (*q.shape, 3)
+    if not isinstance(gain, torch.Tensor) or tuple(gain.shape) != want:
         got = tuple(gain.shape) if isinstance(gain, torch.Tensor) else type(gain).__name__
-        raise ValueError(f"controller: expected a ({batch}, {n}, 3) matrix G(q) for a ({batch}, {n}) q, got {got}")
+        raise ValueError(f"controller: expected a {want} matrix G(q) for a {tuple(q.shape)} q, got {got}")
 
 
-def reach(
-    finger: Finger,
-    controller,
-    target,
-    q0=None,
-    *,
-    dt: float = 0.005,
-    max_duration: float = 1.5,
-    min_duration: float = 0.3,
-    g0: float = GO_GAIN,
-    beta: float = GO_RISE,
-    settle_speed: float = 1e-5,
-    open_loop: bool = False,
-    tol_mm: float = REACHED_TOL_MM,
-    limit_aware: bool = True,
-) -> ReachResult:
+def check_targets(plant, target, q0, *, dtype=None, device=None) -> tuple[torch.Tensor, torch.Tensor, bool]:
+    """Validate and broadcast a batch of targets and start postures for ``plant``.
+
+    Args:
+        plant: a Finger or a Hand.
+        target: (B, *C, 3) or (*C, 3) targets, metres.
+        q0: (B, *C, n) or (*C, n) start postures, rad, or None (the protocol's default start).
+
+    Returns:
+        ``target`` (B, *C, 3), ``q0`` (B, *C, n) clamped to the limits, and whether the target had no batch axis.
+
+    Raises:
+        ValueError: a wrong shape or a non-finite value (one host sync each, once per call).
+    """
+    from cortex_ik.protocol import default_start  # protocol is data; it imports nothing of the loop
+
+    dtype = dtype or plant.lower.dtype
+    device = device or plant.lower.device
+    item = tuple(plant.chain_shape)
+    target = as_float_tensor("target", target).to(dtype=dtype, device=device)
+    check_last_dim("target", target, 3, "fingertip targets, metres")
+    if target.ndim not in (len(item) + 1, len(item) + 2) or tuple(target.shape[-1 - len(item):-1]) != item:
+        want = ", ".join(map(str, (*item, 3)))
+        raise ValueError(f"target: expected shape (B, {want}) or ({want}), got {tuple(target.shape)}")
+    single = target.ndim == len(item) + 1
+    target = target.reshape(-1, *item, 3)
+    batch, n = target.shape[0], plant.width
+    if q0 is None:
+        q0 = default_start(plant)
+    q0 = as_float_tensor("q0", q0).to(dtype=dtype, device=device)
+    check_last_dim("q0", q0, n, "start joint angles, rad")
+    ok = (q0.ndim == len(item) + 1 or (q0.ndim == len(item) + 2 and q0.shape[0] in (1, batch)))
+    if not ok or tuple(q0.shape[-1 - len(item):-1]) != item:
+        want = ", ".join(map(str, (*item, n)))
+        raise ValueError(f"q0: expected shape ({want}) or ({batch}, {want}), got {tuple(q0.shape)}")
+    if not torch.compiler.is_compiling():
+        check_finite("target", target)
+        check_finite("q0", q0)
+    return target, plant.clamp(q0.expand(batch, *item, n)), single
+
+
+def _rate_fn(plant, controller, settings: ReachSettings):
+    """(q, command) → joint rate (..., n), through :class:`~cortex_ik.limits.LimitAware` if asked for."""
+    if hasattr(controller, "rate"):
+        return controller.rate
+    if settings.limit_aware:
+        return LimitAware(controller, plant).rate
+    return lambda q, command: (controller(q) @ command[..., None])[..., 0]
+
+
+def rollout(plant, controller, target: torch.Tensor, q: torch.Tensor, settings: ReachSettings, *,
+            open_loop: bool = False, record: bool = True, exit_check_every: int = 1):
+    """The GO-gated loop (the module docstring), on checked inputs; the one implementation of a reach.
+
+    Args:
+        plant: a Finger or Hand.
+        controller: callable (B, *C, n) → (B, *C, n, 3), or an object with ``rate(q, command)``.
+        target: (B, *C, 3) targets, metres. q: (B, *C, n) start postures inside the limits, rad.
+        settings: the loop's parameters.
+        open_loop: plan the direction once, no visual feedback.
+        record: keep the trajectory (``reach``); off, only the final state is kept (``DirectIK``).
+        exit_check_every: look every this many steps whether every finger has settled (one host sync; skipped
+            under torch.compile, which then runs every step; settled fingers are frozen, so the answer is the same).
+
+    Returns:
+        ``(qs, xs, steps, peak)``: the lists of postures and fingertips (only the last if not ``record``), the
+        steps until each finger settled, and its peak joint speed (both detached).
+    """
+    dt = settings.dt
+    rate_of = _rate_fn(plant, controller, settings)
+    x = plant.fk(q)
+    n_steps = settings.n_steps
+    if open_loop:
+        times = torch.arange(n_steps, dtype=q.dtype, device=q.device) * dt
+        rate = go_signal(times, g0=settings.g0, beta=settings.beta)
+        rate = rate / (rate.sum() * dt)  # ṡ(t), integrates to 1 over the movement
+        direction = target - x  # (B, *C, 3)
+    active = torch.ones_like(q[..., :1])  # (B, *C, 1): 1 while moving, 0 once settled
+    steps = torch.zeros(q.shape[:-1], dtype=torch.long, device=q.device)
+    peak = torch.zeros(q.shape[:-1], dtype=q.dtype, device=q.device)
+    qs, xs = [q], [x]
+    check = exit_check_every > 0 and not open_loop and not torch.compiler.is_compiling()
+    for k in range(n_steps):
+        t = k * dt
+        if open_loop:
+            command = direction * rate[k]  # (B, *C, 3), m/s along the planned line
+        else:
+            command = go_signal(t, g0=settings.g0, beta=settings.beta) * (target - x)  # (B, *C, 3)
+        if k == 0:
+            _check_controller_output(controller(q), q)
+        dq = rate_of(q, command) * dt  # (B, *C, n)
+        q_next = plant.clamp(q + dq * active)
+        with torch.no_grad():
+            peak = torch.maximum(peak, ((q_next - q).abs() / dt).amax(-1))
+        x_next = plant._fk(q_next)
+        steps = steps + active[..., 0].detach().to(torch.long)
+        if not open_loop and t + dt >= settings.min_duration:
+            moving = (x_next - x).detach().norm(dim=-1, keepdim=True) / dt >= settings.settle_speed
+            active = active * moving.to(active.dtype)
+        q, x = q_next, x_next
+        if record:
+            qs.append(q)
+            xs.append(x)
+        if check and (k + 1) % exit_check_every == 0 and not bool(active.any()):
+            break
+    if not record:
+        qs, xs = [q], [x]
+    return qs, xs, steps, peak
+
+
+def reach(plant, controller, target, q0=None, *, settings: ReachSettings | None = None, open_loop: bool = False,
+          **options) -> ReachResult:
     """Reach a batch of targets with a GO-gated controller (see the module docstring).
 
     Args:
-        finger: the kinematic chain (its dtype and device are used throughout).
-        controller: callable (B, n) joint angles → (B, n, 3) matrix G; e.g. :class:`DirectController`,
+        plant: the kinematics (its dtype and device are used throughout): a
+            :class:`~cortex_ik.kinematics.Finger`, or a :class:`~cortex_ik.hand.Hand` whose every finger reaches
+            its own target.
+        controller: callable (B, *C, n) joint angles → (B, *C, n, 3) matrix G; e.g. :class:`DirectController`,
             :class:`PinvController`, :class:`DLSController`.
-        target: (B, 3) or (3,) targets, metres.
-        q0: (n,) or (B, n) start posture, rad (default: the protocol's q0 for a 4-joint finger,
-            otherwise the middle of the joint range).
-        dt: integration step, s.
-        max_duration: the longest movement, s (open loop: its exact duration).
-        min_duration: a closed-loop movement cannot settle before this time, s (the GO signal starts at 0).
-        g0, beta: GO signal gain (1/s) and rise constant (s²).
-        settle_speed: a closed-loop finger has settled once its fingertip moves slower than this, m/s.
+        target: (B, *C, 3) or (*C, 3) targets, metres (C: () for a finger, (F,) for a hand).
+        q0: (*C, n) or (B, *C, n) start posture, rad (default :func:`cortex_ik.protocol.default_start`: the
+            paper's q0 for the Shadow fingers, otherwise the middle of the joint ranges).
+        settings: the loop's parameters (default :class:`ReachSettings`).
         open_loop: plan the spatial direction once at the start; no visual feedback.
-        tol_mm: the reached tolerance on the final error, mm.
-        limit_aware: wrap the controller in :class:`cortex_ik.limits.LimitAware` (default), so joints blocked
-            at a limit do not stall the others (e.g. stretching out toward the singular region); away from the
-            limits the movement is bit for bit the plain controller's. A controller with a ``rate`` method is
-            used as it is.
+        **options: fields of :class:`ReachSettings` to replace (``dt=0.002``, ``limit_aware=False``, ...).
+            With ``limit_aware`` (default) the controller is wrapped in :class:`cortex_ik.limits.LimitAware`, so
+            joints blocked at a limit do not stall the others; away from the limits the movement is bit for bit
+            the plain controller's. A controller with a ``rate`` method is used as it is.
 
     Returns:
         :class:`ReachResult`. Unreachable targets are not errors: the finger stops against its limits
@@ -195,90 +287,28 @@ def reach(
         ValueError: a non-finite or wrongly shaped target or q0, a bad option, a controller that returns
             the wrong shape, or one whose output drove the finger to NaN/inf.
     """
-    if not isinstance(finger, Finger):
-        raise ValueError(f"finger: expected a Finger, got {type(finger).__name__}")
+    if not (hasattr(plant, "fk") and hasattr(plant, "chain_shape")):
+        raise ValueError(f"finger: expected a Finger or Hand, got {type(plant).__name__}")
     if not callable(controller):
         raise ValueError(f"controller: expected a callable q -> G(q), got {type(controller).__name__}")
-    for name, value in (("dt", dt), ("max_duration", max_duration), ("g0", g0), ("beta", beta),
-                        ("settle_speed", settle_speed), ("tol_mm", tol_mm)):
-        check_positive(name, value)
-    check_positive("min_duration", min_duration, allow_zero=True)
-    dtype, device = finger.lower.dtype, finger.lower.device
-    target = as_float_tensor("target", target).to(dtype=dtype, device=device)
-    check_last_dim("target", target, 3, "fingertip targets, metres")
-    if target.ndim > 2:
-        raise ValueError(f"target: expected shape (B, 3) or (3,), got {tuple(target.shape)}")
-    check_finite("target", target)
-    target = target.reshape(-1, 3)
-    batch, n = target.shape[0], finger.n_joints
-    if q0 is None:
-        from cortex_ik.protocol import default_start  # lazy: protocol is data, reach is mechanism
-
-        q0 = default_start(finger)
-    q0 = as_float_tensor("q0", q0).to(dtype=dtype, device=device)
-    check_last_dim("q0", q0, n, "start joint angles, rad")
-    if q0.ndim > 2 or (q0.ndim == 2 and q0.shape[0] not in (1, batch)):
-        raise ValueError(f"q0: expected shape ({n},) or ({batch}, {n}), got {tuple(q0.shape)}")
-    check_finite("q0", q0)
-    named = controller  # errors name the caller's controller, not the wrapper
-    if limit_aware and not hasattr(controller, "rate"):
-        from cortex_ik.limits import LimitAware  # lazy: limits imports this module
-
-        controller = LimitAware(controller, finger)
-
-    q = finger.clamp(q0.expand(batch, n))
-    x = finger.fk(q)
-    n_steps = max(1, round(max_duration / dt))
-    direction = target - x  # (B, 3), used in open loop
-    if open_loop:
-        times = torch.arange(n_steps, dtype=dtype, device=device) * dt
-        rate = go_signal(times, g0=g0, beta=beta)
-        rate = rate / (rate.sum() * dt)  # ṡ(t), integrates to 1 over the movement
-    active = torch.ones(batch, dtype=torch.bool, device=device)
-    steps = torch.zeros(batch, dtype=torch.long, device=device)
-    peak = torch.zeros(batch, dtype=dtype, device=device)
-    qs, xs = [q], [x]
+    settings = (settings or ReachSettings()).with_options(**options)
+    target, q, _ = check_targets(plant, target, q0)
     try:
-        for k in range(n_steps):
-            t = k * dt
-            if open_loop:
-                command = direction * rate[k]  # (B, 3), m/s along the planned line
-            else:
-                command = go_signal(t, g0=g0, beta=beta) * (target - x)  # (B, 3)
-            if hasattr(controller, "rate"):  # limit-aware (cortex_ik.limits.LimitAware)
-                if k == 0:
-                    _check_controller_output(controller(q), batch, n)
-                dq = controller.rate(q, command) * dt  # (B, n)
-            else:
-                gain = controller(q)  # (B, n, 3)
-                if k == 0:
-                    _check_controller_output(gain, batch, n)
-                dq = (gain @ command[..., None])[..., 0] * dt  # (B, n)
-            q_next = finger.clamp(q + dq * active[:, None])
-            peak = torch.maximum(peak, ((q_next - q).abs() / dt).amax(-1))
-            x_next = finger.fk(q_next)
-            steps = steps + active
-            if not open_loop and t + dt >= min_duration:
-                moving = (x_next - x).norm(dim=-1) / dt >= settle_speed
-                active = active & moving
-            q, x = q_next, x_next
-            qs.append(q)
-            xs.append(x)
-            if not open_loop and not bool(active.any()):
-                break
+        qs, xs, steps, peak = rollout(plant, controller, target, q, settings, open_loop=open_loop)
     except NonFiniteError as exc:  # q0 and the target are finite, so the controller's output was not
-        raise _controller_error(named) from exc
-    t_all = torch.arange(len(qs), dtype=dtype, device=device) * dt
+        raise _controller_error(controller) from exc
+    x = xs[-1]
+    t_all = torch.arange(len(qs), dtype=q.dtype, device=q.device) * settings.dt
     error_mm = (target - x).norm(dim=-1) * 1000.0
     if not bool(torch.isfinite(error_mm).all() & torch.isfinite(peak).all()):  # one check, after the loop
-        raise _controller_error(named)
+        raise _controller_error(controller)
     return ReachResult(
         t=t_all,
         q=torch.stack(qs),
         x=torch.stack(xs),
         target=target,
         error_mm=error_mm,
-        reached=error_mm <= tol_mm,
+        reached=error_mm <= settings.tol_mm,
         steps=steps,
         peak_joint_speed=peak,
     )

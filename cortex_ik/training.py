@@ -1,11 +1,13 @@
-"""Babbling training of the DIRECT network, with evaluation along the way.
+"""Babbling training of the DIRECT networks of a hand (or a single finger), with evaluation along the way.
 
-:class:`Trainer` wires the library's pieces together: a :class:`~cortex_ik.kinematics.Finger`, a
-:class:`~cortex_ik.direct.DirectNet`, the babbling :class:`~cortex_ik.babbling.Babbler` and a learner.
-:class:`Evaluator` measures a network on the centre-out protocol: the closed-loop reach error on the 18
-targets, the open-loop reach error (direction planned once, no visual feedback) and the inverse-model
-error mean ‖J(θ)G(θ) − I‖_F over a fixed probe set spread over the workspace. ``train/babble.py`` is the
-command-line front end; it adds TensorBoard, checkpoints and figures.
+:class:`Trainer` wires the library's pieces together: a :class:`~cortex_ik.hand.Hand` (a single finger is a
+one-tip hand), one :class:`~cortex_ik.direct.DirectNet` per finger (stacked along a finger axis, so every
+finger babbles, learns and is evaluated in the same batched calls), the babbling
+:class:`~cortex_ik.babbling.Babbler` and a learner. :class:`Evaluator` measures the networks on each finger's
+centre-out targets (:func:`cortex_ik.protocol.finger_targets`): the closed-loop reach error, the open-loop reach
+error (direction planned once, no visual feedback) and the inverse-model error mean ‖J(θ)G(θ) − I‖_F over a
+fixed probe set spread over each finger's joint box. ``train/babble.py`` is the command-line front end; it adds
+TensorBoard, checkpoints and figures.
 
 Reliability: a run is a pure function of its config on the CPU (same seed, same history, bit for bit);
 :meth:`Trainer.state_dict` / :meth:`Trainer.from_checkpoint` capture and restore everything the rest of
@@ -26,8 +28,9 @@ from cortex_ik import protocol
 from cortex_ik._validate import check_int
 from cortex_ik.babbling import LEARNERS, Babbler, make_learner
 from cortex_ik.direct import DirectNet
-from cortex_ik.kinematics import DEFAULT_TIP, DEFAULT_URDF, Finger
-from cortex_ik.reach import DirectController, reach
+from cortex_ik.hand import Hand
+from cortex_ik.kinematics import DEFAULT_URDF, RobotModel
+from cortex_ik.reach import REACHED_TOL_MM, DirectController, reach
 
 __all__ = ["BabbleConfig", "DivergenceError", "Evaluator", "Trainer", "phase_summary", "PAPER_PHASES_MM"]
 
@@ -41,8 +44,8 @@ _DTYPES = {"float32": torch.float32, "float64": torch.float64}
 class BabbleConfig:
     """Everything a babbling run depends on (saved in its checkpoint)."""
 
-    movements: int = 10_000  # babbling movements in total, over all fingers
-    batch: int = 100  # babbling fingers in parallel (B); 1 = the paper's one movement at a time
+    movements: int = 10_000  # babbling movements in total (a hand's fingers all move in each)
+    batch: int = 100  # babbling fingers (hands) in parallel (B); 1 = the paper's one movement at a time
     learner: str = "lstsq"  # "lstsq" (ridge regression of w, z), "adam" or "sgd" (all parameters), "lstsq-adam"
     lr: float | None = None  # gradient learners' step size (None: the learner's default)
     ridge: float = 1e-3  # lstsq: relative Tikhonov weight
@@ -57,7 +60,9 @@ class BabbleConfig:
     dtype: str = "float64"
     device: str = "cpu"
     urdf: str = str(DEFAULT_URDF)
-    tip: str = DEFAULT_TIP
+    tips: tuple[str, ...] | None = None  # tip links (None: the Shadow fingertips the URDF has)
+    base: str | None = None  # base link (None: the tips' deepest common ancestor; the root for one tip)
+    start: dict[str, float] = field(default_factory=dict)  # start angles by joint name, degrees (others: default)
     checkpoint_every: int = 1  # checkpoint every this many evaluations (0: only at the end of the run)
 
     def validate(self) -> None:
@@ -71,9 +76,18 @@ class BabbleConfig:
         check_int("switch_after", self.switch_after, minimum=0)
         if not isinstance(self.shared_context, bool):
             raise ValueError(f"shared_context: expected True or False, got {self.shared_context!r}")
-        for name in ("urdf", "tip", "device"):
+        for name in ("urdf", "device"):
             if not isinstance(getattr(self, name), str) or not getattr(self, name):
                 raise ValueError(f"{name}: expected a non-empty string, got {getattr(self, name)!r}")
+        if self.tips is not None and (not isinstance(self.tips, (tuple, list)) or not self.tips
+                                      or not all(isinstance(t, str) and t for t in self.tips)):
+            raise ValueError(f"tips: expected a list of link names or None, got {self.tips!r}")
+        if self.base is not None and (not isinstance(self.base, str) or not self.base):
+            raise ValueError(f"base: expected a link name or None, got {self.base!r}")
+        if not isinstance(self.start, dict) or not all(
+                isinstance(k, str) and isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
+                for k, v in self.start.items()):
+            raise ValueError(f"start: expected {{joint name: finite degrees}}, got {self.start!r}")
         if self.learner not in LEARNERS:
             raise ValueError(f"learner: expected one of {', '.join(LEARNERS)}, got {self.learner!r}")
         for name in ("ridge", "width", "step_rad") + (("lr",) if self.lr is not None else ()):
@@ -98,15 +112,22 @@ class BabbleConfig:
     def from_dict(cls, data: dict) -> BabbleConfig:
         """A validated config from :func:`dataclasses.asdict` output (e.g. a checkpoint's ``config``).
 
+        A version-1 config's single ``tip`` becomes ``tips``.
+
         Raises:
             ValueError: unknown or invalid fields.
         """
         if not isinstance(data, dict):
             raise ValueError(f"config: expected a dict, got {type(data).__name__}")
+        data = dict(data)
+        if "tip" in data:  # checkpoint format 1: one finger
+            data["tips"] = [data.pop("tip")]
         known = {f for f in cls.__dataclass_fields__}
         unknown = sorted(set(data) - known)
         if unknown:
             raise ValueError(f"config: unknown field(s) {', '.join(map(str, unknown))}")
+        if isinstance(data.get("tips"), list):
+            data["tips"] = tuple(data["tips"])
         cfg = cls(**data)
         cfg.validate()
         return cfg
@@ -125,54 +146,70 @@ class DivergenceError(RuntimeError):
 
 
 class Evaluator:
-    """The centre-out protocol and the inverse-model probe for one finger.
+    """Each finger's centre-out targets and the inverse-model probe, for a hand (a finger is a one-tip hand).
 
     Args:
-        finger: the kinematic chain; for a 4-joint finger the protocol's q0 and 18 targets, otherwise
-            ``targets`` and ``q0`` must be given.
-        probe_size: number of probe configurations (a Sobol sample of the joint box shrunk by 10% of each
-            range at both ends, away from the limits where J loses rank).
+        hand: the plant.
+        q0: (F, W) start posture, rad (default :func:`cortex_ik.protocol.default_start`).
+        probe_size: number of probe configurations per finger (a Sobol sample of the finger's joint box shrunk
+            by 10% of each range at both ends, away from the limits where J loses rank).
+
+    Attributes:
+        targets: (18, F, 3) every finger's 18 targets (:func:`cortex_ik.protocol.finger_targets`), metres.
+        planes: (F lists of 18) their labels: the paper's planes, or ``"posture"``.
     """
 
-    def __init__(self, finger: Finger, *, probe_size: int = 256, targets=None, q0=None):
-        self.finger = finger
-        dtype, device = finger.lower.dtype, finger.lower.device
-        self.q0 = protocol.start_posture(dtype=dtype, device=device) if q0 is None else q0
-        self.targets = protocol.targets(finger.fk(self.q0)) if targets is None else targets
-        self.planes = protocol.target_planes() if targets is None else ["all"] * len(self.targets)
-        lo, hi = finger.lower, finger.upper
-        margin = 0.1 * (hi - lo)
-        u = torch.quasirandom.SobolEngine(finger.n_joints, scramble=True, seed=12345).draw(probe_size, dtype=dtype)
-        self.probe = lo + margin + u.to(device) * (hi - lo - 2 * margin)  # (P, n)
-        self.probe_jacobian = finger.jacobian(self.probe)  # (P, 3, n)
+    def __init__(self, hand: Hand, *, q0=None, probe_size: int = 256):
+        self.hand = hand
+        dtype, device = hand.lower.dtype, hand.lower.device
+        self.q0 = protocol.default_start(hand) if q0 is None else q0  # (F, W)
+        per_finger = [protocol.finger_targets(f, self.q0[i, : f.n_joints]) for i, f in enumerate(hand.fingers)]
+        self.targets = torch.stack([t for t, _ in per_finger], dim=1)  # (18, F, 3)
+        self.planes = [p for _, p in per_finger]
+        self.probe = torch.zeros(probe_size, hand.n_fingers, hand.width, dtype=dtype, device=device)  # (P, F, W)
+        for i, f in enumerate(hand.fingers):
+            lo, hi = f.lower, f.upper
+            margin = 0.1 * (hi - lo)
+            u = torch.quasirandom.SobolEngine(f.n_joints, scramble=True, seed=12345).draw(probe_size, dtype=dtype)
+            self.probe[:, i, : f.n_joints] = lo + margin + u.to(device) * (hi - lo - 2 * margin)
+        self.probe_jacobian = hand.jacobian(self.probe)  # (P, F, 3, W)
 
     @torch.no_grad()
-    def inverse_error(self, net: DirectNet) -> float:
-        """Mean over the probe set of ‖J(θ)G(θ) − I‖_F (0 for a perfect inverse)."""
+    def inverse_errors(self, net: DirectNet) -> torch.Tensor:
+        """(F,) per finger, the mean over the probe set of ‖J(θ)G(θ) − I‖_F (0 for a perfect inverse)."""
         eye = torch.eye(3, dtype=self.probe.dtype, device=self.probe.device)
-        jg = self.probe_jacobian @ net(self.probe)  # (P, 3, 3)
-        return float((jg - eye).norm(dim=(-2, -1)).mean())
+        jg = self.probe_jacobian @ net(self.probe)  # (P, F, 3, 3)
+        return (jg - eye).norm(dim=(-2, -1)).mean(0)
+
+    def inverse_error(self, net: DirectNet) -> float:
+        """The mean of :meth:`inverse_errors` over the fingers."""
+        return float(self.inverse_errors(net).mean())
 
     @torch.no_grad()
     def __call__(self, net: DirectNet) -> dict:
-        """Closed-loop and open-loop reach errors (mm, per target) and the inverse-model error."""
+        """Closed-loop and open-loop reach errors (mm, (18, F)) and the inverse-model errors, all fingers at once."""
         ctrl = DirectController(net)
-        closed = reach(self.finger, ctrl, self.targets, self.q0)
-        open_ = reach(self.finger, ctrl, self.targets, self.q0, open_loop=True)
+        closed = reach(self.hand, ctrl, self.targets, self.q0)
+        open_ = reach(self.hand, ctrl, self.targets, self.q0, open_loop=True)
+        inv = self.inverse_errors(net).cpu()
         return {
             "reach_error_mm": closed.error_mm.cpu(),
             "open_loop_error_mm": open_.error_mm.cpu(),
-            "inverse_error": self.inverse_error(net),
+            "inverse_error": float(inv.mean()),
+            "inverse_error_fingers": inv,
         }
 
 
-def phase_summary(history: list[dict], total_movements: int, key: str = "reach_error_mm") -> dict:
+def phase_summary(history: list[dict], total_movements: int, key: str = "reach_error_mm",
+                  finger: int | None = None) -> dict:
     """Early/middle/late mean ± SD of a per-target error over the evaluation points in each third.
 
     Args:
-        history: evaluation records with ``movements`` and ``key`` ((T,) errors per target).
+        history: evaluation records with ``movements`` and ``key`` ((T, F) errors per target and finger).
         total_movements: the run's length; thirds are (0, M/3], (M/3, 2M/3], (2M/3, M]. The evaluation
             before any babbling (movements = 0) belongs to no phase.
+        key: the record's error.
+        finger: one finger's column (default: pool every finger).
 
     Returns:
         ``{"early"|"middle"|"late": {"mean_mm", "sd_mm", "n"}}`` pooling targets × evaluation points.
@@ -181,7 +218,8 @@ def phase_summary(history: list[dict], total_movements: int, key: str = "reach_e
     bounds = {"early": (0, total_movements / 3), "middle": (total_movements / 3, 2 * total_movements / 3),
               "late": (2 * total_movements / 3, total_movements)}
     for phase, (a, b) in bounds.items():
-        vals = [rec[key] for rec in history if a < rec["movements"] <= b]
+        vals = [rec[key] if finger is None else torch.as_tensor(rec[key])[..., finger]
+                for rec in history if a < rec["movements"] <= b]
         if vals:
             v = torch.cat([torch.as_tensor(x).reshape(-1) for x in vals]).double()
             sd = float(v.std(unbiased=False)) if v.numel() > 1 else 0.0
@@ -211,19 +249,28 @@ class Trainer:
             raise ValueError(f"config: expected a BabbleConfig, got {type(cfg).__name__}")
         cfg.validate()
         device, dtype = torch.device(cfg.device), cfg.torch_dtype
-        self.finger = Finger(Path(cfg.urdf), cfg.tip, device=device, dtype=dtype)
+        model = RobotModel(Path(cfg.urdf))
+        self.hand = Hand(model.path, cfg.tips, base=cfg.base, model=model, device=device, dtype=dtype)
+        self.q0 = protocol.start_from_names(self.hand, cfg.start, name="start")  # (F, W)
         self.generator = torch.Generator(device=device).manual_seed(cfg.seed)
-        self.net = DirectNet(self.finger.lower, self.finger.upper, n_basis=cfg.n_basis,
+        self.net = DirectNet(self.hand.lower, self.hand.upper, joint_mask=self.hand.joint_mask, n_basis=cfg.n_basis,
                              shared_context=cfg.shared_context, width=cfg.width,
                              generator=self.generator, device=device, dtype=dtype)
-        self.babbler = Babbler(self.finger, cfg.batch, step_rad=cfg.step_rad, generator=self.generator)
+        self.babbler = Babbler(self.hand, cfg.batch, step_rad=cfg.step_rad, generator=self.generator)
         kwargs = {"lstsq": {"ridge": cfg.ridge}, "lstsq-adam": {"ridge": cfg.ridge, "switch_after": cfg.switch_after}}
         kwargs = kwargs.get(cfg.learner, {})
         self.learner = make_learner(cfg.learner, self.net, lr=cfg.lr, **kwargs)
-        self.evaluator = Evaluator(self.finger, probe_size=cfg.probe_size)
+        self.evaluator = Evaluator(self.hand, q0=self.q0, probe_size=cfg.probe_size)
         m, p = cfg.movements, cfg.eval_points
         self.schedule = sorted({max(1, round(k * m / p)) for k in range(1, p + 1)})
         self.last_loss = float("nan")
+
+    @property
+    def finger(self):
+        """The finger of a one-finger run (its :class:`~cortex_ik.kinematics.Finger`)."""
+        if self.hand.n_fingers != 1:
+            raise ValueError(f"finger: this run trains {self.hand.n_fingers} fingers; use trainer.hand")
+        return self.hand.fingers[0]
 
     @classmethod
     def from_checkpoint(cls, ckpt: dict) -> Trainer:
@@ -269,12 +316,12 @@ class Trainer:
         missing = [k for k in self.RESUME_KEYS if k not in state]
         if missing:
             raise ValueError(f"checkpoint: cannot resume, it lacks {', '.join(missing)}")
-        if "urdf_hash" in state and state["urdf_hash"] != self.finger.urdf_hash:
+        if "urdf_hash" in state and state["urdf_hash"] != self.hand.urdf_hash:
             raise ValueError(
-                f"urdf: {self.config.urdf!r} (sha256 {self.finger.urdf_hash[:12]}…) is not the URDF this "
+                f"urdf: {self.config.urdf!r} (sha256 {self.hand.urdf_hash[:12]}…) is not the URDF this "
                 f"checkpoint was trained on (sha256 {str(state['urdf_hash'])[:12]}…)"
             )
-        dev = self.finger.lower.device
+        dev = self.hand.lower.device
         try:
             self.net.load_state_dict(state["net"])
             self.learner.load_state_dict(state["learner"])
@@ -376,11 +423,25 @@ class Trainer:
             on_checkpoint(self)
 
     def summary(self) -> dict:
-        """Final metrics: the phase tables, the last evaluation and the config (JSON-ready)."""
+        """Final metrics: the phase tables (pooled and per finger), the last evaluation and the config (JSON-ready)."""
         last = self.history[-1]
+        m = self.config.movements
+        fingers = {}
+        for i, tip in enumerate(self.hand.tips):
+            err, ol = last["reach_error_mm"][..., i], last["open_loop_error_mm"][..., i]
+            fingers[tip] = {
+                "joints": list(self.hand.finger_joint_names[i]),
+                "phases": phase_summary(self.history, m, finger=i),
+                "open_loop_phases": phase_summary(self.history, m, "open_loop_error_mm", finger=i),
+                "final": {"reach_error_mm_mean": float(err.mean()), "reach_error_mm_max": float(err.max()),
+                          "reached": int((err <= REACHED_TOL_MM).sum()), "targets": int(err.numel()),
+                          "open_loop_error_mm_mean": float(ol.mean()),
+                          "inverse_error": float(last["inverse_error_fingers"][i])},
+            }
         return {
-            "phases": phase_summary(self.history, self.config.movements),
-            "open_loop_phases": phase_summary(self.history, self.config.movements, "open_loop_error_mm"),
+            "phases": phase_summary(self.history, m),
+            "open_loop_phases": phase_summary(self.history, m, "open_loop_error_mm"),
+            "fingers": fingers,
             "final": {
                 "movements": last["movements"],
                 "reach_error_mm_mean": float(last["reach_error_mm"].mean()),
@@ -392,3 +453,4 @@ class Trainer:
             "paper_phases": {k: {"mean_mm": m, "sd_mm": s} for k, (m, s) in PAPER_PHASES_MM.items()},
             "config": asdict(self.config),
         }
+

@@ -385,7 +385,7 @@ def main(argv=None) -> int:
     if args.checkpoint is not None:
         finger, net = finger_and_net(load_checkpoint(args.checkpoint), device=device, dtype=dtype)
     else:
-        finger, net = trainer.finger, trainer.net
+        finger, net = trainer.finger, trainer.net.finger(0)
     net.requires_grad_(True)
 
     result["ik"] = ik_bench(args, finger, net, device)

@@ -76,7 +76,7 @@ def trained(finger64):
 
     trainer = Trainer(BabbleConfig(movements=4000, eval_points=1, seed=0))
     trainer.run()
-    return trainer.net
+    return trainer.net.finger(0)
 
 
 def test_learned_map_stretches_fully_and_calmly_into_the_singular_region(finger64, trained):

@@ -215,7 +215,7 @@ def test_state_dict_round_trip(model, finger64):
     finger, net = model
     layer = DirectIK(finger, net, q0=protocol.start_posture() + 0.01)
     state = layer.state_dict()
-    assert {"q0", "net.w", "net.z", "net.mu", "net.raw_sigma", "finger.lower", "finger.upper"} <= set(state)
+    assert {"q0", "net.w", "net.z", "net.mu", "net.raw_sigma", "plant.lower", "plant.upper"} <= set(state)
     fresh_net = DirectNet(finger64.lower, finger64.upper, generator=torch.Generator().manual_seed(9),
                           dtype=torch.float64)
     other = DirectIK(Finger(dtype=torch.float64), fresh_net)
@@ -250,7 +250,7 @@ def test_from_checkpoint_rebuilds_the_trained_layer(tmp_path):
     save_checkpoint(path, trainer)
     layer = DirectIK.from_checkpoint(path, mode="movement")
     assert layer.mode == "movement"
-    direct = DirectIK(trainer.finger, trainer.net, mode="movement")
+    direct = DirectIK(trainer.hand, trainer.net, mode="movement")
     targets = protocol.targets(trainer.finger.fk(layer.q0))
     with torch.no_grad():
         torch.testing.assert_close(layer(targets), direct(targets), rtol=0, atol=1e-12)

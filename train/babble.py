@@ -1,8 +1,10 @@
 """Train the DIRECT network by motor babbling: ``python train/babble.py``.
 
-Defaults train the Shadow Hand first finger on a CPU in well under a minute. The run folder (``--out``,
+Defaults train the Shadow Hand first finger on a CPU in well under a minute. ``--urdf HAND.urdf --tip T1,T2,…``
+trains every finger of a hand in the same run (``--urdf robots/shadow_hand.urdf``: all five Shadow fingers by
+default), ``--base LINK`` picks the frame, ``--start JOINT=DEG,…`` the start posture. The run folder (``--out``,
 default ``runs/<timestamp>``) gets the TensorBoard events (``tensorboard --logdir runs``),
-``checkpoint.pt``, ``metrics.json`` and ``center_out.png``.
+``checkpoint.pt``, ``metrics.json`` and ``center_out.png`` (``hand.png`` for several fingers).
 
 Crash safety: ``checkpoint.pt`` is rewritten atomically at evaluation points (``--checkpoint-every``), so a
 killed run loses at most the babbling since the last one; ``--resume DIR`` continues it, bit for bit the
@@ -22,19 +24,20 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # run from a ch
 
 import torch  # noqa: E402
 
+from cortex_ik import protocol  # noqa: E402
 from cortex_ik._validate import EXIT_DIVERGED, ArgumentParser, run_cli  # noqa: E402
 from cortex_ik.babbling import LEARNERS  # noqa: E402
 from cortex_ik.checkpoint import load_checkpoint, save_checkpoint, write_json  # noqa: E402
-from cortex_ik.kinematics import DEFAULT_TIP, DEFAULT_URDF  # noqa: E402
+from cortex_ik.kinematics import DEFAULT_URDF, RobotModel  # noqa: E402
 from cortex_ik.training import PAPER_PHASES_MM, BabbleConfig, DivergenceError, Trainer  # noqa: E402
 
 PROG = "babble.py"
 CHECKPOINT = "checkpoint.pt"
 #: Files a run writes; ``--overwrite`` removes these (and only these) from the old run folder.
-RUN_FILES = (CHECKPOINT, "metrics.json", "center_out.png")
+RUN_FILES = (CHECKPOINT, "metrics.json", "center_out.png", "hand.png")
 #: Options that define the run; with ``--resume`` they come from the checkpoint and may not be given.
 RUN_OPTIONS = ("--seed", "--movements", "--batch", "--learner", "--lr", "--switch-after", "--n-basis", "--per-pair",
-               "--eval-points", "--device", "--dtype", "--urdf", "--tip", "--checkpoint-every")
+               "--eval-points", "--device", "--dtype", "--urdf", "--tip", "--base", "--start", "--checkpoint-every")
 
 
 def build_parser() -> ArgumentParser:
@@ -61,8 +64,14 @@ def build_parser() -> ArgumentParser:
                    help="save the checkpoint every N evaluations (0: only at the end)")
     p.add_argument("--device", default=d.device)
     p.add_argument("--dtype", choices=("float32", "float64"), default=d.dtype)
-    p.add_argument("--urdf", default=str(DEFAULT_URDF))
-    p.add_argument("--tip", default=DEFAULT_TIP)
+    p.add_argument("--urdf", default=str(DEFAULT_URDF), help="robot file: a finger or a whole hand")
+    p.add_argument("--tip", default=None, metavar="T1,T2,...",
+                   help="tip links, comma-separated (default: the Shadow fingertips the URDF has)")
+    p.add_argument("--base", default=None, metavar="LINK",
+                   help="base link of the frame (default: the tips' deepest common ancestor; the root for one tip)")
+    p.add_argument("--start", default=None, metavar="JOINT=DEG,...",
+                   help="start angles by joint name, degrees (default: the paper's q0 for Shadow joints, "
+                        "mid-range otherwise)")
     p.add_argument("--threads", type=int, default=1,
                    help="torch intra-op threads (the model's tensors are tiny: a second thread mostly adds contention)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
@@ -98,11 +107,20 @@ def _prepare(args, argv: list[str]) -> tuple[Trainer, Path, dict | None]:
             for stale in out.glob(f".{name}.*.tmp"):
                 stale.unlink(missing_ok=True)
         return trainer, out, ckpt
+    tips = None if args.tip is None else tuple(t.strip() for t in args.tip.split(",") if t.strip())
+    if tips is not None and not tips:
+        raise ValueError(f"--tip: expected comma-separated link names, got {args.tip!r}")
+    start = {}
+    if args.start is not None:  # by name; the joint names come from the URDF (parsed again by the trainer)
+        from cortex_ik.hand import Hand
+
+        hand = Hand(args.urdf, tips, base=args.base, model=RobotModel(args.urdf))
+        start = protocol.parse_start(args.start, hand.joint_names)
     cfg = BabbleConfig(
         movements=args.movements, batch=args.batch, learner=args.learner, lr=args.lr, n_basis=args.n_basis,
         switch_after=args.switch_after,
         shared_context=not args.per_pair, seed=args.seed, eval_points=args.eval_points, dtype=args.dtype,
-        device=args.device, urdf=str(Path(args.urdf).resolve()), tip=args.tip,
+        device=args.device, urdf=str(Path(args.urdf).resolve()), tips=tips, base=args.base, start=start,
         checkpoint_every=args.checkpoint_every,
     )
     out = args.out or Path("runs") / time.strftime("%Y%m%d-%H%M%S")
@@ -136,7 +154,7 @@ def main(argv: list[str] | None = None) -> int:
     from tqdm import tqdm
 
     from cortex_ik.logging import RunLogger
-    from cortex_ik.plotting import center_out_figure, save_figure
+    from cortex_ik.plotting import center_out_figure, hand_figure, save_figure
     from cortex_ik.reach import DirectController, reach
 
     out.mkdir(parents=True, exist_ok=True)
@@ -152,7 +170,8 @@ def main(argv: list[str] | None = None) -> int:
         last_good["movements"] = tr.movements
 
     # On resume, drop events logged after the checkpoint's evaluation (they are logged again, identically).
-    logger = RunLogger(out, trainer.evaluator.planes, purge_step=None if resumed_from is None else resumed_from + 1)
+    logger = RunLogger(out, trainer.evaluator.planes, trainer.hand.tips,
+                       purge_step=None if resumed_from is None else resumed_from + 1)
     bar = tqdm(total=cfg.movements, initial=trainer.movements, unit="mov", desc="babbling",
                disable=args.no_progress, file=sys.stderr)
 
@@ -179,13 +198,19 @@ def main(argv: list[str] | None = None) -> int:
     # so two runs with the same config (interrupted and resumed or not) have the same metrics otherwise.
     summary["timing"] = {"wall_time_s": wall, **timing, "resumed_from_movements": resumed_from}
 
+    hand, ev = trainer.hand, trainer.evaluator
     with torch.no_grad():
-        final = reach(trainer.finger, DirectController(trainer.net), trainer.evaluator.targets, trainer.evaluator.q0)
-    fig = center_out_figure(final, trainer.evaluator.planes, finger=trainer.finger,
-                            title=f"Centre-out reaching after {trainer.movements} babbling movements")
-    logger.log_figure("figures/center_out", fig, trainer.movements)
-    save_figure(fig, out / "center_out.png")
-    hparams = {k: v for k, v in asdict(cfg).items() if k not in ("urdf",)}
+        final = reach(hand, DirectController(trainer.net), ev.targets, ev.q0)
+    title = f"Centre-out reaching after {trainer.movements} babbling movements"
+    if hand.n_fingers == 1:
+        fig = center_out_figure(final, ev.planes[0], finger=hand.fingers[0], title=title, finger_index=0)
+        tag, name = "figures/center_out", "center_out.png"
+    else:
+        fig = hand_figure(hand, final, title=f"Every finger's reaches after {trainer.movements} babbling movements")
+        tag, name = "figures/hand", "hand.png"
+    logger.log_figure(tag, fig, trainer.movements)
+    save_figure(fig, out / name)
+    hparams = {k: v for k, v in asdict(cfg).items() if k not in ("urdf", "start")}
     logger.log_summary(summary, trainer.movements, hparams)
     logger.close()
 
@@ -203,6 +228,13 @@ def main(argv: list[str] | None = None) -> int:
     f = summary["final"]
     print(f"final: reach {f['reach_error_mm_mean']:.4f} mm (max {f['reach_error_mm_max']:.4f}), open loop "
           f"{f['open_loop_error_mm_mean']:.3f} mm, inverse error ||JG-I|| {f['inverse_error']:.3f}")
+    if hand.n_fingers > 1:
+        print(f"{'finger':<10} {'DOF':>3} {'late (mm)':>20} {'open loop (mm)':>15} {'||JG-I||':>9} {'reached':>8}")
+        for tip, row in summary["fingers"].items():
+            late, fin = row["phases"]["late"], row["final"]
+            print(f"{tip:<10} {len(row['joints']):>3} {late['mean_mm']:>9.4f} ± {late['sd_mm']:<8.4f} "
+                  f"{fin['open_loop_error_mm_mean']:>15.3f} {fin['inverse_error']:>9.3f} "
+                  f"{fin['reached']:>4}/{fin['targets']}")
     return 0
 
 

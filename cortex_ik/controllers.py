@@ -1,0 +1,144 @@
+"""Controllers: the matrix G(θ) that maps a spatial command to a joint rotation, and each one's forward model.
+
+A controller is a callable (..., n) joint angles → (..., n, 3) matrix G(θ), with the spatial velocity command
+u (..., 3) turned into a joint rate dθ/dt = G(θ) u by the reaching loop. Each one also says how it would
+predict the spatial effect of a joint rotation (its *forward model* A(θ), (..., 3, n), Δx ≈ A Δθ) and how much
+damping a re-plan over fewer joints should use; :class:`~cortex_ik.limits.LimitAware` and the efference-copy
+observers of :mod:`cortex_ik.perturb` ask the controller, never its type.
+
+* :class:`DirectController`: the learned DIRECT map G(θ) ≈ J⁺(θ); its forward model is its own
+  pseudo-inverse G⁺ = (GᵀG)⁻¹Gᵀ ≈ J — the network has no Jacobian.
+* :class:`PinvController`: the Moore–Penrose pseudoinverse J⁺ of the plant's Jacobian; forward model J.
+* :class:`DLSController`: damped least squares Jᵀ(JJᵀ + λ²I)⁻¹; forward model J, re-plans damped by its λ.
+
+Shapes follow the plant: (..., n) for a :class:`~cortex_ik.kinematics.Finger`, (..., F, W) for a
+:class:`~cortex_ik.hand.Hand`, whose padded joint slots get zero rows.
+"""
+
+from __future__ import annotations
+
+import torch
+
+from cortex_ik._validate import check_positive
+
+__all__ = [
+    "DirectController",
+    "PinvController",
+    "DLSController",
+    "DLS_DAMPING_M",
+    "LEARNED_DAMPING_M",
+    "damped_step",
+    "learned_forward_model",
+    "forward_model",
+    "replan_damping",
+]
+
+#: Damped-least-squares damping λ in metres (J is in m/rad): small beside the finger's
+#: ~0.1 m reach, so away from singularities DLS ≈ J⁺, yet it bounds ‖G‖ ≤ 1/(2λ) rad/m.
+DLS_DAMPING_M = 0.005
+#: Damping λ, metres, of a learned map's re-plan over fewer joints: the DLS baseline's, so the re-plan stays
+#: bounded where the free joints lose rank.
+LEARNED_DAMPING_M = DLS_DAMPING_M
+
+
+def damped_step(jac: torch.Tensor, err: torch.Tensor, damping: float) -> torch.Tensor:
+    """The damped least-squares step Jᵀ(JJᵀ + λ²I)⁻¹ e.
+
+    Args:
+        jac: (..., 3, n) Jacobian or forward model, m/rad.
+        err: (..., 3) spatial error or command.
+        damping: λ, metres (> 0, or 0 for an invertible JJᵀ).
+
+    Returns:
+        (..., n) joint step.
+    """
+    eye = torch.eye(jac.shape[-2], dtype=jac.dtype, device=jac.device)
+    jjt = jac @ jac.transpose(-1, -2) + damping**2 * eye  # (..., 3, 3)
+    return (jac.transpose(-1, -2) @ torch.linalg.solve(jjt, err[..., None]))[..., 0]
+
+
+def learned_forward_model(gain: torch.Tensor) -> torch.Tensor:
+    """A = G⁺ = (GᵀG)⁻¹Gᵀ, (..., 3, n), of a learned map G (..., n, 3).
+
+    A ridge of machine-epsilon size relative to GᵀG keeps a rank-deficient G (an untrained network's G = 0)
+    finite: A = 0, and every plan built on it is then 0 too.
+    """
+    gt = gain.transpose(-1, -2)  # (..., 3, n)
+    gtg = gt @ gain  # (..., 3, 3)
+    eye = torch.eye(3, dtype=gain.dtype, device=gain.device)
+    scale = gtg.diagonal(dim1=-2, dim2=-1).mean(-1)[..., None, None]
+    ridge = torch.finfo(gain.dtype).eps * scale + torch.finfo(gain.dtype).tiny
+    return torch.linalg.solve(gtg + ridge * eye, gt)
+
+
+class DirectController:
+    """G(θ) from a trained :class:`~cortex_ik.direct.DirectNet`; forward model G⁺."""
+
+    name = "direct"
+    damping = LEARNED_DAMPING_M
+
+    def __init__(self, net):
+        if not callable(net):
+            raise ValueError(f"net: expected a DirectNet (a callable q -> G(q)), got {type(net).__name__}")
+        self.net = net
+
+    def __call__(self, q: torch.Tensor) -> torch.Tensor:
+        return self.net(q)  # (..., n, 3)
+
+    def forward_model(self, q: torch.Tensor, gain: torch.Tensor | None = None) -> torch.Tensor:
+        """A(θ) = G(θ)⁺, (..., 3, n) m/rad (``gain``: G(θ) if already computed)."""
+        return learned_forward_model(self.net(q) if gain is None else gain)
+
+
+class _JacobianController:
+    """A controller built on the plant's own Jacobian (the like-for-like baselines)."""
+
+    damping = 0.0
+
+    def __init__(self, plant):
+        if not hasattr(plant, "jacobian"):
+            raise ValueError(f"finger: expected a Finger or Hand, got {type(plant).__name__}")
+        self.finger = plant
+
+    def forward_model(self, q: torch.Tensor, gain: torch.Tensor | None = None) -> torch.Tensor:
+        """A(θ) = J(θ), (..., 3, n) m/rad."""
+        return self.finger._jacobian(q)
+
+
+class PinvController(_JacobianController):
+    """G(θ) = J⁺(θ), the Moore–Penrose pseudoinverse of the positional Jacobian."""
+
+    name = "pinv"
+
+    def __call__(self, q: torch.Tensor) -> torch.Tensor:
+        return torch.linalg.pinv(self.finger._jacobian(q))  # (..., n, 3)
+
+
+class DLSController(_JacobianController):
+    """G(θ) = Jᵀ(JJᵀ + λ²I)⁻¹, damped least squares with damping λ metres (default :data:`DLS_DAMPING_M`)."""
+
+    name = "dls"
+
+    def __init__(self, plant, damping: float = DLS_DAMPING_M):
+        check_positive("damping", damping)
+        super().__init__(plant)
+        self.damping = float(damping)
+
+    def __call__(self, q: torch.Tensor) -> torch.Tensor:
+        jac = self.finger._jacobian(q)  # (..., 3, n)
+        eye = torch.eye(jac.shape[-2], dtype=jac.dtype, device=jac.device)
+        jjt = jac @ jac.transpose(-1, -2) + self.damping**2 * eye  # (..., 3, 3)
+        return torch.linalg.solve(jjt, jac).transpose(-1, -2)  # (..., n, 3)
+
+
+def forward_model(controller, q: torch.Tensor, gain: torch.Tensor | None = None) -> torch.Tensor:
+    """The controller's forward model A(θ) (..., 3, n); a plain callable G is treated as a learned map (G⁺)."""
+    model = getattr(controller, "forward_model", None)
+    if model is not None:
+        return model(q, gain)
+    return learned_forward_model(controller(q) if gain is None else gain)
+
+
+def replan_damping(controller) -> float:
+    """λ, metres, of a re-plan over fewer joints: the controller's ``damping`` (a learned map's by default)."""
+    return float(getattr(controller, "damping", LEARNED_DAMPING_M))
