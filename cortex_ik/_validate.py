@@ -159,6 +159,33 @@ def read_csv_columns(path: str | Path, columns: Sequence[str], *, name: str = "c
     return torch.tensor(values, dtype=torch.float64)
 
 
+def read_csv_text_column(path: str | Path, column: str, *, name: str = "csv") -> list[str] | None:
+    """The stripped cells of one text column of a CSV file with a header row, or None if it has no such column.
+
+    Raises:
+        ValueError: an unreadable file, or a data row without the column or with an empty cell there.
+    """
+    path = Path(path)
+    try:
+        with path.open(newline="", encoding="utf-8-sig") as fh:
+            rows = [row for row in csv.reader(fh) if any(cell.strip() for cell in row)]
+    except (OSError, UnicodeDecodeError, csv.Error) as exc:
+        raise ValueError(f"{name}: cannot read {str(path)!r} as CSV text ({exc})") from exc
+    if not rows:
+        return None
+    header = [cell.strip() for cell in rows[0]]
+    if column not in header:
+        return None
+    i = header.index(column)
+    out = []
+    for line, row in enumerate(rows[1:], start=2):
+        cell = row[i].strip() if i < len(row) else ""
+        if not cell:
+            raise ValueError(f"{name}: row {line} of {str(path)!r} has no {column!r} value")
+        out.append(cell)
+    return out
+
+
 def parse_floats(name: str, text: str, count: int) -> list[float]:
     """Parse ``count`` comma-separated finite numbers (a command-line option such as ``--start 0,10,60,30``)."""
     parts = [p.strip() for p in str(text).split(",")]

@@ -161,14 +161,20 @@ class GradientLearner:
         cls = torch.optim.Adam if optimizer == "adam" else torch.optim.SGD
         self.optimizer = cls(groups, lr=lr)
 
-    def step(self, q: torch.Tensor, dq: torch.Tensor, dx: torch.Tensor) -> torch.Tensor:
-        """One update on a babbling minibatch; returns the loss before it (a detached scalar tensor)."""
+    def step(self, q: torch.Tensor, dq: torch.Tensor, dx: torch.Tensor, *, solve: bool = True) -> torch.Tensor:
+        """One update on a babbling minibatch; returns the loss before it (a detached scalar tensor).
+
+        ``solve`` is accepted for a uniform learner interface; a gradient step always updates the network.
+        """
         _check_batch(self.net, q, dq, dx)
         self.optimizer.zero_grad(set_to_none=True)
         loss = babble_loss(self.net, q, dq, dx)
         loss.backward()
         self.optimizer.step()
         return loss.detach()
+
+    def sync(self) -> None:
+        """Nothing to do: every step updates the network."""
 
     def state_dict(self) -> dict:
         return {"optimizer": self.optimizer.state_dict()}
@@ -213,10 +219,18 @@ class LeastSquaresLearner:
         self.context_optimizer = (
             torch.optim.Adam([net.mu, net.raw_sigma], lr=adapt_lr) if adapt_lr > 0 else None
         )
+        self.stale = False  # accumulated statistics not yet solved into the network
 
-    def step(self, q: torch.Tensor, dq: torch.Tensor, dx: torch.Tensor) -> torch.Tensor:
-        """Add a minibatch to the normal equations and re-solve; returns the loss before the update."""
+    def step(self, q: torch.Tensor, dq: torch.Tensor, dx: torch.Tensor, *, solve: bool = True) -> torch.Tensor:
+        """Add a minibatch to the normal equations and re-solve; returns the loss before the update.
+
+        With ``solve=False`` the normal equations are only accumulated and the network keeps its (w, z) until a
+        later step solves them (or :meth:`sync`): the result at the next solve is the same, and the returned
+        loss is then the loss under the last solution. A trainer that reads the network and the loss only at
+        evaluation points solves just before and at them (``cortex_ik.training.Trainer``).
+        """
         _check_batch(self.net, q, dq, dx)
+        solve = solve or self.context_optimizer is not None  # the context's step needs the current (w, z)
         with torch.no_grad():
             feats = self.net.features(q, dx)  # (B, *F, g, X), g = 1 (shared) or n
             theta = self.net.linear_parameters()  # (*F, n, X)
@@ -226,13 +240,22 @@ class LeastSquaresLearner:
             loss = err.reshape(err.shape[0], -1).sum(-1).mean()
             self.gram.mul_(self.forgetting).add_(torch.einsum("b...gx,b...gy->...gxy", feats, feats))
             self.moment.mul_(self.forgetting).add_(torch.einsum("b...gx,b...i->...gxi", feats, dq))
-            self.net.set_linear_parameters(self.solve())
+            self.stale = True
+            if solve:
+                self.sync()
         if self.context_optimizer is not None:
             self.context_optimizer.zero_grad(set_to_none=True)
             babble_loss(self.net, q, dq, dx).backward()
             self.net.w.grad = self.net.z.grad = None
             self.context_optimizer.step()
         return loss
+
+    @torch.no_grad()
+    def sync(self) -> None:
+        """Write the ridge solution of everything accumulated so far into the network (if not already there)."""
+        if self.stale:
+            self.net.set_linear_parameters(self.solve())
+            self.stale = False
 
     def solve(self) -> torch.Tensor:
         """(*F, n, X) the ridge solution of the accumulated normal equations."""
@@ -257,6 +280,7 @@ class LeastSquaresLearner:
     def load_state_dict(self, state: dict) -> None:
         self.gram.copy_(state["gram"])
         self.moment.copy_(state["moment"])
+        self.stale = False  # a checkpoint holds the solved network
         if self.context_optimizer is not None and "context_optimizer" in state:
             self.context_optimizer.load_state_dict(state["context_optimizer"])
 
@@ -284,12 +308,19 @@ class HybridLearner:
         self.least_squares = LeastSquaresLearner(net, ridge=ridge)
         self.adam = GradientLearner(net, optimizer="adam", lr=0.01 if lr is None else lr, context_scale=context_scale)
 
-    def step(self, q: torch.Tensor, dq: torch.Tensor, dx: torch.Tensor) -> torch.Tensor:
+    def step(self, q: torch.Tensor, dq: torch.Tensor, dx: torch.Tensor, *, solve: bool = True) -> torch.Tensor:
         """One update, by least squares until ``switch_after`` movements, then by Adam; the loss before it."""
-        learner = self.least_squares if self.seen < self.switch_after else self.adam
-        loss = learner.step(q, dq, dx)
+        if self.seen < self.switch_after:
+            loss = self.least_squares.step(q, dq, dx, solve=solve)
+        else:
+            self.least_squares.sync()  # Adam starts from the least-squares solution
+            loss = self.adam.step(q, dq, dx)
         self.seen += q.shape[0]
         return loss
+
+    def sync(self) -> None:
+        """Solve the least-squares phase into the network if it is behind."""
+        self.least_squares.sync()
 
     def state_dict(self) -> dict:
         return {"seen": self.seen, "least_squares": self.least_squares.state_dict(), "adam": self.adam.state_dict()}

@@ -64,11 +64,10 @@ LIMIT_TOL_RAD = 1e-9
 
 def _speed_scale(dq: torch.Tensor, plain: torch.Tensor) -> torch.Tensor:
     """min(1, ‖plain‖/‖dq‖), (..., 1), from squared norms, with a finite gradient where it is 1."""
-    d2 = dq.pow(2).sum(-1, keepdim=True)  # (..., 1)
-    p2 = plain.pow(2).sum(-1, keepdim=True)
     tiny = torch.finfo(dq.dtype).tiny
-    ratio = torch.where(d2 > p2, p2 / d2.clamp_min(tiny), torch.ones_like(d2))
-    return ratio.clamp_min(tiny).sqrt()
+    d2 = dq.pow(2).sum(-1, keepdim=True).clamp_min(tiny)  # (..., 1)
+    p2 = plain.pow(2).sum(-1, keepdim=True)
+    return (p2 / d2).clamp(tiny, 1.0).sqrt()
 
 
 class LimitAware:
@@ -169,11 +168,12 @@ class LimitAware:
         at_lower = q <= self.finger.lower + self.tol_rad  # (..., n)
         at_upper = q >= self.finger.upper - self.tol_rad
 
-        def outward(dq):
-            return (at_lower & (dq < 0)) | (at_upper & (dq > 0))
+        def outward(dq):  # a rate pushing a joint further out of its limit
+            return torch.where(dq < 0, at_lower, at_upper & (dq > 0))
 
         blocked = outward(plain)  # (..., n)
-        if not torch.compiler.is_compiling() and not bool(blocked.any()):
+        eager = not torch.compiler.is_compiling()
+        if eager and not bool(blocked.any()):
             # Nothing blocked: the answer is the plain plan (as the final torch.where would give); skip the
             # forward model and the solves. Eager only: one host sync, which the reaching loop pays anyway.
             return plain
@@ -181,7 +181,10 @@ class LimitAware:
         if self.method == "project":
             dq = self._project(gain, model, ~blocked, command)
             for _ in range(self.iterations - 1):  # a free joint the new plan pushes out is blocked too
-                blocked = blocked | outward(dq)
+                grown = blocked | outward(dq)
+                if eager and bool((grown == blocked).all()):
+                    break  # the same blocked set gives the same plan
+                blocked = grown
                 dq = self._project(gain, model, ~blocked, command)
         else:
             dq = self._replan(model, ~blocked, command)

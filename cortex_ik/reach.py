@@ -68,8 +68,9 @@ class ReachSettings:
     """The reaching loop's parameters, one place for :func:`reach`, :class:`~cortex_ik.ik.DirectIK` and the scripts."""
 
     dt: float = 0.005  # integration step, s
-    max_duration: float = 1.5  # the longest movement, s (open loop: its exact duration)
+    max_duration: float = 3.0  # the longest closed-loop movement, s (most settle within 0.8 s)
     min_duration: float = 0.3  # a closed-loop movement cannot settle before this, s (the GO signal starts at 0)
+    open_loop_duration: float = 1.5  # the exact duration of an open-loop movement, s
     g0: float = GO_GAIN  # GO signal gain, 1/s
     beta: float = GO_RISE  # GO signal rise constant, s²
     settle_speed: float = 1e-5  # a finger has settled once its fingertip moves slower than this, m/s
@@ -77,7 +78,7 @@ class ReachSettings:
     limit_aware: bool = True  # plan around joints blocked at a limit (cortex_ik.limits.LimitAware)
 
     def __post_init__(self):
-        for name in ("dt", "max_duration", "g0", "beta", "settle_speed", "tol_mm"):
+        for name in ("dt", "max_duration", "open_loop_duration", "g0", "beta", "settle_speed", "tol_mm"):
             check_positive(name, getattr(self, name))
         check_positive("min_duration", self.min_duration, allow_zero=True)
         if not isinstance(self.limit_aware, bool):
@@ -94,10 +95,9 @@ class ReachSettings:
             raise ValueError(f"{unknown[0]}: not a reaching option (expected one of {', '.join(self.names())})")
         return replace(self, **options) if options else self
 
-    @property
-    def n_steps(self) -> int:
-        """Integration steps of the longest movement."""
-        return max(1, round(self.max_duration / self.dt))
+    def n_steps(self, open_loop: bool = False) -> int:
+        """Integration steps of the longest closed-loop movement (or of an open-loop one)."""
+        return max(1, round((self.open_loop_duration if open_loop else self.max_duration) / self.dt))
 
 
 @dataclass
@@ -220,7 +220,7 @@ def rollout(plant, controller, target: torch.Tensor, q: torch.Tensor, settings: 
     dt = settings.dt
     rate_of = _rate_fn(plant, controller, settings)
     x = plant.fk(q)
-    n_steps = settings.n_steps
+    n_steps = settings.n_steps(open_loop)
     if open_loop:
         times = torch.arange(n_steps, dtype=q.dtype, device=q.device) * dt
         rate = go_signal(times, g0=settings.g0, beta=settings.beta)

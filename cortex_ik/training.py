@@ -173,13 +173,20 @@ class Evaluator:
             u = torch.quasirandom.SobolEngine(f.n_joints, scramble=True, seed=12345).draw(probe_size, dtype=dtype)
             self.probe[:, i, : f.n_joints] = lo + margin + u.to(device) * (hi - lo - 2 * margin)
         self.probe_jacobian = hand.jacobian(self.probe)  # (P, F, 3, W)
+        # What J G should be: I, or for a finger of fewer than 3 joints the projection J J⁺ onto its range.
+        eye = torch.eye(3, dtype=dtype, device=device).expand(probe_size, hand.n_fingers, 3, 3).clone()
+        for i, f in enumerate(hand.fingers):
+            if f.n_joints < 3:
+                jac = self.probe_jacobian[:, i]
+                eye[:, i] = jac @ torch.linalg.pinv(jac)
+        self.probe_target = eye  # (P, F, 3, 3)
 
     @torch.no_grad()
     def inverse_errors(self, net: DirectNet) -> torch.Tensor:
-        """(F,) per finger, the mean over the probe set of ‖J(θ)G(θ) − I‖_F (0 for a perfect inverse)."""
-        eye = torch.eye(3, dtype=self.probe.dtype, device=self.probe.device)
+        """(F,) per finger, the mean over the probe set of ‖J(θ)G(θ) − I‖_F (0 for a perfect inverse; a finger
+        of fewer than three joints is measured against J J⁺, the identity on the directions it can move)."""
         jg = self.probe_jacobian @ net(self.probe)  # (P, F, 3, 3)
-        return (jg - eye).norm(dim=(-2, -1)).mean(0)
+        return (jg - self.probe_target).norm(dim=(-2, -1)).mean(0)
 
     def inverse_error(self, net: DirectNet) -> float:
         """The mean of :meth:`inverse_errors` over the fingers."""
@@ -350,10 +357,14 @@ class Trainer:
         """Babbling movements so far."""
         return self.babbler.movements
 
-    def step(self) -> torch.Tensor:
-        """One babbling cycle of every finger and one learner update; the loss (detached scalar)."""
+    def step(self, *, solve: bool = True) -> torch.Tensor:
+        """One babbling cycle of every finger and one learner update; the loss (detached scalar).
+
+        ``solve=False`` lets a least-squares learner only accumulate this minibatch (see
+        :meth:`cortex_ik.babbling.LeastSquaresLearner.step`); :meth:`run` solves before and at every evaluation.
+        """
         q, dq, dx = self.babbler.cycle()
-        loss = self.learner.step(q, dq, dx)
+        loss = self.learner.step(q, dq, dx, solve=solve)
         if not bool(torch.isfinite(loss)):  # the divergence guard: one scalar check per update
             raise DivergenceError(
                 f"training diverged: the babbling loss is {float(loss)} after {self.movements} movements",
@@ -376,6 +387,7 @@ class Trainer:
         Raises:
             DivergenceError: a parameter is not finite (checked here, once per evaluation).
         """
+        self.learner.sync()
         self.check_parameters()
         rec = {"movements": self.movements, "loss": self.last_loss, **self.evaluator(self.net)}
         self.history.append(rec)
@@ -403,8 +415,12 @@ class Trainer:
         if not self.history:
             self._evaluate_and_report(on_eval, on_checkpoint)
         pending = [m for m in self.schedule if m > self.movements]
+        batch = self.config.batch
         while self.movements < self.config.movements:
-            loss = self.step()
+            # The network is read at an evaluation and by the loss of the step before it: solve only for those.
+            after = self.movements + batch
+            solve = bool(pending) and (after >= pending[0] or after + batch >= pending[0])
+            loss = self.step(solve=solve)
             if on_step:
                 on_step(self.movements, loss)
             if pending and self.movements >= pending[0]:

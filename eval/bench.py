@@ -15,7 +15,16 @@ One run prints a table per section and writes them all to a JSON file:
 4. DirectIK gradients: backpropagation through the unrolled loop against the implicit gradient at the
    solution (time, memory, ‖J ∂q/∂x − I‖, agreement with finite differences, parameter-gradient norm);
 5. the hot paths before and after the fast paths: pytorch_kinematics FK against the product-of-exponentials
-   FK, and equation (3) as written against ``DirectNet.forward``'s factored form for large batches.
+   FK, and equation (3) as written against ``DirectNet.forward``'s factored form for large batches;
+6. hands (``--hand URDF``, default ``robots/shadow_hand.urdf``; ``--no-hand`` skips it): the default training run
+   of every finger beside the one-finger default run of section 2 (wall seconds, per-finger late-phase error,
+   open-loop and inverse-model error, when every finger stays below each threshold), then IK on
+   ``--hand-frames`` reachable whole-hand frames (each fingertip the FK of a posture within ±0.3 rad of the start):
+   DirectIK (solve, hybrid, movement; all fingers in one call) against pytorch_kinematics' ``PseudoInverseIK``
+   (10 restarts, one solve per finger chain, times added) and dex-retargeting's ``PositionOptimizer`` (one frame
+   at a time, from the start posture and warm-started, at its defaults and with ``norm_delta=0, ftol 1e-9``;
+   ``--dex-frames`` of them). dex-retargeting is an optional extra (``pip install -e ".[bench]"``): without it
+   the bench says so and skips those rows.
 
 Peak memory: ``torch.cuda.max_memory_allocated`` on a GPU; on the CPU the peak of the running sum of the
 allocations torch.profiler records (tensor memory only, not the interpreter). Timings on a shared CPU are
@@ -41,6 +50,7 @@ from cortex_ik import protocol  # noqa: E402
 from cortex_ik.babbling import Babbler, make_learner  # noqa: E402
 from cortex_ik.checkpoint import atomic_write_bytes, finger_and_net, load_checkpoint  # noqa: E402
 from cortex_ik.direct import DirectNet  # noqa: E402
+from cortex_ik.hand import SHADOW_HAND_URDF  # noqa: E402
 from cortex_ik.ik import DirectIK  # noqa: E402
 from cortex_ik.kinematics import Finger  # noqa: E402
 from cortex_ik.reach import DLSController, PinvController, reach  # noqa: E402
@@ -69,6 +79,11 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--no-memory", action="store_true",
                    help="skip the peak-memory measurements (on the CPU they rerun each method under torch.profiler)")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--hand", type=Path, default=SHADOW_HAND_URDF, help="hand URDF of section 6")
+    p.add_argument("--hand-tips", default=None, help="its tips, comma-separated (default: the Shadow fingertips)")
+    p.add_argument("--no-hand", action="store_true", help="skip section 6")
+    p.add_argument("--hand-frames", type=int, default=1024, help="whole-hand frames for the hand IK")
+    p.add_argument("--dex-frames", type=int, default=200, help="of them, frames solved by dex-retargeting")
     return p.parse_args(argv)
 
 
@@ -344,9 +359,139 @@ def hot_path_bench(finger: Finger, net: DirectNet, device) -> list[dict]:
 
 
 # ------------------------------------------------------------------------------------------------------------
+def hand_training(args, device, dtype):
+    """The default training run on a hand: wall time, per-finger phases, when every finger stays below a threshold."""
+    from cortex_ik.training import phase_summary
+
+    tips = None if args.hand_tips is None else tuple(t.strip() for t in args.hand_tips.split(","))
+    cfg = BabbleConfig(urdf=str(args.hand), tips=tips, movements=args.movements, eval_points=args.eval_points,
+                       seed=args.seed, device=str(device), dtype="float64" if dtype == torch.float64 else "float32")
+    trainer = Trainer(cfg)
+    curve: list[dict] = []
+    t_start = time.perf_counter()
+
+    def on_eval(rec):
+        worst = float(rec["reach_error_mm"].mean(0).max())  # the worst finger's mean over its targets
+        curve.append({"movements": rec["movements"], "err": worst, "wall_s": time.perf_counter() - t_start})
+
+    trainer.run(on_eval=on_eval)
+    wall = time.perf_counter() - t_start
+    summary = trainer.summary()
+    fingers = []
+    for tip, row in summary["fingers"].items():
+        fingers.append({"tip": tip, "dof": len(row["joints"]), "late_mean_mm": row["phases"]["late"]["mean_mm"],
+                        "late_sd_mm": row["phases"]["late"]["sd_mm"],
+                        "open_loop_mm": row["final"]["open_loop_error_mm_mean"],
+                        "inverse_error": row["final"]["inverse_error"], "reached": row["final"]["reached"],
+                        "targets": row["final"]["targets"]})
+    out = {"urdf": str(args.hand), "tips": trainer.hand.tips, "movements": cfg.movements, "wall_s": wall,
+           "late": phase_summary(trainer.history, cfg.movements)["late"], "fingers": fingers}
+    for thr in THRESHOLDS_MM:
+        _, stays = _threshold_points(curve, thr)
+        out[f"mov_{thr}"] = stays["movements"] if stays else None
+        out[f"wall_s_{thr}"] = stays["wall_s"] if stays else None
+    return out, trainer
+
+
+def hand_frames(hand, q0: torch.Tensor, n: int, seed: int) -> torch.Tensor:
+    """(n, F, 3) reachable whole-hand frames: every fingertip the FK of a posture within ±0.3 rad of q0 (F, W)."""
+    gen = torch.Generator().manual_seed(seed)
+    u = torch.rand(n, *q0.shape, generator=gen, dtype=torch.float64).to(q0)
+    return hand.fk(hand.clamp(q0 + (2.0 * u - 1.0) * NEAR_START_RAD * hand.joint_mask))
+
+
+def _error_stats(err_mm: torch.Tensor) -> dict:
+    flat = err_mm.reshape(-1).double()
+    return {"within_0.01mm": float((flat <= 0.01).double().mean()),
+            "within_0.1mm": float((flat <= 0.1).double().mean()),
+            "mean_error_mm": float(flat.mean()), "median_error_mm": float(flat.median()),
+            "p99_error_mm": float(flat.quantile(0.99)), "max_error_mm": float(flat.max())}
+
+
+def dex_retargeting_rows(hand, q0: torch.Tensor, frames: torch.Tensor) -> tuple[list[dict], str | None]:
+    """dex-retargeting's PositionOptimizer, one frame at a time (rows), or a note why it was skipped."""
+    try:
+        import numpy as np
+        from dex_retargeting.optimizer import PositionOptimizer
+        from dex_retargeting.robot_wrapper import RobotWrapper
+    except ImportError as exc:
+        return [], f"dex-retargeting is not installed (pip install -e \".[bench]\"): {exc}"
+    from cortex_ik.kinematics import RobotModel
+
+    if RobotModel(hand.urdf_path).root != hand.base:
+        return [], f"dex-retargeting works in the URDF root's frame; the hand's base is {hand.base!r}"
+    robot = RobotWrapper(str(hand.urdf_path))
+    missing = [j for j in hand.joint_names if j not in robot.dof_joint_names]
+    if missing:
+        return [], f"dex-retargeting's model lacks joints {missing}"
+    lo_hi = None
+    rows = []
+    start = hand.pack(q0).cpu().numpy()
+    for label, norm_delta, ftol in (("defaults", 4e-3, None), ("norm_delta=0, ftol 1e-9", 0.0, 1e-9)):
+        opt = PositionOptimizer(robot, list(hand.joint_names), list(hand.tips), np.arange(hand.n_fingers),
+                                norm_delta=norm_delta)
+        lo_hi = robot.joint_limits[opt.idx_pin2target]
+        opt.set_joint_limit(lo_hi)
+        if ftol is not None:
+            opt.opt.set_ftol_abs(ftol)
+        lo, hi = lo_hi[:, 0], lo_hi[:, 1]
+        for warm in (False, True):
+            last = np.clip(start, lo, hi).astype(np.float32)
+            sols = []
+            t0 = time.perf_counter()
+            for frame in frames.cpu().numpy():
+                q = opt.retarget(ref_value=frame, fixed_qpos=np.array([]), last_qpos=np.clip(last, lo, hi))
+                sols.append(q)
+                if warm:
+                    last = q
+            seconds = time.perf_counter() - t0
+            q = torch.tensor(np.stack(sols), dtype=torch.float64)
+            err = (hand.fk(hand.unpack(q.to(q0))) - frames).norm(dim=-1) * 1000.0
+            rows.append({"method": f"dex-retargeting PositionOptimizer, {label}, {'warm' if warm else 'cold'}",
+                         "frames": frames.shape[0], "seconds": seconds, "frames_per_s": frames.shape[0] / seconds,
+                         **_error_stats(err)})
+    return rows, None
+
+
+@torch.no_grad()
+def hand_ik_bench(args, hand, net, q0: torch.Tensor, device) -> dict:
+    """Whole-hand frames/s and accuracy: DirectIK against PseudoInverseIK and dex-retargeting (section 6)."""
+    frames = hand_frames(hand, q0, args.hand_frames, args.seed + 2)
+    layers = [("DirectIK solve (12 DIRECT steps)", DirectIK(hand, net, q0=hand.pack(q0)), args.repeats),
+              ("DirectIK hybrid (8 DIRECT + 1 GN)", DirectIK(hand, net, q0=hand.pack(q0), solve_steps=8,
+                                                            polish_steps=1), args.repeats),
+              ("DirectIK hybrid (8 DIRECT + 2 GN)", DirectIK(hand, net, q0=hand.pack(q0), solve_steps=8,
+                                                            polish_steps=2), args.repeats),
+              ("DirectIK movement (GO-gated)", DirectIK(hand, net, q0=hand.pack(q0), mode="movement"), 1)]
+    rows = []
+    for name, layer, repeats in layers:
+        seconds, q = timed(lambda layer=layer: layer(frames), device, repeats=repeats, warmup=1 if repeats > 1 else 0)
+        err = (hand.fk(hand.unpack(q)) - frames).norm(dim=-1) * 1000.0
+        rows.append({"method": name, "frames": frames.shape[0], "seconds": seconds,
+                     "frames_per_s": frames.shape[0] / seconds, **_error_stats(err)})
+    # pytorch_kinematics: one chain and one end effector per solve, so one solve per finger; times added
+    total, errs = 0.0, []
+    for f, finger in enumerate(hand.fingers):
+        solver = pk_ik_solver(finger, q0[f, : finger.n_joints], 10, args.seed)
+        seconds, q = timed(lambda solver=solver, f=f: solver(frames[:, f]), device, repeats=1)
+        total += seconds
+        errs.append((finger.fk(q) - frames[:, f]).norm(dim=-1) * 1000.0)
+    rows.append({"method": "pk PseudoInverseIK, 10 restarts, one solve per finger", "frames": frames.shape[0],
+                 "seconds": total, "frames_per_s": frames.shape[0] / total, **_error_stats(torch.stack(errs, -1))})
+    dex_rows, note = dex_retargeting_rows(hand, q0, frames[: args.dex_frames])
+    rows += dex_rows
+    pk_rate = rows[len(layers)]["frames_per_s"]
+    dex_rates = [r["frames_per_s"] for r in dex_rows if "defaults" in r["method"]]
+    for r in rows:
+        r["x_pk10"] = r["frames_per_s"] / pk_rate
+        r["x_dex_best"] = r["frames_per_s"] / max(dex_rates) if dex_rates else None
+    return {"rows": rows, "dex_note": note}
+
+
+# ------------------------------------------------------------------------------------------------------------
 def main(argv=None) -> int:
     args = parse_args(argv)
-    for name in ("goals", "movements", "eval_points", "cycles", "repeats", "grad_batch"):
+    for name in ("goals", "movements", "eval_points", "cycles", "repeats", "grad_batch", "hand_frames", "dex_frames"):
         if getattr(args, name) < 1:
             raise ValueError(f"--{name.replace('_', '-')}: expected a positive integer, got {getattr(args, name)}")
     if args.threads is not None:
@@ -407,6 +552,33 @@ def main(argv=None) -> int:
                 result["hot_paths"], [
                     ("op", "op", ""), ("batch", "batch", "d"), ("before_ms", "before ms", ".3f"),
                     ("after_ms", "after ms", ".3f"), ("speedup", "speedup", ".1f")])
+
+    if not args.no_hand:
+        result["hand_training"], hand_trainer = hand_training(args, device, dtype)
+        ht = result["hand_training"]
+        one = next((r for r in result.get("training", []) if r["learner"] == "lstsq" and r["context"] == "shared"),
+                   None)
+        ht["one_finger_wall_s"] = one["wall_s"] if one else None
+        ht["wall_ratio"] = ht["wall_s"] / one["wall_s"] if one else None
+        print_table(f"Hand training, {ht['movements']} movements, {args.eval_points} evaluations: total "
+                    f"{ht['wall_s']:.1f} s"
+                    + (f", {ht['wall_ratio']:.2f}× the one-finger default run's {one['wall_s']:.1f} s" if one else "")
+                    + "; every finger stays ≤ 0.01 mm from movement "
+                    + (f"{ht['mov_0.01']} ({ht['wall_s_0.01']:.1f} s)" if ht["mov_0.01"] else "— (never)"),
+                    ht["fingers"], [("tip", "finger", ""), ("dof", "DOF", "d"),
+                                    ("late_mean_mm", "late mean mm", ".4f"), ("late_sd_mm", "late SD mm", ".4f"),
+                                    ("open_loop_mm", "open loop mm", ".3f"), ("inverse_error", "‖JG−I‖", ".3f"),
+                                    ("reached", "reached", "d")])
+        hik = hand_ik_bench(args, hand_trainer.hand, hand_trainer.net, hand_trainer.q0, device)
+        result["hand_ik"] = hik
+        if hik["dex_note"]:
+            print(f"\nnote: {hik['dex_note']}")
+        print_table(f"Whole-hand IK on {args.hand_frames} reachable frames ({len(hand_trainer.hand.tips)} fingertips "
+                    f"each; dex-retargeting on the first {min(args.dex_frames, args.hand_frames)})", hik["rows"], [
+                        ("method", "method", ""), ("frames_per_s", "frames/s", ",.0f"), ("x_pk10", "× pk-10", ".1f"),
+                        ("x_dex_best", "× dex", ".1f"), ("within_0.01mm", "≤0.01 mm", ".2%"),
+                        ("within_0.1mm", "≤0.1 mm", ".2%"), ("median_error_mm", "median mm", ".1e"),
+                        ("p99_error_mm", "p99 mm", ".1e"), ("max_error_mm", "max mm", ".2e")])
 
     atomic_write_bytes(args.out, (json.dumps(result, indent=2) + "\n").encode())
     print(f"\nwrote {args.out}")

@@ -1,10 +1,10 @@
 """Reach a list of fingertip targets from the command line: ``python eval/reach.py``.
 
 ``python eval/reach.py --checkpoint C --targets T.csv --out O.csv [--controller direct|pinv|dls]
-[--start q4,q3,q2,q1]`` reads ``T.csv`` (a header with ``x,y,z`` in metres, the URDF root frame; other columns
+[--start JOINT=DEG,...]`` reads ``T.csv`` (a header with ``x,y,z`` in metres, the base link's frame; other columns
 are ignored), reaches every target from the start posture with the GO-gated controller (the trained network,
 the Moore–Penrose pseudoinverse or damped least squares; :func:`cortex_ik.reach.reach`), and writes ``O.csv``,
-one row per target in the input order, with the columns::
+one row per target in the input order. For a one-finger checkpoint the columns are::
 
     x,y,z,<joint names>,tip_x,tip_y,tip_z,error_mm,reached,steps,peak_joint_speed
 
@@ -12,20 +12,26 @@ one row per target in the input order, with the columns::
 ``reached`` true/false, ``steps`` the integration steps until the finger settled, ``peak_joint_speed`` in
 rad/s). An unreachable target is not an error: it comes back ``reached=false`` with finite numbers.
 
-``--start`` is in degrees, one per joint in chain order (default: the protocol's q0 for the 4-joint
-finger; write ``--start=-5,10,60,30`` when the first value is negative). ``--urdf`` replaces the robot file
-recorded in the checkpoint; it must be the same file (its SHA-256 is checked). The pinv and dls baselines
-need no trained network: without ``--checkpoint`` they use ``--urdf`` (default the shipped finger) and ``--tip``.
+A hand checkpoint (several tips) needs a ``tip`` column in ``T.csv`` naming the fingertip link that reaches
+each row; that finger reaches it from the start posture while the others keep their start angles, and ``O.csv``
+is ``tip,x,y,z,<every actuated joint, checkpoint order>,tip_x,tip_y,tip_z,error_mm,reached,steps,
+peak_joint_speed`` (``steps`` and ``peak_joint_speed`` of the reaching finger).
 
-Bad input (a missing or corrupt checkpoint or CSV, a non-numeric or non-finite cell, a wrong ``--start``) gives
-a one-line error and exit status 2; ``O.csv`` is written to a temporary name and renamed, so it is either
-complete or absent (or the previous version).
+``--start`` is in degrees, by URDF joint name (``--start rh_FFJ3=20,rh_FFJ2=45``; joints not named keep the
+checkpoint's start posture), or one number per joint in order for a single finger (write ``--start=-5,10,60,30``
+when the first value is negative). ``--urdf`` replaces the robot file recorded in the checkpoint; it must be
+the same file (its SHA-256 is checked). The pinv and dls baselines need no trained network: without
+``--checkpoint`` they use ``--urdf`` (default the shipped finger), ``--tip`` (comma-separated for a hand) and
+``--base``.
+
+Bad input (a missing or corrupt checkpoint or CSV, a non-numeric or non-finite cell, an unknown tip or joint,
+a wrong ``--start``) gives a one-line error and exit status 2; ``O.csv`` is written to a temporary name and
+renamed, so it is either complete or absent (or the previous version).
 """
 
 from __future__ import annotations
 
 import io
-import math
 import sys
 from pathlib import Path
 
@@ -33,9 +39,11 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # run from a ch
 
 import torch  # noqa: E402
 
-from cortex_ik._validate import ArgumentParser, parse_floats, read_csv_columns, run_cli  # noqa: E402
-from cortex_ik.checkpoint import atomic_write_bytes, finger_and_net, load_checkpoint  # noqa: E402
-from cortex_ik.kinematics import DEFAULT_TIP, DEFAULT_URDF, Finger  # noqa: E402
+from cortex_ik import protocol  # noqa: E402
+from cortex_ik._validate import ArgumentParser, read_csv_columns, read_csv_text_column, run_cli  # noqa: E402
+from cortex_ik.checkpoint import atomic_write_bytes, hand_and_net, load_checkpoint  # noqa: E402
+from cortex_ik.hand import Hand  # noqa: E402
+from cortex_ik.kinematics import DEFAULT_URDF, RobotModel  # noqa: E402
 from cortex_ik.reach import DirectController, DLSController, PinvController, reach  # noqa: E402
 
 PROG = "reach.py"
@@ -47,67 +55,90 @@ def build_parser() -> ArgumentParser:
     p = ArgumentParser(prog=PROG, description=__doc__.splitlines()[0], allow_abbrev=False)
     p.add_argument("--checkpoint", type=Path, default=None,
                    help="checkpoint.pt from train/babble.py (required for --controller direct)")
-    p.add_argument("--targets", type=Path, required=True, help="CSV with a header x,y,z (metres)")
+    p.add_argument("--targets", type=Path, required=True,
+                   help="CSV with a header x,y,z (metres), and a tip column for a hand")
     p.add_argument("--out", type=Path, required=True, help="output CSV, one row per target")
     p.add_argument("--controller", choices=CONTROLLERS, default="direct",
                    help="the learned map G (default), the pseudoinverse J+ or damped least squares")
-    p.add_argument("--start", default=None, metavar="Q_DEG",
-                   help="start posture, comma-separated degrees in joint order (default: the protocol's q0)")
+    p.add_argument("--start", default=None, metavar="JOINT=DEG,...",
+                   help="start angles by joint name, degrees (default: the checkpoint's start posture)")
     p.add_argument("--urdf", type=Path, default=None,
                    help="robot file (default: the checkpoint's, hash-checked; without a checkpoint the shipped finger)")
-    p.add_argument("--tip", default=None, help=f"tip link without a checkpoint (default {DEFAULT_TIP})")
+    p.add_argument("--tip", default=None, help="tip link(s) without a checkpoint, comma-separated (default: the "
+                                               "Shadow fingertips the URDF has)")
+    p.add_argument("--base", default=None, help="base link without a checkpoint (default: as train/babble.py)")
     return p
 
 
-def load_finger_and_controller(args) -> tuple[Finger, object]:
-    """The finger and controller the options ask for (float64 on the CPU for the baselines' own finger)."""
+def load_plant_and_controller(args) -> tuple[Hand, object, torch.Tensor]:
+    """The hand, controller and start posture (F, W) the options ask for (float64 CPU without a checkpoint)."""
     if args.checkpoint is None:
         if args.controller == "direct":
             raise ValueError("--checkpoint: required for --controller direct (pinv and dls can do without)")
-        finger = Finger(args.urdf or DEFAULT_URDF, args.tip or DEFAULT_TIP, dtype=torch.float64)
-        net = None
+        urdf = args.urdf or DEFAULT_URDF
+        tips = None if args.tip is None else [t.strip() for t in args.tip.split(",") if t.strip()]
+        hand = Hand(urdf, tips, base=args.base, model=RobotModel(urdf), dtype=torch.float64)
+        net, q0 = None, protocol.default_start(hand)
     else:
-        if args.tip is not None:
-            raise ValueError("--tip: the tip comes from the checkpoint; drop --tip or --checkpoint")
-        ckpt = load_checkpoint(args.checkpoint)
-        finger, net = finger_and_net(ckpt, urdf=args.urdf)
+        if args.tip is not None or args.base is not None:
+            raise ValueError("--tip, --base: the hand comes from the checkpoint; drop them or --checkpoint")
+        hand, net, q0 = hand_and_net(load_checkpoint(args.checkpoint), urdf=args.urdf)
         net.eval().requires_grad_(False)
     if args.controller == "direct":
-        return finger, DirectController(net)
-    if args.controller == "pinv":
-        return finger, PinvController(finger)
-    return finger, DLSController(finger)
+        controller = DirectController(net)
+    elif args.controller == "pinv":
+        controller = PinvController(hand)
+    else:
+        controller = DLSController(hand)
+    return hand, controller, q0
 
 
-def start_posture(args, finger: Finger) -> torch.Tensor | None:
-    """``--start`` in rad (None: reach's default); each angle must lie within its joint's limits."""
+def start_posture(args, hand: Hand, q0: torch.Tensor) -> torch.Tensor:
+    """(F, W) ``--start`` over ``q0`` (rad); each angle must lie within its joint's limits."""
     if args.start is None:
-        return None
-    deg = parse_floats("--start", args.start, finger.n_joints)
-    q = torch.tensor(deg, dtype=torch.float64).deg2rad().to(finger.lower)
-    tol = 1e-9
-    rows = zip(finger.joint_names, q.tolist(), deg, finger.lower.tolist(), finger.upper.tolist(), strict=True)
-    for name, v, d, lo, hi in rows:
-        if not lo - tol <= v <= hi + tol:
-            raise ValueError(
-                f"--start: {name} = {d:g}° is outside its limits [{math.degrees(lo):g}°, {math.degrees(hi):g}°]"
-            )
+        return q0
+    named = protocol.parse_start(args.start, hand.joint_names)
+    q = q0.clone()
+    base = protocol.start_from_names(hand, named)  # checks names and limits
+    for i, finger in enumerate(hand.fingers):
+        for j, joint in enumerate(finger.joint_names):
+            if joint in named:
+                q[i, j] = base[i, j]
     return q
 
 
-def result_csv(targets: torch.Tensor, joint_names: list[str], result) -> str:
+def row_fingers(args, hand: Hand, n_rows: int) -> list[int]:
+    """The finger that reaches each row: the ``tip`` column's (required for a hand), else the only finger."""
+    tips = read_csv_text_column(args.targets, "tip", name="--targets")
+    if tips is None:
+        if hand.n_fingers > 1:
+            raise ValueError(f"--targets: {str(args.targets)!r} has no 'tip' column; a hand of "
+                             f"{hand.n_fingers} fingers needs one naming the fingertip of each row "
+                             f"({', '.join(hand.tips)})")
+        return [0] * n_rows
+    out = []
+    for line, tip in enumerate(tips, start=2):
+        if tip not in hand.tips:
+            raise ValueError(f"--targets: row {line}, tip {tip!r} is not a fingertip of this "
+                             f"{'hand' if hand.n_fingers > 1 else 'finger'} ({', '.join(hand.tips)})")
+        out.append(hand.tips.index(tip))
+    return out
+
+
+def result_csv(targets: torch.Tensor, hand: Hand, fingers: list[int], result) -> str:
     """The output table as CSV text (floats written exactly, ``repr``-style)."""
-    header = ["x", "y", "z", *joint_names, "tip_x", "tip_y", "tip_z", "error_mm", "reached", "steps",
-              "peak_joint_speed"]
+    hand_rows = hand.n_fingers > 1
+    header = (["tip"] if hand_rows else []) + ["x", "y", "z", *hand.joint_names, "tip_x", "tip_y", "tip_z",
+                                                "error_mm", "reached", "steps", "peak_joint_speed"]
     buf = io.StringIO()
     buf.write(",".join(header) + "\n")
-    q, tip = result.final_q.double().cpu(), result.final_x.double().cpu()
-    err, reached = result.error_mm.double().cpu(), result.reached.cpu()
-    steps, peak = result.steps.cpu(), result.peak_joint_speed.double().cpu()
-    for b in range(targets.shape[0]):
-        cells = [*targets[b].tolist(), *q[b].tolist(), *tip[b].tolist(), float(err[b])]
-        row = [repr(float(v)) for v in cells]
-        row += ["true" if bool(reached[b]) else "false", str(int(steps[b])), repr(float(peak[b]))]
+    q = hand.pack(result.final_q).double().cpu()  # (B, n)
+    tip, err = result.final_x.double().cpu(), result.error_mm.double().cpu()  # (B, F, 3), (B, F)
+    reached, steps, peak = result.reached.cpu(), result.steps.cpu(), result.peak_joint_speed.double().cpu()
+    for b, f in enumerate(fingers):
+        cells = [*targets[b].tolist(), *q[b].tolist(), *tip[b, f].tolist(), float(err[b, f])]
+        row = ([hand.tips[f]] if hand_rows else []) + [repr(float(v)) for v in cells]
+        row += ["true" if bool(reached[b, f]) else "false", str(int(steps[b, f])), repr(float(peak[b, f]))]
         buf.write(",".join(row) + "\n")
     return buf.getvalue()
 
@@ -117,14 +148,20 @@ def main(argv: list[str] | None = None) -> int:
     if args.out.is_dir():
         raise ValueError(f"--out: {str(args.out)!r} is a folder; expected a CSV file name")
     targets = read_csv_columns(args.targets, TARGET_COLUMNS, name="--targets")  # (B, 3) float64, finite
-    finger, controller = load_finger_and_controller(args)
-    q0 = start_posture(args, finger)
+    hand, controller, q0 = load_plant_and_controller(args)
+    fingers = row_fingers(args, hand, targets.shape[0])
+    q0 = start_posture(args, hand, q0)
+    # Each row's finger reaches its target; the others are given their own start fingertip and stay put.
+    frames = hand.fk(q0).expand(targets.shape[0], -1, -1).clone()  # (B, F, 3)
+    rows = torch.arange(targets.shape[0])
+    frames[rows, torch.tensor(fingers)] = targets.to(frames)
     with torch.no_grad():
-        result = reach(finger, controller, targets.to(finger.lower), q0)
-    atomic_write_bytes(args.out, result_csv(targets, finger.joint_names, result).encode())
-    n_reached = int(result.reached.sum())
+        result = reach(hand, controller, frames, q0)
+    atomic_write_bytes(args.out, result_csv(targets, hand, fingers, result).encode())
+    index = torch.tensor(fingers)
+    err, n_reached = result.error_mm[rows, index], int(result.reached[rows, index].sum())
     print(f"{PROG}: {n_reached}/{targets.shape[0]} targets reached ({controller.name}); "
-          f"max error {float(result.error_mm.max()):.4f} mm -> {args.out}")
+          f"max error {float(err.max()):.4f} mm -> {args.out}")
     return 0
 
 

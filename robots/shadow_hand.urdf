@@ -542,7 +542,7 @@
   <joint name="rh_THJ5" type="revolute">
     <parent link="rh_palm"/>
     <child link="rh_thbase"/>
-    <origin xyz="0.034 -0.00858 0.029" rpy="0 0.785398 0"/>
+    <origin xyz="0.034 -0.00858 0.029" rpy="0 0.7853981633974483 0"/>
     <axis xyz="0 0 -1"/>
     <limit lower="-1.047198" upper="1.047198" effort="5.0" velocity="4.0"/>
   </joint>
@@ -574,7 +574,7 @@
   <joint name="rh_THJ1" type="revolute">
     <parent link="rh_thmiddle"/>
     <child link="rh_thdistal"/>
-    <origin xyz="0 0 0.032" rpy="0 0 -1.570796"/>
+    <origin xyz="0 0 0.032" rpy="0 0 -1.5707963267948966"/>
     <axis xyz="1 0 0"/>
     <limit lower="-0.261799" upper="1.570796" effort="1.0" velocity="4.0"/>
   </joint>

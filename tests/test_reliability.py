@@ -176,7 +176,7 @@ def test_non_finite_parameter_is_caught_at_the_evaluation():
 
 def test_nan_loss_raises_divergence_error_in_the_library(monkeypatch):
     trainer = Trainer(tiny_config(learner="adam"))
-    monkeypatch.setattr(trainer.learner, "step", lambda q, dq, dx: torch.tensor(float("nan")))
+    monkeypatch.setattr(trainer.learner, "step", lambda q, dq, dx, **_: torch.tensor(float("nan")))
     with pytest.raises(DivergenceError, match="loss is nan after 100 movements"):
         trainer.run()
 

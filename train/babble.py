@@ -116,6 +116,7 @@ def _prepare(args, argv: list[str]) -> tuple[Trainer, Path, dict | None]:
 
         hand = Hand(args.urdf, tips, base=args.base, model=RobotModel(args.urdf))
         start = protocol.parse_start(args.start, hand.joint_names)
+        protocol.start_from_names(hand, start, name="--start")  # each angle within its joint's limits
     cfg = BabbleConfig(
         movements=args.movements, batch=args.batch, learner=args.learner, lr=args.lr, n_basis=args.n_basis,
         switch_after=args.switch_after,
