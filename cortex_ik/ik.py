@@ -83,6 +83,8 @@ class DirectIK(nn.Module):
             ``exit_check_every`` steps; skipped under ``torch.compile``, which then runs all
             ``max_duration / dt`` steps — the answer is the same, since settled fingers are frozen).
         gradient: ``"unrolled"`` or ``"implicit"``.
+        perturbations: movement mode, :mod:`cortex_ik.perturb` objects applied to every call (a clamped joint, a
+            tool, delayed or noisy vision...), as in :func:`cortex_ik.reach.reach`; solve mode ignores them.
         device, dtype: where the layer lives (default: the plant's). If they differ from the plant's and the
             network's, the layer holds converted copies: the caller's modules are never moved.
 
@@ -107,6 +109,7 @@ class DirectIK(nn.Module):
         early_exit: bool = True,
         exit_check_every: int = 10,
         gradient: str = "unrolled",
+        perturbations=(),
         device=None,
         dtype=None,
         **options,
@@ -139,6 +142,12 @@ class DirectIK(nn.Module):
             net = copy.deepcopy(net).to(device=device, dtype=dtype)
         self.plant, self.net = finger, net
         self._hand = hasattr(finger, "fingers")
+        from cortex_ik.perturb import Perturbation, apply_plant_changes
+
+        self.perturbations = list(perturbations)
+        if not all(isinstance(p, Perturbation) for p in self.perturbations):
+            raise ValueError("perturbations: expected cortex_ik.perturb objects")
+        self._moving_plant = apply_plant_changes(finger, self.perturbations) if self.perturbations else finger
         if q0 is None:
             from cortex_ik.protocol import default_start
 
@@ -230,9 +239,18 @@ class DirectIK(nn.Module):
         return target, q, squeeze
 
     def _polish(self, q: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
-        """One exact Gauss–Newton step q + Jᵀ(JJᵀ + λ²I)⁻¹ (x_T − FK(q)), clamped."""
+        """One exact Gauss–Newton step q + Jᵀ(JJᵀ + λ²I)⁻¹ (x_T − FK(q)), clamped, over the joints that can move.
+
+        A joint on a limit that the step would push further out is left out and the step solved again without it
+        (an active set), so a solution next to a limit is not lost to the clamp.
+        """
         x, jac = self.plant._fk_and_jacobian(q)  # (B, *C, 3), (B, *C, 3, n)
-        return self.plant.clamp(q + damped_step(jac, target - x, self.damping))
+        err = target - x
+        dq = damped_step(jac, err, self.damping)
+        lower, upper = self.plant.lower, self.plant.upper
+        blocked = ((q <= lower) & (dq < 0)) | ((q >= upper) & (dq > 0))  # (B, *C, n)
+        dq = damped_step(jac * (~blocked)[..., None, :].to(jac.dtype), err, self.damping)
+        return self.plant.clamp(q + dq)
 
     def _solve(self, q: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
         for _ in range(self.solve_steps):
@@ -244,7 +262,8 @@ class DirectIK(nn.Module):
 
     def _movement(self, q: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
         every = self.exit_check_every if self.early_exit else 0
-        qs, _, _, _ = rollout(self.plant, self.net, target, q, self.settings, record=False, exit_check_every=every)
+        qs, _, _, _, _ = rollout(self._moving_plant, self.net, target, q, self.settings, record=False,
+                                 exit_check_every=every, perturbations=self.perturbations)
         return qs[-1]
 
     def _implicit(self, q_star: torch.Tensor, target: torch.Tensor) -> torch.Tensor:

@@ -141,13 +141,35 @@ class LimitAware:
         a = masked @ masked.transpose(-1, -2) + self.damping**2 * eye  # (..., 3, 3)
         return (masked.transpose(-1, -2) @ torch.linalg.solve(a, command[..., None]))[..., 0]
 
-    def rate(self, q: torch.Tensor, command: torch.Tensor, gain: torch.Tensor | None = None) -> torch.Tensor:
+    def _without_locked(self, q: torch.Tensor, gain: torch.Tensor, locked: torch.Tensor) -> torch.Tensor:
+        """G for the joints that are not locked: S Aᵀ(A S Aᵀ + λ²I)⁻¹ where an item has a locked joint, else G.
+
+        A locked joint (``lower = upper``: a clamp or a jam) is a lasting constraint, not a limit met on the way:
+        the step is planned over the other joints with the controller's own forward model and damping (motor
+        equivalence), and the limit handling below then works on that plan.
+        """
+        if not torch.compiler.is_compiling() and not bool(locked.any()):
+            return gain
+        model = self.forward_model(q, gain)  # (..., 3, n)
+        masked = model * (~locked)[..., None, :].to(model.dtype)  # (..., 3, n) A·S
+        eye = torch.eye(3, dtype=model.dtype, device=model.device)
+        if self.damping == 0.0:
+            replanned = torch.linalg.pinv(masked)  # (..., n, 3)
+        else:
+            a = masked @ masked.transpose(-1, -2) + self.damping**2 * eye
+            replanned = torch.linalg.solve(a, masked).transpose(-1, -2)  # Aᵀ(AAᵀ + λ²)⁻¹, symmetric a
+        return torch.where(locked.any(-1)[..., None, None], replanned, gain)
+
+    def rate(self, q: torch.Tensor, command: torch.Tensor, gain: torch.Tensor | None = None, *,
+             lower: torch.Tensor | None = None, upper: torch.Tensor | None = None) -> torch.Tensor:
         """The limit-aware joint rate for a spatial command.
 
         Args:
             q: (B, *chain, n) joint angles, rad (``*chain`` = the hand's finger axis, if any).
             command: (B, *chain, 3) spatial velocity command u, m/s (in the loop, g(t)(x_T − x)).
             gain: G(θ) if the caller already has it.
+            lower, upper: (B, *chain, n) per-item joint bounds (default: the plant's limits); a locked joint
+                (``lower = upper``) is blocked whichever way the plan pushes it.
 
         Returns:
             (B, *chain, n) joint rates dθ/dt, rad/s: G(θ) u where no joint is blocked, otherwise the ``method``'s
@@ -164,9 +186,11 @@ class LimitAware:
             raise ValueError(f"command: expected shape {(*q.shape[:-1], 3)} (spatial velocity, m/s), "
                              f"got {tuple(command.shape)}")
         gain = self.controller(q) if gain is None else gain  # (..., n, 3)
+        if lower is not None and upper is not None:
+            gain = self._without_locked(q, gain, upper - lower <= self.tol_rad)
         plain = (gain @ command[..., None])[..., 0]  # (..., n)
-        at_lower = q <= self.finger.lower + self.tol_rad  # (..., n)
-        at_upper = q >= self.finger.upper - self.tol_rad
+        at_lower = q <= (self.finger.lower if lower is None else lower) + self.tol_rad  # (..., n)
+        at_upper = q >= (self.finger.upper if upper is None else upper) - self.tol_rad
 
         def outward(dq):  # a rate pushing a joint further out of its limit
             return torch.where(dq < 0, at_lower, at_upper & (dq > 0))

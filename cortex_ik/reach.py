@@ -28,6 +28,8 @@ from __future__ import annotations
 
 from dataclasses import dataclass, fields, replace
 
+import math
+
 import torch
 
 from cortex_ik._validate import NonFiniteError, as_float_tensor, check_finite, check_last_dim, check_positive
@@ -191,35 +193,76 @@ def check_targets(plant, target, q0, *, dtype=None, device=None) -> tuple[torch.
 
 
 def _rate_fn(plant, controller, settings: ReachSettings):
-    """(q, command) → joint rate (..., n), through :class:`~cortex_ik.limits.LimitAware` if asked for."""
+    """(q, command, lower, upper) → joint rate (..., n), through :class:`~cortex_ik.limits.LimitAware` if asked for."""
     if hasattr(controller, "rate"):
-        return controller.rate
+        return lambda q, command, lower, upper: controller.rate(q, command, lower=lower, upper=upper)
     if settings.limit_aware:
-        return LimitAware(controller, plant).rate
-    return lambda q, command: (controller(q) @ command[..., None])[..., 0]
+        limited = LimitAware(controller, plant)
+        return lambda q, command, lower, upper: limited.rate(q, command, lower=lower, upper=upper)
+    return lambda q, command, lower, upper: (controller(q) @ command[..., None])[..., 0]
+
+
+def _vision(perturbations, controller, x0: torch.Tensor, dt: float):
+    """The sensing pipeline of the perturbations (None: vision reports the true fingertip), and a rotation."""
+    from cortex_ik.controllers import forward_model
+    from cortex_ik.perturb import Delay, Noise, Rotate, Vision
+
+    delays = [p for p in perturbations if isinstance(p, Delay)]
+    noises = [p for p in perturbations if isinstance(p, Noise)]
+    rotations = [p for p in perturbations if isinstance(p, Rotate)]
+    rotation = None
+    for r in rotations:
+        m = r.matrix(x0.dtype, x0.device)
+        rotation = m if rotation is None else m @ rotation
+    if not delays and not noises:
+        return None, rotation
+    delay_steps = round(sum(p.ms for p in delays) / 1000.0 / dt)
+    noise_m = math.sqrt(sum(p.mm**2 for p in noises)) / 1000.0
+    generator = torch.Generator().manual_seed(noises[0].seed) if noises else None
+
+    def efference(q, dq):
+        return (forward_model(controller, q) @ dq[..., None])[..., 0]
+
+    return Vision(x0, delay_steps=delay_steps, noise_m=noise_m, generator=generator, forward_model=efference), rotation
 
 
 def rollout(plant, controller, target: torch.Tensor, q: torch.Tensor, settings: ReachSettings, *,
-            open_loop: bool = False, record: bool = True, exit_check_every: int = 1):
+            open_loop: bool = False, record: bool = True, exit_check_every: int = 1, perturbations=()):
     """The GO-gated loop (the module docstring), on checked inputs; the one implementation of a reach.
 
     Args:
-        plant: a Finger or Hand.
-        controller: callable (B, *C, n) → (B, *C, n, 3), or an object with ``rate(q, command)``.
+        plant: a Finger or Hand (with any plant change already applied, :func:`cortex_ik.perturb.apply_plant_changes`).
+        controller: callable (B, *C, n) → (B, *C, n, 3), or an object with ``rate(q, command, lower=, upper=)``.
         target: (B, *C, 3) targets, metres. q: (B, *C, n) start postures inside the limits, rad.
         settings: the loop's parameters.
         open_loop: plan the direction once, no visual feedback.
         record: keep the trajectory (``reach``); off, only the final state is kept (``DirectIK``).
         exit_check_every: look every this many steps whether every finger has settled (one host sync; skipped
             under torch.compile, which then runs every step; settled fingers are frozen, so the answer is the same).
+        perturbations: :class:`cortex_ik.perturb.Perturbation` objects: joint locks and kicks, imperfect vision,
+            target schedules (none: the plain loop, bit for bit).
 
     Returns:
-        ``(qs, xs, steps, peak)``: the lists of postures and fingertips (only the last if not ``record``), the
-        steps until each finger settled, and its peak joint speed (both detached).
+        ``(qs, xs, steps, peak, targets)``: the lists of postures and fingertips (only the last if not ``record``),
+        the steps until each finger settled, its peak joint speed (both detached), and the last target.
     """
+    from cortex_ik.perturb import LoopState
+
     dt = settings.dt
     rate_of = _rate_fn(plant, controller, settings)
+    perturbations = list(perturbations)
+    state = None
+    lower = upper = None
+    if perturbations:
+        state = LoopState(q=q.clone(), x=None, lower=plant.lower.expand(q.shape).clone(),
+                          upper=plant.upper.expand(q.shape).clone(), target=target, plant=plant, dt=dt)
+        for p in perturbations:
+            p.start(state)
+        q, state.changed = state.q, False
+        if any(p.kind == "joint" for p in perturbations):
+            lower, upper = state.lower, state.upper
     x = plant.fk(q)
+    vision, rotation = _vision(perturbations, controller, x, dt) if perturbations else (None, None)
     n_steps = settings.n_steps(open_loop)
     if open_loop:
         times = torch.arange(n_steps, dtype=q.dtype, device=q.device) * dt
@@ -233,17 +276,36 @@ def rollout(plant, controller, target: torch.Tensor, q: torch.Tensor, settings: 
     check = exit_check_every > 0 and not open_loop and not torch.compiler.is_compiling()
     for k in range(n_steps):
         t = k * dt
+        if state is not None:
+            state.k, state.t, state.q, state.x, state.target = k, t, q, x, target
+            for p in perturbations:
+                p.event(state)
+            if state.changed:  # a kick moved the finger
+                q, state.changed = state.q, False
+                x = plant._fk(q)
+                if vision is not None:
+                    vision.reset_truth(x)
+            for p in perturbations:
+                new = p.target(state)
+                if new is not None:
+                    target = new
         if open_loop:
             command = direction * rate[k]  # (B, *C, 3), m/s along the planned line
         else:
-            command = go_signal(t, g0=settings.g0, beta=settings.beta) * (target - x)  # (B, *C, 3)
+            error = target - (x if vision is None else vision.estimate)  # (B, *C, 3) the seen difference vector
+            if rotation is not None:
+                error = error @ rotation.T
+            command = go_signal(t, g0=settings.g0, beta=settings.beta) * error
         if k == 0:
             _check_controller_output(controller(q), q)
-        dq = rate_of(q, command) * dt  # (B, *C, n)
-        q_next = plant.clamp(q + dq * active)
+        dq = rate_of(q, command, lower, upper) * dt  # (B, *C, n)
+        q_step = q + dq * active
+        q_next = plant.clamp(q_step) if lower is None else torch.maximum(torch.minimum(q_step, upper), lower)
         with torch.no_grad():
             peak = torch.maximum(peak, ((q_next - q).abs() / dt).amax(-1))
         x_next = plant._fk(q_next)
+        if vision is not None:
+            vision.update(q, q_next - q, x_next)
         steps = steps + active[..., 0].detach().to(torch.long)
         if not open_loop and t + dt >= settings.min_duration:
             moving = (x_next - x).detach().norm(dim=-1, keepdim=True) / dt >= settings.settle_speed
@@ -256,11 +318,11 @@ def rollout(plant, controller, target: torch.Tensor, q: torch.Tensor, settings: 
             break
     if not record:
         qs, xs = [q], [x]
-    return qs, xs, steps, peak
+    return qs, xs, steps, peak, target
 
 
 def reach(plant, controller, target, q0=None, *, settings: ReachSettings | None = None, open_loop: bool = False,
-          **options) -> ReachResult:
+          perturbations=(), **options) -> ReachResult:
     """Reach a batch of targets with a GO-gated controller (see the module docstring).
 
     Args:
@@ -274,6 +336,8 @@ def reach(plant, controller, target, q0=None, *, settings: ReachSettings | None 
             paper's q0 for the Shadow fingers, otherwise the middle of the joint ranges).
         settings: the loop's parameters (default :class:`ReachSettings`).
         open_loop: plan the spatial direction once at the start; no visual feedback.
+        perturbations: :mod:`cortex_ik.perturb` objects (a clamped joint, a tool, delayed or noisy vision, a target
+            jump...); the controller is not re-learned. With a tool, ``x`` and the error are the tool end's.
         **options: fields of :class:`ReachSettings` to replace (``dt=0.002``, ``limit_aware=False``, ...).
             With ``limit_aware`` (default) the controller is wrapped in :class:`cortex_ik.limits.LimitAware`, so
             joints blocked at a limit do not stall the others; away from the limits the movement is bit for bit
@@ -292,9 +356,15 @@ def reach(plant, controller, target, q0=None, *, settings: ReachSettings | None 
     if not callable(controller):
         raise ValueError(f"controller: expected a callable q -> G(q), got {type(controller).__name__}")
     settings = (settings or ReachSettings()).with_options(**options)
+    perturbations = list(perturbations)
     target, q, _ = check_targets(plant, target, q0)
+    if perturbations:
+        from cortex_ik.perturb import apply_plant_changes
+
+        plant = apply_plant_changes(plant, perturbations)
     try:
-        qs, xs, steps, peak = rollout(plant, controller, target, q, settings, open_loop=open_loop)
+        qs, xs, steps, peak, target = rollout(plant, controller, target, q, settings, open_loop=open_loop,
+                                              perturbations=perturbations)
     except NonFiniteError as exc:  # q0 and the target are finite, so the controller's output was not
         raise _controller_error(controller) from exc
     x = xs[-1]

@@ -23,7 +23,7 @@ One run prints a table per section and writes them all to a JSON file:
    DirectIK (solve, hybrid, movement; all fingers in one call) against pytorch_kinematics' ``PseudoInverseIK``
    (10 restarts, one solve per finger chain, times added) and dex-retargeting's ``PositionOptimizer`` (one frame
    at a time, from the start posture and warm-started, at its defaults and with ``norm_delta=0, ftol 1e-9``;
-   ``--dex-frames`` of them). dex-retargeting is an optional extra (``pip install -e ".[bench]"``): without it
+   the first ``--dex-frames`` of them, which the movement mode also gets). dex-retargeting is an optional extra (``pip install -e ".[bench]"``): without it
    the bench says so and skips those rows.
 
 Peak memory: ``torch.cuda.max_memory_allocated`` on a GPU; on the CPU the peak of the running sum of the
@@ -82,8 +82,9 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--hand", type=Path, default=SHADOW_HAND_URDF, help="hand URDF of section 6")
     p.add_argument("--hand-tips", default=None, help="its tips, comma-separated (default: the Shadow fingertips)")
     p.add_argument("--no-hand", action="store_true", help="skip section 6")
-    p.add_argument("--hand-frames", type=int, default=1024, help="whole-hand frames for the hand IK")
-    p.add_argument("--dex-frames", type=int, default=200, help="of them, frames solved by dex-retargeting")
+    p.add_argument("--hand-frames", type=int, default=4096, help="whole-hand frames for the hand IK")
+    p.add_argument("--dex-frames", type=int, default=256,
+                   help="of them, frames solved one at a time (dex-retargeting) or by the GO-gated movement")
     return p.parse_args(argv)
 
 
@@ -457,18 +458,24 @@ def dex_retargeting_rows(hand, q0: torch.Tensor, frames: torch.Tensor) -> tuple[
 def hand_ik_bench(args, hand, net, q0: torch.Tensor, device) -> dict:
     """Whole-hand frames/s and accuracy: DirectIK against PseudoInverseIK and dex-retargeting (section 6)."""
     frames = hand_frames(hand, q0, args.hand_frames, args.seed + 2)
-    layers = [("DirectIK solve (12 DIRECT steps)", DirectIK(hand, net, q0=hand.pack(q0)), args.repeats),
-              ("DirectIK hybrid (8 DIRECT + 1 GN)", DirectIK(hand, net, q0=hand.pack(q0), solve_steps=8,
-                                                            polish_steps=1), args.repeats),
-              ("DirectIK hybrid (8 DIRECT + 2 GN)", DirectIK(hand, net, q0=hand.pack(q0), solve_steps=8,
-                                                            polish_steps=2), args.repeats),
-              ("DirectIK movement (GO-gated)", DirectIK(hand, net, q0=hand.pack(q0), mode="movement"), 1)]
+    start = hand.pack(q0)
+    few = frames[: args.dex_frames]  # the slow, one-frame-at-a-time methods get the first frames
+    layers = [("DirectIK hybrid (4 DIRECT + 2 GN)", DirectIK(hand, net, q0=start, solve_steps=4, polish_steps=2),
+               frames, args.repeats),
+              ("DirectIK hybrid (4 DIRECT + 2 GN), float32",
+               DirectIK(hand, net, q0=start, solve_steps=4, polish_steps=2, dtype=torch.float32),
+               frames.float(), args.repeats),
+              ("DirectIK hybrid (8 DIRECT + 1 GN)", DirectIK(hand, net, q0=start, solve_steps=8, polish_steps=1),
+               frames, args.repeats),
+              ("DirectIK solve (12 DIRECT steps)", DirectIK(hand, net, q0=start), frames, args.repeats),
+              ("DirectIK movement (GO-gated)", DirectIK(hand, net, q0=start, mode="movement"), few, 1)]
     rows = []
-    for name, layer, repeats in layers:
-        seconds, q = timed(lambda layer=layer: layer(frames), device, repeats=repeats, warmup=1 if repeats > 1 else 0)
-        err = (hand.fk(hand.unpack(q)) - frames).norm(dim=-1) * 1000.0
-        rows.append({"method": name, "frames": frames.shape[0], "seconds": seconds,
-                     "frames_per_s": frames.shape[0] / seconds, **_error_stats(err)})
+    for name, layer, batch, repeats in layers:
+        seconds, q = timed(lambda layer=layer, batch=batch: layer(batch), device, repeats=repeats,
+                           warmup=1 if repeats > 1 else 0)
+        err = (hand.fk(hand.unpack(q.to(frames))) - batch.to(frames)).norm(dim=-1) * 1000.0
+        rows.append({"method": name, "frames": batch.shape[0], "seconds": seconds,
+                     "frames_per_s": batch.shape[0] / seconds, **_error_stats(err)})
     # pytorch_kinematics: one chain and one end effector per solve, so one solve per finger; times added
     total, errs = 0.0, []
     for f, finger in enumerate(hand.fingers):
@@ -478,9 +485,10 @@ def hand_ik_bench(args, hand, net, q0: torch.Tensor, device) -> dict:
         errs.append((finger.fk(q) - frames[:, f]).norm(dim=-1) * 1000.0)
     rows.append({"method": "pk PseudoInverseIK, 10 restarts, one solve per finger", "frames": frames.shape[0],
                  "seconds": total, "frames_per_s": frames.shape[0] / total, **_error_stats(torch.stack(errs, -1))})
-    dex_rows, note = dex_retargeting_rows(hand, q0, frames[: args.dex_frames])
+    with torch.enable_grad():  # dex-retargeting differentiates its own loss with torch
+        dex_rows, note = dex_retargeting_rows(hand, q0, few)
     rows += dex_rows
-    pk_rate = rows[len(layers)]["frames_per_s"]
+    pk_rate = rows[len(layers)]["frames_per_s"]  # the row after the DirectIK ones
     dex_rates = [r["frames_per_s"] for r in dex_rows if "defaults" in r["method"]]
     for r in rows:
         r["x_pk10"] = r["frames_per_s"] / pk_rate

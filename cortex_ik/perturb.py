@@ -1,0 +1,416 @@
+"""Perturbations of the reaching loop: small objects that :func:`cortex_ik.reach.rollout` composes.
+
+Each kind answers one question of the loop, as mink's tasks and limits do for its solver:
+
+* **plant changes** — :meth:`Perturbation.modify_plant`: :class:`Tool` (a rigid tool fixed to a tip link: its end is
+  what vision sees and what must reach the target) and :class:`Growth` (every phalanx longer or shorter). The
+  network is not re-learned: the controller keeps the map it learned on the bare finger.
+* **joint locks and kicks** — :meth:`Perturbation.start` and :meth:`Perturbation.event`, on the loop's
+  :class:`LoopState`: :class:`Clamp` (a joint locked at its start angle or a given one for the whole reach),
+  :class:`Jam` (locked where it is at a given time), :class:`Push` (a joint displaced at a given time).
+* **imperfect vision** — read by the loop's :class:`Vision`: :class:`Delay` (the fingertip as it was some
+  milliseconds ago), :class:`Noise` (Gaussian, per axis and per control step), :class:`Rotate` (the sensed
+  displacement turned about the base's x axis, as through a prism).
+* **target schedules** — :meth:`Perturbation.target`: :class:`TargetJump` (a double step).
+
+With delayed or noisy vision the controller does not trust each sample: an efference copy of every joint
+command, mapped through the controller's own forward model (G⁺ for the learned map, J for the baselines,
+:func:`cortex_ik.controllers.forward_model`), carries the last seen fingertip forward to now (a Smith predictor),
+and a fixed-gain filter fuses that prediction with the new sample (:class:`Vision`). Without a sensing
+perturbation the loop reads the true fingertip, bit for bit the unperturbed loop.
+
+Joints are named as the URDF names them; for a hand, tools attach to a named tip (``Tool(offset, tip="rh_fftip")``).
+Bad arguments raise ``ValueError`` naming them.
+"""
+
+from __future__ import annotations
+
+import copy
+import math
+from dataclasses import dataclass, field
+
+import torch
+
+from cortex_ik._validate import check_positive
+
+__all__ = [
+    "Perturbation",
+    "LoopState",
+    "Clamp",
+    "Jam",
+    "Push",
+    "Tool",
+    "Growth",
+    "Delay",
+    "Noise",
+    "Rotate",
+    "TargetJump",
+    "Vision",
+    "apply_plant_changes",
+    "joint_slot",
+    "PROCESS_NOISE_MM",
+]
+
+#: Assumed error of the efference-copy prediction per control step, mm (the process noise of the fusion filter):
+#: the learned forward model is a few per cent off the true Jacobian, at up to ~0.2 mm of fingertip motion a step.
+PROCESS_NOISE_MM = 0.01
+
+
+@dataclass
+class LoopState:
+    """What the loop knows at step ``k`` (time ``t``): postures, true fingertips, per-item joint bounds, target.
+
+    Attributes:
+        q: (B, *C, n) joint angles, rad. x: (B, *C, 3) true fingertips, metres.
+        lower, upper: (B, *C, n) the joint bounds of each item (the plant's limits, narrowed by locks).
+        target: (B, *C, 3) the current target, metres.
+    """
+
+    q: torch.Tensor
+    x: torch.Tensor
+    lower: torch.Tensor
+    upper: torch.Tensor
+    target: torch.Tensor
+    plant: object = None
+    dt: float = 0.005
+    k: int = 0
+    t: float = 0.0
+    changed: bool = field(default=False)  # a kick moved q: the loop recomputes x
+
+
+class Perturbation:
+    """A change to the reaching loop; every hook is a no-op unless a subclass overrides it."""
+
+    #: What the perturbation acts on: "plant", "joint", "sensing" or "target".
+    kind = "plant"
+
+    def modify_plant(self, plant):
+        """The plant the loop moves (default: unchanged)."""
+        return plant
+
+    def start(self, state: LoopState) -> None:
+        """Called once before the first step."""
+
+    def event(self, state: LoopState) -> None:
+        """Called at every step before the plan."""
+
+    def target(self, state: LoopState) -> torch.Tensor | None:
+        """The target at this step (None: unchanged)."""
+        return None
+
+    def describe(self) -> str:
+        return type(self).__name__.lower()
+
+
+def joint_slot(plant, joint: str) -> tuple[int, ...]:
+    """Index of a joint in the plant's posture: (j,) for a finger, (f, j) for a hand.
+
+    Raises:
+        ValueError: the joint is not an actuated joint of the plant (close names suggested).
+    """
+    import difflib
+
+    fingers = getattr(plant, "fingers", None)
+    names = [n for f in (fingers or [plant]) for n in f.joint_names]
+    if joint not in names:
+        close = difflib.get_close_matches(joint, names, n=3, cutoff=0.5)
+        hint = f"did you mean {', '.join(map(repr, close))}?" if close else f"joints: {', '.join(names)}"
+        raise ValueError(f"clamp: {joint!r} is not an actuated joint of this robot ({hint})")
+    if fingers is None:
+        return (plant.joint_names.index(joint),)
+    for i, f in enumerate(fingers):
+        if joint in f.joint_names:
+            return (i, f.joint_names.index(joint))
+    raise AssertionError("unreachable")
+
+
+def _limits_deg(plant, slot) -> tuple[float, float]:
+    return math.degrees(float(plant.lower[slot])), math.degrees(float(plant.upper[slot]))
+
+
+def _check_time(name: str, value: float) -> float:
+    check_positive(name, value, allow_zero=True)
+    return float(value)
+
+
+class Clamp(Perturbation):
+    """A joint locked for the whole reach: at its start angle, or at ``deg`` (the start posture then has it there).
+
+    Raises:
+        ValueError (when the loop starts): an unknown joint, or ``deg`` outside the joint's limits.
+    """
+
+    kind = "joint"
+
+    def __init__(self, joint: str, deg: float | None = None):
+        if not isinstance(joint, str) or not joint:
+            raise ValueError(f"clamp: expected a joint name, got {joint!r}")
+        if deg is not None and not (isinstance(deg, (int, float)) and not isinstance(deg, bool) and math.isfinite(deg)):
+            raise ValueError(f"clamp: expected a finite angle in degrees for {joint!r}, got {deg!r}")
+        self.joint, self.deg = joint, None if deg is None else float(deg)
+
+    def check(self, plant) -> tuple[int, ...]:
+        slot = joint_slot(plant, self.joint)
+        if self.deg is not None:
+            lo, hi = _limits_deg(plant, slot)
+            if not lo - 1e-9 <= self.deg <= hi + 1e-9:
+                raise ValueError(f"clamp: {self.joint} = {self.deg:g}° is outside its limits [{lo:g}°, {hi:g}°]")
+        return slot
+
+    def start(self, state: LoopState) -> None:
+        slot = (...,) + self.check(state.plant)
+        if self.deg is not None:
+            state.q[slot] = math.radians(self.deg)
+            state.changed = True
+        state.lower[slot] = state.q[slot]
+        state.upper[slot] = state.q[slot]
+
+    def describe(self) -> str:
+        return f"{self.joint} clamped" + ("" if self.deg is None else f" at {self.deg:g}°")
+
+
+class Jam(Perturbation):
+    """A joint that jams at time ``at_s``: locked where it is from then on."""
+
+    kind = "joint"
+
+    def __init__(self, joint: str, at_s: float = 0.2):
+        self.joint, self.at_s = joint, _check_time("at_s", at_s)
+
+    def start(self, state: LoopState) -> None:
+        self._slot = (...,) + joint_slot(state.plant, self.joint)
+
+    def event(self, state: LoopState) -> None:
+        if state.t <= self.at_s < state.t + state.dt:
+            state.lower[self._slot] = state.q[self._slot]
+            state.upper[self._slot] = state.q[self._slot]
+
+    def describe(self) -> str:
+        return f"{self.joint} jams at {self.at_s * 1000:g} ms"
+
+
+class Push(Perturbation):
+    """A joint displaced by ``rad`` at time ``at_s`` (an external push; kept inside the bounds)."""
+
+    kind = "joint"
+
+    def __init__(self, joint: str, rad: float = 0.15, at_s: float = 0.2):
+        if not (isinstance(rad, (int, float)) and math.isfinite(rad)):
+            raise ValueError(f"push: expected a finite displacement in rad, got {rad!r}")
+        self.joint, self.rad, self.at_s = joint, float(rad), _check_time("at_s", at_s)
+
+    def start(self, state: LoopState) -> None:
+        self._slot = (...,) + joint_slot(state.plant, self.joint)
+
+    def event(self, state: LoopState) -> None:
+        if state.t <= self.at_s < state.t + state.dt:
+            q = state.q.clone()
+            q[self._slot] = q[self._slot] + self.rad
+            state.q = torch.maximum(torch.minimum(q, state.upper), state.lower)
+            state.changed = True
+
+    def describe(self) -> str:
+        return f"{self.joint} pushed {self.rad:+g} rad at {self.at_s * 1000:g} ms"
+
+
+def _parse_offset(offset) -> torch.Tensor:
+    t = torch.as_tensor(offset, dtype=torch.float64).reshape(-1) if not isinstance(offset, str) else None
+    if t is None or t.numel() != 3 or not bool(torch.isfinite(t).all()):
+        raise ValueError(f"tool: expected an offset of 3 finite numbers (metres, tip link frame), got {offset!r}")
+    return t
+
+
+class Tool(Perturbation):
+    """A rigid tool fixed to a tip link, its end ``offset`` (3,) metres from the tip in the tip link's frame.
+
+    For a hand, ``tip`` names the fingertip it is fixed to (default: the only one).
+    """
+
+    kind = "plant"
+
+    def __init__(self, offset, tip: str | None = None):
+        self.offset, self.tip = _parse_offset(offset), tip
+
+    def modify_plant(self, plant):
+        fingers = getattr(plant, "fingers", None)
+        if fingers is None:
+            if self.tip is not None and self.tip != plant.tip:
+                raise ValueError(f"tool: tip {self.tip!r} is not this finger's ({plant.tip!r})")
+            out = copy.deepcopy(plant)
+            _extend_tip(out, 0, self.offset)
+            return out
+        if self.tip is None and len(plant.tips) > 1:
+            raise ValueError(f"tool: name the tip it is fixed to ({', '.join(plant.tips)}), e.g. TIP:DX,DY,DZ")
+        tip = self.tip or plant.tips[0]
+        if tip not in plant.tips:
+            raise ValueError(f"tool: {tip!r} is not a fingertip of this hand ({', '.join(plant.tips)})")
+        out = copy.deepcopy(plant)
+        f = plant.tips.index(tip)
+        _extend_tip(out.fingers[f], 0, self.offset)
+        _extend_tip(out, f, self.offset)
+        return out
+
+    def describe(self) -> str:
+        return f"tool {self.offset.norm().item() * 1000:g} mm" + (f" on {self.tip}" if self.tip else "")
+
+
+def _extend_tip(plant, chain: int, offset: torch.Tensor) -> None:
+    """Move chain ``chain``'s tip point by ``offset`` in its tip frame: t_tip ← t_tip + R_tip · offset."""
+    geo = plant.geometry
+    with torch.no_grad():
+        r = geo.rot[chain, -1]  # (3, 3)
+        geo.pos[chain, -1] += r @ offset.to(r)
+    plant.fast = True  # the tool lives in the closed-form geometry, not in pytorch_kinematics' chain
+
+
+class Growth(Perturbation):
+    """Every phalanx ``factor`` times its length: each offset after the first joint, the tip's included."""
+
+    kind = "plant"
+
+    def __init__(self, factor: float):
+        check_positive("factor", factor)
+        self.factor = float(factor)
+
+    def modify_plant(self, plant):
+        out = copy.deepcopy(plant)
+        for p in [out, *getattr(out, "fingers", [])]:
+            with torch.no_grad():
+                p.geometry.pos[:, 1:] *= self.factor
+            p.fast = True
+        return out
+
+    def describe(self) -> str:
+        return f"growth {100 * (self.factor - 1):+g} %"
+
+
+class Delay(Perturbation):
+    """Vision reports the fingertip as it was ``ms`` milliseconds ago."""
+
+    kind = "sensing"
+
+    def __init__(self, ms: float):
+        self.ms = _check_time("delay", ms)
+
+    def describe(self) -> str:
+        return f"delay {self.ms:g} ms"
+
+
+class Noise(Perturbation):
+    """Gaussian noise of ``mm`` standard deviation, per axis and per control step, on the sensed fingertip."""
+
+    kind = "sensing"
+
+    def __init__(self, mm: float, seed: int = 0):
+        check_positive("noise", mm, allow_zero=True)
+        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
+            raise ValueError(f"seed: expected an integer >= 0, got {seed!r}")
+        self.mm, self.seed = float(mm), int(seed)
+
+    def describe(self) -> str:
+        return f"noise {self.mm:g} mm"
+
+
+class Rotate(Perturbation):
+    """The sensed displacement (target − fingertip) rotated by ``deg`` about the base frame's x axis."""
+
+    kind = "sensing"
+
+    def __init__(self, deg: float):
+        if not (isinstance(deg, (int, float)) and not isinstance(deg, bool) and math.isfinite(deg)):
+            raise ValueError(f"rotate: expected a finite angle in degrees, got {deg!r}")
+        self.deg = float(deg)
+
+    def matrix(self, dtype, device) -> torch.Tensor:
+        a = math.radians(self.deg)
+        c, s = math.cos(a), math.sin(a)
+        return torch.tensor([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]], dtype=dtype, device=device)
+
+    def describe(self) -> str:
+        return f"rotation {self.deg:g}°"
+
+
+class TargetJump(Perturbation):
+    """A double step: at ``at_s`` the target jumps to ``target`` ((3,), or one per item)."""
+
+    kind = "target"
+
+    def __init__(self, target, at_s: float):
+        self.new = torch.as_tensor(target, dtype=torch.float64)
+        if self.new.shape[-1:] != (3,) or not bool(torch.isfinite(self.new).all()):
+            raise ValueError(f"jump: expected finite targets of shape (..., 3), got {tuple(self.new.shape)}")
+        self.at_s = _check_time("at_s", at_s)
+
+    def target(self, state: LoopState) -> torch.Tensor | None:
+        if state.t + 1e-12 >= self.at_s:
+            return self.new.to(state.target).expand_as(state.target)
+        return None
+
+    def describe(self) -> str:
+        return f"target jump at {self.at_s * 1000:g} ms"
+
+
+def apply_plant_changes(plant, perturbations) -> object:
+    """The plant with every plant change applied (a copy; the caller's plant is never modified)."""
+    for p in perturbations:
+        plant = p.modify_plant(plant)
+    return plant
+
+
+class Vision:
+    """What the controller believes the fingertip is: delayed, noisy samples fused with an efference copy.
+
+    Args:
+        delay_steps: D, vision reports x(t − D·dt).
+        noise_m: standard deviation of the per-axis sample noise, metres.
+        generator: seeds the noise.
+        forward_model: (q, dq) → predicted fingertip displacement (the controller's own forward model).
+        gain: the fusion gain K in (0, 1]; None: 1 without noise (a pure Smith predictor), else the steady-state
+            Kalman gain of a random walk with :data:`PROCESS_NOISE_MM` per step observed through that noise.
+
+    Each step: the delayed sample y, carried to now by the efference displacements of the last D steps,
+    z = y + Σ A(θ_i) Δθ_i, is fused with the prediction p = x̂ + A(θ) Δθ: x̂ ← p + K (z − p).
+    """
+
+    def __init__(self, x0: torch.Tensor, *, delay_steps: int, noise_m: float, generator: torch.Generator | None,
+                 forward_model, gain: float | None = None):
+        self.delay_steps, self.noise_m, self.generator = int(delay_steps), float(noise_m), generator
+        self.forward_model = forward_model
+        if gain is None:
+            if noise_m > 0:
+                q_var, r_var = (PROCESS_NOISE_MM * 1e-3) ** 2, noise_m**2
+                gain = (-q_var + math.sqrt(q_var * q_var + 4.0 * q_var * r_var)) / (2.0 * r_var)
+            else:
+                gain = 1.0
+        self.gain = float(gain)
+        self.history = [x0]  # true fingertips, oldest first (at most D + 1 kept)
+        self.efference = []  # the last D efference displacements
+        self.estimate = self._sample(0)
+
+    def _sample(self, k: int) -> torch.Tensor:
+        seen = self.history[0]
+        if self.noise_m > 0:
+            noise = torch.randn(seen.shape, generator=self.generator, dtype=seen.dtype, device="cpu")
+            seen = seen + self.noise_m * noise.to(seen.device)
+        return seen
+
+    def update(self, q: torch.Tensor, dq: torch.Tensor, x_next: torch.Tensor) -> torch.Tensor:
+        """After a step θ → θ + Δθ that moved the true fingertip to ``x_next``: the new estimate x̂ (B, *C, 3)."""
+        moved = self.forward_model(q, dq)  # (B, *C, 3) the efference copy through the forward model
+        self.history.append(x_next)
+        if len(self.history) > self.delay_steps + 1:
+            self.history.pop(0)
+        self.efference.append(moved)
+        if len(self.efference) > self.delay_steps:
+            self.efference.pop(0)
+        y = self._sample(0)
+        carried = sum(self.efference[len(self.efference) - min(len(self.history) - 1, self.delay_steps):],
+                      torch.zeros_like(y))
+        z = y + carried
+        predicted = self.estimate + moved
+        self.estimate = predicted + self.gain * (z - predicted)
+        return self.estimate
+
+    def reset_truth(self, x: torch.Tensor) -> None:
+        """A kick moved the true fingertip: vision will see it (after the delay); the estimate learns it from there."""
+        self.history[-1] = x
