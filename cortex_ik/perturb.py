@@ -285,27 +285,34 @@ class Growth(Perturbation):
 
 
 class Delay(Perturbation):
-    """Vision reports the fingertip as it was ``ms`` milliseconds ago."""
+    """Vision reports the fingertip as it was ``ms`` milliseconds ago.
+
+    With ``efference=False`` the controller trusts each delayed sample as it comes (the plain feedback loop).
+    """
 
     kind = "sensing"
 
-    def __init__(self, ms: float):
+    def __init__(self, ms: float, *, efference: bool = True):
         self.ms = _check_time("delay", ms)
+        self.efference = bool(efference)
 
     def describe(self) -> str:
         return f"delay {self.ms:g} ms"
 
 
 class Noise(Perturbation):
-    """Gaussian noise of ``mm`` standard deviation, per axis and per control step, on the sensed fingertip."""
+    """Gaussian noise of ``mm`` standard deviation, per axis and per control step, on the sensed fingertip.
+
+    With ``efference=False`` the controller trusts each noisy sample as it comes (the plain feedback loop).
+    """
 
     kind = "sensing"
 
-    def __init__(self, mm: float, seed: int = 0):
+    def __init__(self, mm: float, seed: int = 0, *, efference: bool = True):
         check_positive("noise", mm, allow_zero=True)
         if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
             raise ValueError(f"seed: expected an integer >= 0, got {seed!r}")
-        self.mm, self.seed = float(mm), int(seed)
+        self.mm, self.seed, self.efference = float(mm), int(seed), bool(efference)
 
     def describe(self) -> str:
         return f"noise {self.mm:g} mm"
@@ -364,7 +371,8 @@ class Vision:
         delay_steps: D, vision reports x(t − D·dt).
         noise_m: standard deviation of the per-axis sample noise, metres.
         generator: seeds the noise.
-        forward_model: (q, dq) → predicted fingertip displacement (the controller's own forward model).
+        forward_model: (q, dq) → predicted fingertip displacement (the controller's own forward model); None: no
+            efference copy, the estimate is each (delayed, noisy) sample itself.
         gain: the fusion gain K in (0, 1]; None: 1 without noise (a pure Smith predictor), else the steady-state
             Kalman gain of a random walk with :data:`PROCESS_NOISE_MM` per step observed through that noise.
 
@@ -396,10 +404,13 @@ class Vision:
 
     def update(self, q: torch.Tensor, dq: torch.Tensor, x_next: torch.Tensor) -> torch.Tensor:
         """After a step θ → θ + Δθ that moved the true fingertip to ``x_next``: the new estimate x̂ (B, *C, 3)."""
-        moved = self.forward_model(q, dq)  # (B, *C, 3) the efference copy through the forward model
         self.history.append(x_next)
         if len(self.history) > self.delay_steps + 1:
             self.history.pop(0)
+        if self.forward_model is None:
+            self.estimate = self._sample(0)
+            return self.estimate
+        moved = self.forward_model(q, dq)  # (B, *C, 3) the efference copy through the forward model
         self.efference.append(moved)
         if len(self.efference) > self.delay_steps:
             self.efference.pop(0)

@@ -26,9 +26,8 @@ at once); the loop is the same, written on the trailing axes.
 
 from __future__ import annotations
 
-from dataclasses import dataclass, fields, replace
-
 import math
+from dataclasses import dataclass, fields, replace
 
 import torch
 
@@ -223,7 +222,10 @@ def _vision(perturbations, controller, x0: torch.Tensor, dt: float):
     def efference(q, dq):
         return (forward_model(controller, q) @ dq[..., None])[..., 0]
 
-    return Vision(x0, delay_steps=delay_steps, noise_m=noise_m, generator=generator, forward_model=efference), rotation
+    trust = any(not p.efference for p in delays + noises)  # the plain loop: each sample as it comes
+    vision = Vision(x0, delay_steps=delay_steps, noise_m=noise_m, generator=generator,
+                    forward_model=None if trust else efference)
+    return vision, rotation
 
 
 def rollout(plant, controller, target: torch.Tensor, q: torch.Tensor, settings: ReachSettings, *,

@@ -23,8 +23,8 @@ One run prints a table per section and writes them all to a JSON file:
    DirectIK (solve, hybrid, movement; all fingers in one call) against pytorch_kinematics' ``PseudoInverseIK``
    (10 restarts, one solve per finger chain, times added) and dex-retargeting's ``PositionOptimizer`` (one frame
    at a time, from the start posture and warm-started, at its defaults and with ``norm_delta=0, ftol 1e-9``;
-   the first ``--dex-frames`` of them, which the movement mode also gets). dex-retargeting is an optional extra (``pip install -e ".[bench]"``): without it
-   the bench says so and skips those rows.
+   the first ``--dex-frames`` of them, which the movement mode also gets). dex-retargeting is an optional extra
+   (``pip install -e ".[bench]"``): without it the bench says so and skips those rows.
 
 Peak memory: ``torch.cuda.max_memory_allocated`` on a GPU; on the CPU the peak of the running sum of the
 allocations torch.profiler records (tensor memory only, not the interpreter). Timings on a shared CPU are

@@ -24,8 +24,15 @@ the same file (its SHA-256 is checked). The pinv and dls baselines need no train
 ``--checkpoint`` they use ``--urdf`` (default the shipped finger), ``--tip`` (comma-separated for a hand) and
 ``--base``.
 
+Perturbations, all on the same checkpoint (no re-learning; :mod:`cortex_ik.perturb`): ``--clamp JOINT[=DEG]``
+(repeatable; the joint locked at its start angle or at DEG), ``--tool [TIP:]DX,DY,DZ`` (a rigid tool on the tip
+link, offset in metres in that link's frame; ``tip_*`` then report the tool's end), ``--delay MS`` (vision reports
+the fingertip as it was MS ago), ``--noise MM`` with ``--seed N`` (Gaussian noise per axis and control step on the
+sensed fingertip), ``--rotate DEG`` (the sensed displacement rotated about the base's x axis).
+
 Bad input (a missing or corrupt checkpoint or CSV, a non-numeric or non-finite cell, an unknown tip or joint,
-a wrong ``--start``) gives a one-line error and exit status 2; ``O.csv`` is written to a temporary name and
+a wrong ``--start``, a clamp outside the joint's limits, a negative or non-finite delay, noise or angle, a
+malformed tool offset) gives a one-line error and exit status 2; ``O.csv`` is written to a temporary name and
 renamed, so it is either complete or absent (or the previous version).
 """
 
@@ -67,7 +74,69 @@ def build_parser() -> ArgumentParser:
     p.add_argument("--tip", default=None, help="tip link(s) without a checkpoint, comma-separated (default: the "
                                                "Shadow fingertips the URDF has)")
     p.add_argument("--base", default=None, help="base link without a checkpoint (default: as train/babble.py)")
+    add_perturbation_arguments(p)
     return p
+
+
+def add_perturbation_arguments(p) -> None:
+    """The perturbation options shared by eval/reach.py and eval/track.py."""
+    g = p.add_argument_group("perturbations (same checkpoint, no re-learning)")
+    g.add_argument("--clamp", action="append", default=[], metavar="JOINT[=DEG]",
+                   help="lock a joint at its start angle, or at DEG (repeatable)")
+    g.add_argument("--tool", default=None, metavar="[TIP:]DX,DY,DZ",
+                   help="a rigid tool on the tip link, offset in metres in its frame (a hand: name the tip)")
+    g.add_argument("--delay", type=float, default=None, metavar="MS", help="vision delay, milliseconds")
+    g.add_argument("--noise", type=float, default=None, metavar="MM", help="vision noise per axis and step, mm")
+    g.add_argument("--seed", type=int, default=0, help="seed of --noise")
+    g.add_argument("--rotate", type=float, default=None, metavar="DEG",
+                   help="rotate the sensed displacement about the base x axis, degrees")
+
+
+def perturbations_from(args, plant) -> list:
+    """The options as :mod:`cortex_ik.perturb` objects, each checked against the plant (one-line errors)."""
+    import math
+
+    from cortex_ik import perturb as P
+
+    out = []
+    for text in args.clamp:
+        joint, sep, deg = text.partition("=")
+        value = None
+        if sep:
+            try:
+                value = float(deg)
+            except ValueError:
+                value = math.nan
+            if not math.isfinite(value):
+                raise ValueError(f"--clamp: expected JOINT or JOINT=DEG (a finite angle), got {text!r}")
+        clamp = P.Clamp(joint.strip(), value)
+        clamp.check(plant)  # an unknown joint or an angle outside its limits
+        out.append(clamp)
+    if args.tool is not None:
+        tip, sep, offset = args.tool.rpartition(":")
+        cells = [c.strip() for c in offset.split(",")]
+        try:
+            values = [float(c) for c in cells]
+        except ValueError:
+            values = []
+        if len(values) != 3 or not all(math.isfinite(v) for v in values):
+            raise ValueError(f"--tool: expected [TIP:]DX,DY,DZ (three finite numbers, metres), got {args.tool!r}")
+        tool = P.Tool(values, tip=tip.strip() if sep else None)
+        tool.modify_plant(plant)  # checks the tip
+        out.append(tool)
+    for name, value in (("--delay", args.delay), ("--noise", args.noise), ("--rotate", args.rotate)):
+        if value is not None and (not math.isfinite(value) or (value < 0 and name != "--rotate")):
+            raise ValueError(f"{name}: expected a finite {'non-negative ' if name != '--rotate' else ''}number, "
+                             f"got {value!r}")
+    if args.seed < 0:
+        raise ValueError(f"--seed: expected an integer >= 0, got {args.seed}")
+    if args.delay:
+        out.append(P.Delay(args.delay))
+    if args.noise:
+        out.append(P.Noise(args.noise, seed=args.seed))
+    if args.rotate:
+        out.append(P.Rotate(args.rotate))
+    return out
 
 
 def load_plant_and_controller(args) -> tuple[Hand, object, torch.Tensor]:
@@ -151,12 +220,16 @@ def main(argv: list[str] | None = None) -> int:
     hand, controller, q0 = load_plant_and_controller(args)
     fingers = row_fingers(args, hand, targets.shape[0])
     q0 = start_posture(args, hand, q0)
+    perturbations = perturbations_from(args, hand)
     # Each row's finger reaches its target; the others are given their own start fingertip and stay put.
-    frames = hand.fk(q0).expand(targets.shape[0], -1, -1).clone()  # (B, F, 3)
+    seen = hand
+    for p in perturbations:
+        seen = p.modify_plant(seen)  # with a tool, the others' "start fingertip" is their tool end
+    frames = seen.fk(q0).expand(targets.shape[0], -1, -1).clone()  # (B, F, 3)
     rows = torch.arange(targets.shape[0])
     frames[rows, torch.tensor(fingers)] = targets.to(frames)
     with torch.no_grad():
-        result = reach(hand, controller, frames, q0)
+        result = reach(hand, controller, frames, q0, perturbations=perturbations)
     atomic_write_bytes(args.out, result_csv(targets, hand, fingers, result).encode())
     index = torch.tensor(fingers)
     err, n_reached = result.error_mm[rows, index], int(result.reached[rows, index].sum())

@@ -1,0 +1,103 @@
+"""Follow a fingertip path in time: ``python eval/track.py --checkpoint C (--path P.csv | --shape S) --out O.csv``.
+
+``P.csv`` has a header with ``t,x,y,z`` (seconds, strictly increasing from 0; metres, the base link's frame); or
+``--shape circle|eight|triangle`` builds one through the start fingertip in the y–z plane (``--size`` mm: the
+circle's diameter, the eight's width, the triangle's side; ``--frequency`` Hz; ``--duration`` s, default two laps).
+The finger (``--tip`` of a hand checkpoint) follows it from the start posture with the path fed forward
+(:func:`cortex_ik.tracking.track`: each 5 ms control step aims at where the path will be at its end). ``O.csv``
+has one row per path sample::
+
+    t,x,y,z,<joint names>,tip_x,tip_y,tip_z,error_mm
+
+(the path point, the joint angles in rad, the fingertip in metres, their distance in mm). The RMS error after
+the first 0.5 s is printed. ``--controller pinv|dls`` track with the baselines in the same loop.
+
+Bad input (a path without ``t`` or with non-increasing ``t``, a non-finite cell, an unknown tip or shape, a bad
+size or frequency) gives a one-line error and exit status 2; nothing is written.
+"""
+
+from __future__ import annotations
+
+import io
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # run from a checkout without installing
+
+import torch  # noqa: E402
+
+from cortex_ik._validate import ArgumentParser, read_csv_columns, run_cli  # noqa: E402
+from cortex_ik.checkpoint import atomic_write_bytes, hand_and_net, load_checkpoint  # noqa: E402
+from cortex_ik.controllers import DirectController, DLSController, PinvController  # noqa: E402
+from cortex_ik.tracking import SHAPES, check_path, interpolate, shape_path, track  # noqa: E402
+
+PROG = "track.py"
+
+
+def build_parser() -> ArgumentParser:
+    p = ArgumentParser(prog=PROG, description=__doc__.splitlines()[0], allow_abbrev=False)
+    p.add_argument("--checkpoint", type=Path, required=True, help="checkpoint.pt of train/babble.py")
+    src = p.add_mutually_exclusive_group(required=True)
+    src.add_argument("--path", type=Path, help="CSV with a header t,x,y,z (s, metres)")
+    src.add_argument("--shape", choices=SHAPES, help="a built-in path through the start fingertip")
+    p.add_argument("--out", type=Path, required=True, help="output CSV, one row per path sample")
+    p.add_argument("--size", type=float, default=10.0, help="--shape size, mm")
+    p.add_argument("--frequency", type=float, default=0.5, help="--shape laps per second, Hz")
+    p.add_argument("--duration", type=float, default=None, help="--shape duration, s (default: two laps)")
+    p.add_argument("--tip", default=None, help="the fingertip of a hand checkpoint that follows the path")
+    p.add_argument("--controller", choices=("direct", "pinv", "dls"), default="direct")
+    p.add_argument("--iterations", type=int, default=1, help="DIRECT corrections per 5 ms control step")
+    return p
+
+
+def main(argv: list[str] | None = None) -> int:
+    args = build_parser().parse_args(argv)
+    if args.out.is_dir():
+        raise ValueError(f"--out: {str(args.out)!r} is a folder; expected a CSV file name")
+    hand, net, q0 = hand_and_net(load_checkpoint(args.checkpoint))
+    net.eval().requires_grad_(False)
+    if args.tip is None:
+        if hand.n_fingers > 1:
+            raise ValueError(f"--tip: this checkpoint drives {hand.n_fingers} fingers; name one of "
+                             f"{', '.join(hand.tips)}")
+        f = 0
+    elif args.tip not in hand.tips:
+        raise ValueError(f"--tip: {args.tip!r} is not a fingertip of this checkpoint ({', '.join(hand.tips)})")
+    else:
+        f = hand.tips.index(args.tip)
+    finger = hand.fingers[f]
+    start = q0[f, : finger.n_joints]
+    if args.path is not None:
+        table = read_csv_columns(args.path, ("t", "x", "y", "z"), name="--path")
+        times, points = check_path(table[:, 0], table[:, 1:])
+    else:
+        times, points = shape_path(args.shape, finger.fk(start), size_m=args.size / 1000.0,
+                                   frequency_hz=args.frequency, duration_s=args.duration)
+    if args.controller == "direct":
+        controller = DirectController(net.finger(f))
+    else:
+        controller = (PinvController if args.controller == "pinv" else DLSController)(finger)
+    with torch.no_grad():
+        result = track(finger, controller, times, points, start, iterations=args.iterations)
+    q = interpolate(result.t, result.q, times.to(result.t))
+    x = interpolate(result.t, result.x, times.to(result.t))
+    err = (x - points.to(x)).norm(dim=-1) * 1000.0
+    buf = io.StringIO()
+    buf.write(",".join(["t", "x", "y", "z", *finger.joint_names, "tip_x", "tip_y", "tip_z", "error_mm"]) + "\n")
+    for k in range(times.numel()):
+        cells = [float(times[k]), *points[k].tolist(), *q[k].tolist(), *x[k].tolist(), float(err[k])]
+        buf.write(",".join(repr(float(v)) for v in cells) + "\n")
+    atomic_write_bytes(args.out, buf.getvalue().encode())
+    late = times > 0.5
+    rms = float(err[late].pow(2).mean().sqrt()) if bool(late.any()) else float("nan")
+    print(f"{PROG}: {times.numel()} samples over {float(times[-1]):.2f} s ({controller.name}); RMS error after "
+          f"0.5 s {rms:.5f} mm, max {float(err.max()):.4f} mm -> {args.out}")
+    return 0
+
+
+def cli(argv: list[str] | None = None) -> int:
+    return run_cli(main, PROG, argv)
+
+
+if __name__ == "__main__":
+    sys.exit(cli())
