@@ -53,7 +53,7 @@ class TrackResult:
 
 def interpolate(times: torch.Tensor, values: torch.Tensor, at: torch.Tensor) -> torch.Tensor:
     """Piecewise-linear values (T, ...) at times ``at`` (M,), held constant outside [times[0], times[-1]]."""
-    at = at.clamp(times[0], times[-1])
+    times, at = times.contiguous(), at.clamp(times[0], times[-1]).contiguous()
     idx = torch.searchsorted(times, at, right=True).clamp(1, len(times) - 1)
     t0, t1 = times[idx - 1], times[idx]
     w = ((at - t0) / (t1 - t0).clamp_min(torch.finfo(times.dtype).tiny)).reshape(-1, *([1] * (values.ndim - 1)))
