@@ -1,9 +1,10 @@
 """The paper reproduced in one folder: every figure (Fig. 2–4) and every number, from one checkpoint.
 
-``python eval/report.py --run runs/default --out report`` runs ``eval/center_out.py``, ``eval/kinematics.py``,
-``eval/singularity.py`` and ``eval/triangle.py`` on the same checkpoint and writes into ``report/`` their PNG
-figures and JSON files plus ``results.md``: one table per claim, the paper's value beside ours and how ours was
-measured.
+``python eval/report.py --run runs/default --out report [--hand-run runs/hand]`` runs ``eval/center_out.py``,
+``eval/kinematics.py``, ``eval/singularity.py``, ``eval/triangle.py`` and the perturbation suite
+``eval/perturb.py`` on the same checkpoint and writes into ``report/`` their PNG figures and JSON files plus
+``results.md``: one table per claim, the paper's value beside ours and how ours was measured. With
+``--hand-run`` (a ``train/babble.py`` run on a hand) it adds the hand's figure and per-finger table.
 """
 
 from __future__ import annotations
@@ -179,8 +180,58 @@ def render(ckpt_path: Path, ckpt: dict, co: dict, kin: dict, sing: dict, tri: di
     return "\n".join(out)
 
 
-def run(path: str | Path, out: str | Path, *, target: int | None = None) -> dict:
-    """Run the four evaluations on ``path`` and write everything into ``out``; returns their numbers."""
+def perturbation_section(pert: dict) -> str:
+    """The perturbation suite's summary for results.md (the full table is perturbations.md)."""
+    rows = {}
+    for r in pert["rows"]:
+        rows.setdefault(r["condition"], {})[r["controller"]] = r
+    table = []
+    for name, by in rows.items():
+        cells = [name]
+        for ctrl in ("direct", "pinv", "dls"):
+            r = by[ctrl]
+            cells.append(f"{r['reached']}/{r['n']}, {fmt(r['mean_mm'], 4)} mm, {fmt(r['peak_joint_speed'], 1)} rad/s")
+        table.append(cells)
+    lines = ["## Perturbations — the same network, no re-learning", "", "![Perturbations](perturbations.png)", "",
+             "Reached/18, mean final error and peak joint speed per condition and controller "
+             "(`eval/perturb.py`; the full table with durations, single-peaked shares and curvature is "
+             "[perturbations.md](perturbations.md)).", "",
+             _table(["condition", "learned map", "pseudoinverse", "DLS"], table), "", "Growth, adapted by 2,000 "
+             "babbling movements (open-loop error, mm):", ""]
+    lines.append(_table(["growth", "before", "after", "unperturbed model", "after / unperturbed"], [
+        [f"{100 * (g['factor'] - 1):+.0f} %", fmt(g["open_loop_before_mm"]), fmt(g["open_loop_after_mm"]),
+         fmt(g["unperturbed_open_loop_mm"]), fmt(g["ratio_after"], 2)] for g in pert["growth"]]))
+    return "\n".join(lines) + "\n"
+
+
+def hand_section(run_dir: Path, out: Path) -> list[str]:
+    """The hand run's figure (copied as ``fig_hand.png``) and per-finger table, as Markdown lines."""
+    import json
+
+    metrics_path, figure = run_dir / "metrics.json", run_dir / "hand.png"
+    if not metrics_path.is_file() or not figure.is_file():
+        raise ValueError(f"--hand-run: {str(run_dir)!r} holds no metrics.json and hand.png of a hand run")
+    m = json.loads(metrics_path.read_text())
+    (out / "fig_hand.png").write_bytes(figure.read_bytes())
+    cfg = m["config"]
+    rows = []
+    for tip, row in m["fingers"].items():
+        late, fin = row["phases"]["late"], row["final"]
+        rows.append([tip, str(len(row["joints"])), _pm(late["mean_mm"], late["sd_mm"]),
+                     fmt(fin["open_loop_error_mm_mean"]), fmt(fin["inverse_error"]),
+                     f"{fin['reached']}/{fin['targets']}"])
+    wall = (m.get("timing") or {}).get("wall_time_s")
+    lines = ["## Hands — every finger of the Shadow hand in one run", "", "![The hand](fig_hand.png)", "",
+             f"Run `{run_dir}`: `{Path(cfg['urdf']).name}`, {cfg['movements']} babbling movements"
+             + (f", {wall:.1f} s" if wall else "") + ". Late phase: closed-loop reach error over each finger's 18 "
+             "targets (the paper's construction around each Shadow finger's start fingertip; for the thumb, the "
+             "fingertips of seeded postures around its start).", "",
+             _table(["finger", "DOF", "late phase (mm)", "open loop (mm)", "‖JG − I‖", "reached"], rows), ""]
+    return lines
+
+
+def run(path: str | Path, out: str | Path, *, target: int | None = None, hand_run: Path | None = None) -> dict:
+    """Run the evaluations on ``path`` and write everything into ``out``; returns their numbers."""
     out = Path(out)
     path = Path(path)
     ckpt, _, _ = load_run(path)  # fail early, before any figure is written, on a bad checkpoint
@@ -189,8 +240,14 @@ def run(path: str | Path, out: str | Path, *, target: int | None = None) -> dict
     kin = kin_mod.run(path, out, target=kin_mod.DEFAULT_TARGET if target is None else target)
     sing = _load("singularity").run(path, out)
     tri = _load("triangle").run(path, out)
-    write_text(out / "results.md", render(path, ckpt, co, kin, sing, tri) + "\n")
-    figures = {**co["figures"], **kin["figures"], **sing["figures"], **tri["figures"]}
+    pert = _load("perturb").run(path, out)
+    text = render(path, ckpt, co, kin, sing, tri)
+    text += "\n" + perturbation_section(pert)
+    if hand_run is not None:
+        text += "\n" + "\n".join(hand_section(Path(hand_run), out))
+    write_text(out / "results.md", text + "\n")
+    figures = {**co["figures"], **kin["figures"], **sing["figures"], **tri["figures"],
+               "perturbations": str(out / "perturbations.png")}
     summary = {"checkpoint": str(path), "figures": figures, "singularity_goal": sing["goal"],
                "phases": co["phases"], "kinematics": {k: v for k, v in kin["claims"].items() if k != "per_movement"}}
     write_json(out / "report.json", summary)
@@ -202,8 +259,9 @@ def main(argv=None) -> int:
     p = ArgumentParser(prog="report.py", description=__doc__.splitlines()[0])
     add_io_arguments(p, out_default="report")
     p.add_argument("--target", type=int, default=None, help="centre-out target 1..18 for Fig. 3 (default 11)")
+    p.add_argument("--hand-run", type=Path, default=None, help="a train/babble.py run on a hand, for its section")
     args = p.parse_args(argv)
-    res = run(checkpoint_path(args), args.out, target=args.target)
+    res = run(checkpoint_path(args), args.out, target=args.target, hand_run=args.hand_run)
     g = res["singularity"]["goal"]
     print(f"wrote {len(res['figures'])} figures and {res['results_md']}; singularity goal "
           f"{'met' if g['met'] else 'NOT met'}")

@@ -23,7 +23,8 @@ def test_tiny_bench_run_writes_every_section(tmp_path, capsys):
     threads = torch.get_num_threads()
     try:
         rc = bench.main(["--out", str(out), "--goals", "24", "--movements", "200", "--eval-points", "2",
-                         "--cycles", "2", "--repeats", "1", "--grad-batch", "3", "--threads", "1", "--no-memory"])
+                         "--cycles", "2", "--repeats", "1", "--grad-batch", "3", "--threads", "1", "--no-memory",
+                         "--hand-frames", "16", "--dex-frames", "4"])
     finally:
         torch.set_num_threads(threads)
     assert rc == 0
@@ -43,6 +44,19 @@ def test_tiny_bench_run_writes_every_section(tmp_path, capsys):
     grads = {(r["mode"], r["gradient"]): r for r in result["gradients"]}
     assert grads[("solve", "unrolled")]["fd_rel_err_median"] < 1e-5
     assert {r["op"] for r in result["hot_paths"]} == {"fk", "jacobian", "G(q)"}
+    hand = result["hand_training"]
+    assert [f["tip"] for f in hand["fingers"]] == ["rh_fftip", "rh_mftip", "rh_rftip", "rh_lftip", "rh_thtip"]
+    assert hand["wall_s"] > 0 and hand["one_finger_wall_s"] > 0
+    methods = [r["method"] for r in result["hand_ik"]["rows"]]
+    assert methods[0].startswith("DirectIK hybrid") and any("one solve per finger" in m for m in methods)
+    for row in result["hand_ik"]["rows"]:
+        assert row["frames_per_s"] > 0 and 0.0 <= row["within_0.01mm"] <= row["within_0.1mm"] <= 1.0
+    try:  # dex-retargeting is an optional extra: its rows appear when it is installed, a note when it is not
+        import dex_retargeting.optimizer  # noqa: F401
+
+        assert any(m.startswith("dex-retargeting") for m in methods)
+    except ImportError:
+        assert "not installed" in result["hand_ik"]["dex_note"]
 
 
 def test_peak_bytes_sees_the_largest_live_set():

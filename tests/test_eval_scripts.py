@@ -84,6 +84,23 @@ def test_report_writes_one_folder_with_every_figure_and_table(run_dir, tmp_path)
     assert "nan" not in md.lower().replace("nanogpt", "")
     summary = json.loads((out / "report.json").read_text())
     assert set(summary["singularity_goal"]) >= {"met", "calm", "complete", "peak_ratio_vs_pinv"}
+    assert "## Perturbations" in md and "](perturbations.png)" in md and "| delay 100 ms |" in md
+    assert_png(out / "perturbations.png")
+
+
+def test_report_hand_section(tmp_path):
+    from conftest import DATA
+
+    run = tmp_path / "hand"
+    babble = load_script(EVAL.parent / "train" / "babble.py", "_test_babble_for_report")
+    assert babble.cli(["--urdf", str(DATA / "toy_hand.urdf"), "--tip", "a_tip,b_tip", "--movements", "300",
+                       "--eval-points", "2", "--n-basis", "8", "--out", str(run), "--no-progress"]) == 0
+    lines = load_eval("report").hand_section(run, tmp_path)
+    text = "\n".join(lines)
+    assert "| a_tip | 2 |" in text and "| b_tip | 3 |" in text and "](fig_hand.png)" in text
+    assert_png(tmp_path / "fig_hand.png")
+    with pytest.raises(ValueError, match="--hand-run"):
+        load_eval("report").hand_section(tmp_path / "none", tmp_path)
 
 
 @pytest.mark.parametrize(
