@@ -110,7 +110,7 @@ def hand_figure(hand, result, *, title: str = "Every finger's centre-out reaches
     tgt = result.target.detach().cpu().numpy() * 1000.0  # (B, F, 3)
     q0 = result.q[0, 0]  # (F, W)
     fig = plt.figure(figsize=(12.5, 6.0))
-    views = ((18, -60, "whole hand"), (88, -90, "seen from the palm side (−y)"))
+    views = ((18, -60, "whole hand"), (0, -90, "along the base frame's y axis (the Shadow palm side)"))
     for k, (elev, azim, name) in enumerate(views):
         ax = fig.add_subplot(1, 2, k + 1, projection="3d")
         pts = []
