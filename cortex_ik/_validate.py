@@ -102,6 +102,37 @@ def check_int(name: str, value, *, minimum: int = 1) -> None:
         raise ValueError(f"{name}: expected {need}, got {value!r}")
 
 
+def _csv_rows(path: Path, name: str) -> list[list[str]]:
+    """The non-blank rows of a CSV text file (BOM tolerated); ``ValueError`` if it cannot be read as CSV text."""
+    try:
+        with path.open(newline="", encoding="utf-8-sig") as fh:
+            return [row for row in csv.reader(fh) if any(cell.strip() for cell in row)]
+    except (OSError, UnicodeDecodeError, csv.Error) as exc:
+        raise ValueError(f"{name}: cannot read {str(path)!r} as CSV text ({exc})") from exc
+
+
+def suggest(name: str, choices: Sequence[str], *, what: str = "choices") -> str:
+    """A hint for an unknown name: the close matches (``did you mean 'a', 'b'?``), else the first choices."""
+    import difflib
+
+    close = difflib.get_close_matches(name, list(choices), n=3, cutoff=0.5)
+    if close:
+        return "did you mean " + ", ".join(repr(c) for c in close) + "?"
+    shown = ", ".join(list(choices)[:12]) + (", ..." if len(choices) > 12 else "")
+    return f"{what}: {shown}"
+
+
+def parse_finite(name: str, cell: str, text: str) -> float:
+    """One comma-separated entry of an option as a finite number (``text``: the whole option, for the message)."""
+    try:
+        value = float(cell)
+    except ValueError:
+        raise ValueError(f"{name}: expected numbers, got {cell.strip()!r} in {text!r}") from None
+    if not math.isfinite(value):
+        raise ValueError(f"{name}: expected finite numbers, got {cell.strip()!r} in {text!r}")
+    return value
+
+
 def read_csv_columns(path: str | Path, columns: Sequence[str], *, name: str = "csv") -> torch.Tensor:
     """Read the named numeric columns of a CSV file with a header row (extra columns are ignored).
 
@@ -120,11 +151,7 @@ def read_csv_columns(path: str | Path, columns: Sequence[str], *, name: str = "c
     path = Path(path)
     if not path.is_file():
         raise ValueError(f"{name}: no such file {str(path)!r}")
-    try:
-        with path.open(newline="", encoding="utf-8-sig") as fh:
-            rows = [row for row in csv.reader(fh) if any(cell.strip() for cell in row)]
-    except (OSError, UnicodeDecodeError, csv.Error) as exc:
-        raise ValueError(f"{name}: cannot read {str(path)!r} as CSV text ({exc})") from exc
+    rows = _csv_rows(path, name)
     if not rows:
         raise ValueError(f"{name}: {str(path)!r} is empty; expected a header {','.join(columns)} and data rows")
     header = [cell.strip() for cell in rows[0]]
@@ -165,12 +192,7 @@ def read_csv_text_column(path: str | Path, column: str, *, name: str = "csv") ->
     Raises:
         ValueError: an unreadable file, or a data row without the column or with an empty cell there.
     """
-    path = Path(path)
-    try:
-        with path.open(newline="", encoding="utf-8-sig") as fh:
-            rows = [row for row in csv.reader(fh) if any(cell.strip() for cell in row)]
-    except (OSError, UnicodeDecodeError, csv.Error) as exc:
-        raise ValueError(f"{name}: cannot read {str(path)!r} as CSV text ({exc})") from exc
+    rows = _csv_rows(Path(path), name)
     if not rows:
         return None
     header = [cell.strip() for cell in rows[0]]
@@ -191,16 +213,7 @@ def parse_floats(name: str, text: str, count: int) -> list[float]:
     parts = [p.strip() for p in str(text).split(",")]
     if len(parts) != count:
         raise ValueError(f"{name}: expected {count} comma-separated numbers, got {len(parts)} in {text!r}")
-    out = []
-    for p in parts:
-        try:
-            v = float(p)
-        except ValueError:
-            raise ValueError(f"{name}: expected numbers, got {p!r} in {text!r}") from None
-        if not math.isfinite(v):
-            raise ValueError(f"{name}: expected finite numbers, got {p!r} in {text!r}")
-        out.append(v)
-    return out
+    return [parse_finite(name, p, text) for p in parts]
 
 
 class ArgumentParser(argparse.ArgumentParser):

@@ -21,7 +21,6 @@ once on (..., F, n) angles (:class:`cortex_ik.hand.Hand`).
 
 from __future__ import annotations
 
-import difflib
 import hashlib
 import math
 import xml.etree.ElementTree as ET
@@ -34,7 +33,7 @@ import torch
 from pytorch_kinematics.urdf_parser_py.urdf import URDF
 from torch import nn
 
-from cortex_ik._validate import as_float_tensor, check_finite, check_last_dim
+from cortex_ik._validate import as_float_tensor, check_finite, check_last_dim, suggest
 
 __all__ = ["Finger", "RobotModel", "ChainGeometry", "DEFAULT_URDF", "DEFAULT_TIP", "urdf_sha256", "robot_file",
            "VECTOR_MIN_BATCH"]
@@ -126,14 +125,6 @@ def _check_tree(urdf: Path, root: ET.Element) -> None:
         raise ValueError(f"urdf: {urdf.name} is not a serial tree: expected one root link, got {roots or 'none'}")
 
 
-def _suggest(name: str, choices: list[str]) -> str:
-    close = difflib.get_close_matches(name, choices, n=3, cutoff=0.5)
-    if close:
-        return "did you mean " + ", ".join(repr(c) for c in close) + "?"
-    shown = ", ".join(choices[:12]) + (", ..." if len(choices) > 12 else "")
-    return f"links: {shown}"
-
-
 @dataclass(frozen=True)
 class JointInfo:
     """A URDF joint as the kinematics needs it: type, links, limits (rad; None if absent) and mimic tag."""
@@ -205,7 +196,8 @@ class RobotModel:
     def check_link(self, name: str, what: str = "tip") -> None:
         """Raise ``ValueError`` (with close names) if ``name`` is not a link of the URDF."""
         if name not in self.links:
-            raise ValueError(f"{what}: link {name!r} is not in {self.path.name} ({_suggest(name, self.links)})")
+            raise ValueError(f"{what}: link {name!r} is not in {self.path.name} "
+                             f"({suggest(name, self.links, what='links')})")
 
     def ancestors(self, link: str) -> list[str]:
         """The links from ``link`` up to the root, ``link`` first."""

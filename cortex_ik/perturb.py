@@ -31,7 +31,7 @@ from dataclasses import dataclass, field
 
 import torch
 
-from cortex_ik._validate import check_positive
+from cortex_ik._validate import check_positive, suggest
 
 __all__ = [
     "Perturbation",
@@ -108,14 +108,11 @@ def joint_slot(plant, joint: str) -> tuple[int, ...]:
     Raises:
         ValueError: the joint is not an actuated joint of the plant (close names suggested).
     """
-    import difflib
-
     fingers = getattr(plant, "fingers", None)
     names = [n for f in (fingers or [plant]) for n in f.joint_names]
     if joint not in names:
-        close = difflib.get_close_matches(joint, names, n=3, cutoff=0.5)
-        hint = f"did you mean {', '.join(map(repr, close))}?" if close else f"joints: {', '.join(names)}"
-        raise ValueError(f"clamp: {joint!r} is not an actuated joint of this robot ({hint})")
+        raise ValueError(f"clamp: {joint!r} is not an actuated joint of this robot "
+                         f"({suggest(joint, names, what='joints')})")
     if fingers is None:
         return (plant.joint_names.index(joint),)
     for i, f in enumerate(fingers):

@@ -15,12 +15,11 @@ seeded postures within ±0.3 rad of the start posture (:func:`posture_targets`),
 
 from __future__ import annotations
 
-import difflib
 import math
 
 import torch
 
-from cortex_ik._validate import as_float_tensor, check_finite
+from cortex_ik._validate import as_float_tensor, check_finite, parse_finite, suggest
 
 __all__ = [
     "Q0_DEG",
@@ -123,18 +122,11 @@ def parse_start(text: str, joint_names: list[str], *, name: str = "--start") -> 
     for joint, value in pairs:
         joint = joint.strip()
         if joint not in joint_names:
-            close = difflib.get_close_matches(joint, joint_names, n=3, cutoff=0.5)
-            hint = f"did you mean {', '.join(map(repr, close))}?" if close else f"joints: {', '.join(joint_names)}"
-            raise ValueError(f"{name}: {joint!r} is not an actuated joint of this robot ({hint})")
+            raise ValueError(f"{name}: {joint!r} is not an actuated joint of this robot "
+                             f"({suggest(joint, joint_names, what='joints')})")
         if joint in out:
             raise ValueError(f"{name}: joint {joint!r} given twice")
-        try:
-            deg = float(value)
-        except ValueError:
-            raise ValueError(f"{name}: expected numbers, got {value.strip()!r} in {text!r}") from None
-        if not math.isfinite(deg):
-            raise ValueError(f"{name}: expected finite numbers, got {value.strip()!r} in {text!r}")
-        out[joint] = deg
+        out[joint] = parse_finite(name, value, text)
     return out
 
 
@@ -154,9 +146,8 @@ def start_from_names(plant, start_deg: dict[str, float] | None, *, name: str = "
     names = [n for f in fingers for n in f.joint_names]
     for joint in start_deg:
         if joint not in names:
-            close = difflib.get_close_matches(joint, names, n=3, cutoff=0.5)
-            hint = f"did you mean {', '.join(map(repr, close))}?" if close else f"joints: {', '.join(names)}"
-            raise ValueError(f"{name}: {joint!r} is not an actuated joint of this robot ({hint})")
+            raise ValueError(f"{name}: {joint!r} is not an actuated joint of this robot "
+                             f"({suggest(joint, names, what='joints')})")
     tol = 1e-9
     for i, finger in enumerate(fingers):
         for j, joint in enumerate(finger.joint_names):
