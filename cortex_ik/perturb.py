@@ -390,9 +390,10 @@ class Vision:
         self.gain = float(gain)
         self.history = [x0]  # true fingertips, oldest first (at most D + 1 kept)
         self.efference = []  # the last D efference displacements
-        self.estimate = self._sample(0)
+        self.estimate = self._sample()
 
-    def _sample(self, k: int) -> torch.Tensor:
+    def _sample(self) -> torch.Tensor:
+        """The oldest kept true fingertip (D steps ago), with the sample noise."""
         seen = self.history[0]
         if self.noise_m > 0:
             noise = torch.randn(seen.shape, generator=self.generator, dtype=seen.dtype, device="cpu")
@@ -405,13 +406,13 @@ class Vision:
         if len(self.history) > self.delay_steps + 1:
             self.history.pop(0)
         if self.forward_model is None:
-            self.estimate = self._sample(0)
+            self.estimate = self._sample()
             return self.estimate
         moved = self.forward_model(q, dq)  # (B, *C, 3) the efference copy through the forward model
         self.efference.append(moved)
         if len(self.efference) > self.delay_steps:
             self.efference.pop(0)
-        y = self._sample(0)
+        y = self._sample()
         carried = sum(self.efference[len(self.efference) - min(len(self.history) - 1, self.delay_steps):],
                       torch.zeros_like(y))
         z = y + carried
