@@ -130,16 +130,18 @@ def parse_start(text: str, joint_names: list[str], *, name: str = "--start") -> 
     return out
 
 
-def start_from_names(plant, start_deg: dict[str, float] | None, *, name: str = "--start") -> torch.Tensor:
-    """:func:`default_start` with the named joints replaced (degrees), each checked against its limits.
+def start_from_names(plant, start_deg: dict[str, float] | None, *, name: str = "--start",
+                     base: torch.Tensor | None = None) -> torch.Tensor:
+    """``base`` (default :func:`default_start`) with the named joints replaced (degrees), each checked against its
+    limits.
 
     Returns:
-        (n,) for a finger, (F, W) for a hand, rad.
+        (n,) for a finger, (F, W) for a hand, rad (a new tensor).
 
     Raises:
         ValueError: an unknown joint, or an angle outside its joint's limits.
     """
-    q = default_start(plant)
+    q = default_start(plant) if base is None else base.clone()
     if not start_deg:
         return q
     fingers = getattr(plant, "fingers", None) or [plant]

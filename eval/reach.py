@@ -167,13 +167,7 @@ def start_posture(args, hand: Hand, q0: torch.Tensor) -> torch.Tensor:
     if args.start is None:
         return q0
     named = protocol.parse_start(args.start, hand.joint_names)
-    q = q0.clone()
-    base = protocol.start_from_names(hand, named)  # checks names and limits
-    for i, finger in enumerate(hand.fingers):
-        for j, joint in enumerate(finger.joint_names):
-            if joint in named:
-                q[i, j] = base[i, j]
-    return q
+    return protocol.start_from_names(hand, named, base=q0)  # checks names and limits
 
 
 def row_fingers(args, hand: Hand, n_rows: int) -> list[int]:
