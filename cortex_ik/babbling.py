@@ -24,6 +24,7 @@ from cortex_ik.direct import DirectNet
 
 __all__ = [
     "Babbler",
+    "PlantBabbler",
     "babble_loss",
     "GradientLearner",
     "LeastSquaresLearner",
@@ -113,11 +114,11 @@ def _check_batch(net: DirectNet, q, dq, dx) -> None:
     for name, t in (("q", q), ("dq", dq), ("dx", dx)):
         if not isinstance(t, torch.Tensor) or not t.is_floating_point():
             raise ValueError(f"{name}: expected a floating-point tensor, got {getattr(t, 'dtype', type(t).__name__)}")
-    ok = (q.ndim == len(item) + 1 and tuple(q.shape[1:]) == item and dq.shape == q.shape
-          and tuple(dx.shape) == (*q.shape[:-1], net.n_space))
+    ok = (q.ndim == len(item) + 1 and tuple(q.shape[1:]) == item
+          and tuple(dq.shape) == (*q.shape[:-1], net.n_outputs) and tuple(dx.shape) == (*q.shape[:-1], net.n_space))
     if not ok:
         shape = ", ".join(["B", *map(str, net.chain_shape)])
-        raise ValueError(f"q, dq, dx: expected shapes ({shape}, {net.n_joints}), ({shape}, {net.n_joints}), "
+        raise ValueError(f"q, dq, dx: expected shapes ({shape}, {net.n_joints}), ({shape}, {net.n_outputs}), "
                          f"({shape}, {net.n_space}), got {tuple(q.shape)}, {tuple(dq.shape)}, {tuple(dx.shape)}")
 
 
@@ -207,12 +208,12 @@ class LeastSquaresLearner:
             raise ValueError(f"forgetting: expected a value in (0, 1], got {forgetting!r}")
         check_positive("adapt_lr", adapt_lr, allow_zero=True)
         self.net, self.ridge, self.forgetting, self.adapt_lr = net, float(ridge), float(forgetting), float(adapt_lr)
-        n_out = 1 if net.shared_context else net.n_joints
+        n_out = 1 if net.shared_context else net.n_outputs
         n_feat = net.linear_parameters().shape[-1]
         factory = {"dtype": net.w.dtype, "device": net.w.device}
         f = net.chain_shape
         self.gram = torch.zeros(*f, n_out, n_feat, n_feat, **factory)  # ΦᵀΦ per (finger and) output group
-        self.moment = torch.zeros(*f, n_out, n_feat, net.n_joints, **factory)  # ΦᵀΘ^R
+        self.moment = torch.zeros(*f, n_out, n_feat, net.n_outputs, **factory)  # ΦᵀΘ^R
         mask = net.feature_mask()  # (*F, n_feat)
         self._padded = not bool(mask.all())
         self._n_real = mask.sum(-1).to(net.w.dtype)[..., None]  # (*F, 1) features each finger really has
@@ -344,3 +345,80 @@ def make_learner(name: str, net: DirectNet, *, lr: float | None = None, **kwargs
     if name in ("adam", "sgd"):
         return GradientLearner(net, optimizer=name, lr=lr, **kwargs)
     raise ValueError(f"learner: expected one of {', '.join(LEARNERS)}, got {name!r}")
+
+
+class PlantBabbler:
+    """The ERG on a plant known only through its senses: random command changes, held, then sensed.
+
+    Each cycle every instance draws a command change Δu^R, uniform in ±``step`` per command (reflected at the
+    command ranges, as :class:`Babbler` reflects at the joint limits), holds u + Δu^R for ``hold_s`` seconds and
+    senses again: the movement's displacement is Δx = x(after the hold) − x(before it), and θ is the sensed joints
+    before it. The learner fits G(θ)Δx ≈ Δu^R. The hold is what copes with the dynamics: a weak servo with
+    friction takes time to arrive (and a little is still creeping when the next movement starts; that shows as
+    noise, which the least-squares fit averages out). Every instance starts at its own random command.
+
+    Args:
+        plant: a :class:`~cortex_ik.plant.Plant` of batch B.
+        step: the largest command change per command and movement (the command's units: rad for a joint, the
+            sum of the coupled angles for a tendon).
+        hold_s: seconds each babbling command is held.
+        generator: a seeded torch.Generator.
+    """
+
+    def __init__(self, plant, *, step: float = 0.1, hold_s: float = 0.3, generator=None):
+        check_positive("step", step)
+        check_positive("hold_s", hold_s)
+        if generator is not None and not isinstance(generator, torch.Generator):
+            raise ValueError(f"generator: expected a torch.Generator or None, got {type(generator).__name__}")
+        self.plant, self.step_size, self.hold_s, self.generator = plant, float(step), float(hold_s), generator
+        self.batch = plant.batch
+        lo, hi = plant.command_lower, plant.command_upper
+        u = torch.rand(self.batch, *lo.shape, generator=generator, dtype=lo.dtype).to(lo.device)
+        self.c = lo + u * (hi - lo)
+        plant.reset(self.c)
+        self.theta, self.x = plant.sense()
+        self.movements = 0
+
+    @property
+    def q(self) -> torch.Tensor:
+        """(B, F, W) the sensed joints now (the posture the next movement starts from)."""
+        return self.theta
+
+    def state_dict(self) -> dict:
+        """Commands, plant state and movement count (the generator's state is saved by its owner)."""
+        state = {"commands": self.c.clone(), "movements": self.movements}
+        if self.plant.can_capture():
+            state["plant_state"] = torch.as_tensor(self.plant.get_state())
+        return state
+
+    def load_state_dict(self, state: dict) -> None:
+        self.c = state["commands"].to(self.c)
+        if "plant_state" in state:
+            self.plant.set_state(state["plant_state"].numpy())
+        else:
+            self.plant.reset(self.c)
+        self.theta, self.x = self.plant.sense()
+        self.movements = int(state["movements"])
+
+    @torch.no_grad()
+    def cycle(self) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """One movement of every instance.
+
+        Returns:
+            ``theta`` (B, F, W) sensed joints before it, rad; ``du`` (B, F, U) the command change; ``dx`` (B, F, 3)
+            the sensed fingertip displacement, metres.
+        """
+        lo, hi = self.plant.command_lower, self.plant.command_upper
+        c = self.c
+        u = torch.rand(c.shape, generator=self.generator, dtype=c.dtype).to(c.device)
+        du = (2.0 * u - 1.0) * self.step_size * self.plant.command_mask
+        outside = (c + du > hi) | (c + du < lo)
+        du = torch.where(outside, -du, du)
+        c_next = torch.maximum(torch.minimum(c + du, hi), lo)
+        du = c_next - c
+        self.plant.apply(c_next, self.hold_s)
+        theta_next, x_next = self.plant.sense()
+        theta, dx = self.theta, x_next - self.x
+        self.c, self.theta, self.x = c_next, theta_next, x_next
+        self.movements += self.batch
+        return theta, du, dx

@@ -23,13 +23,13 @@ import torch
 from cortex_ik.direct import DirectNet
 from cortex_ik.kinematics import DEFAULT_URDF, RobotModel
 
-__all__ = ["FORMAT", "save_checkpoint", "load_checkpoint", "hand_and_net", "finger_and_net", "atomic_write_bytes",
-           "json_ready", "write_json"]
+__all__ = ["FORMAT", "save_checkpoint", "load_checkpoint", "hand_and_net", "finger_and_net", "plant_and_net",
+           "plant_kind", "atomic_write_bytes", "json_ready", "write_json"]
 
-#: Identifies the layout; bump it when the layout changes.
-FORMAT = "cortex_ik.checkpoint/2"
+#: Identifies the layout; bump it when the layout changes. Format 3 adds the ``plant`` record.
+FORMAT = "cortex_ik.checkpoint/3"
 #: Earlier layouts that :func:`load_checkpoint` still reads (converted to :data:`FORMAT`).
-OLD_FORMATS = ("cortex_ik.checkpoint/1",)
+OLD_FORMATS = ("cortex_ik.checkpoint/1", "cortex_ik.checkpoint/2")
 _REQUIRED = ("format", "config", "net", "net_args", "urdf_hash", "joint_names", "tips")
 
 
@@ -106,17 +106,25 @@ def save_checkpoint(path: str | Path, trainer, *, metrics: dict | None = None) -
     from cortex_ik import __version__
 
     net, hand = trainer.net, trainer.hand
+    plant = getattr(trainer, "plant", None)
+    if plant is not None:
+        from cortex_ik.plant import plant_record
+
+        record = plant_record(plant, trainer.config.model)
+        identity = {"urdf_hash": record["sha256"], "urdf_name": Path(record["path"]).name, "tips": list(plant.tips),
+                    "base": record["base"], "joint_names": list(plant.command_names), "start_rad": record["start"],
+                    "plant": record}
+    else:
+        identity = {"urdf_hash": hand.urdf_hash, "urdf_name": hand.urdf_path.name, "tips": list(hand.tips),
+                    "base": hand.base, "joint_names": list(hand.joint_names),
+                    "start_rad": hand.pack(trainer.q0),  # (n,) by joint_names
+                    "plant": {"kind": "urdf"}}
     state = {
         **trainer.state_dict(),  # config, net, learner, babbler, RNG states, history, last_loss, movements
         "format": FORMAT,
         "config": asdict(trainer.config),
         "net_args": {"n_basis": net.n_basis, "shared_context": net.shared_context, "width": net.width},
-        "urdf_hash": hand.urdf_hash,
-        "urdf_name": hand.urdf_path.name,
-        "tips": list(hand.tips),
-        "base": hand.base,
-        "joint_names": list(hand.joint_names),
-        "start_rad": hand.pack(trainer.q0),  # (n,) by joint_names
+        **identity,
         "versions": {"cortex_ik": str(__version__), "torch": str(torch.__version__)},  # plain str: weights_only
         "metrics": metrics or {},
     }
@@ -126,8 +134,12 @@ def save_checkpoint(path: str | Path, trainer, *, metrics: dict | None = None) -
 
 
 def _upgrade(ckpt: dict) -> dict:
-    """A format-1 checkpoint (one finger, before hands) in the current layout."""
+    """A format-1 (one finger, before hands) or format-2 (before plants) checkpoint in the current layout."""
     ckpt = dict(ckpt)
+    if ckpt.get("format") == "cortex_ik.checkpoint/2":
+        ckpt["plant"] = {"kind": "urdf"}
+        ckpt["format"] = FORMAT
+        return ckpt
     config = dict(ckpt.get("config", {}))
     tip = ckpt.get("tip", config.get("tip"))
     if "tip" in config:
@@ -186,7 +198,58 @@ def load_checkpoint(path: str | Path) -> dict:
         raise ValueError(f"checkpoint: {str(path)!r} holds no network weights (net is not a dict of tensors)")
     if not isinstance(ckpt["config"], dict) or not isinstance(ckpt["net_args"], dict):
         raise ValueError(f"checkpoint: {str(path)!r} is corrupt (config or net_args is not a dict)")
+    ckpt.setdefault("plant", {"kind": "urdf"})
     return ckpt
+
+
+def plant_kind(ckpt: dict) -> str:
+    """``"urdf"``, ``"mujoco"`` or ``"user"``: the plant a checkpoint was trained on."""
+    return str((ckpt.get("plant") or {}).get("kind", "urdf"))
+
+
+def plant_and_net(ckpt: dict, *, path: str | Path | None = None, batch: int = 1, device=None, dtype=None):
+    """Re-create the command plant of a checkpoint (``mujoco`` or ``user``) and its trained network.
+
+    Args:
+        ckpt: from :func:`load_checkpoint`.
+        path: the model file (default the one the checkpoint names); its sha256 must equal the checkpoint's.
+        batch: instances of the plant.
+
+    Returns:
+        ``(plant, net)``: a :class:`~cortex_ik.plant.Plant` and its network (sensed joints → commands).
+
+    Raises:
+        ValueError: a URDF checkpoint, a missing or changed model file, or weights that do not fit.
+    """
+    from cortex_ik.plant import check_plant_record, make_plant
+
+    record = ckpt.get("plant") or {}
+    kind = plant_kind(ckpt)
+    if kind == "urdf":
+        raise ValueError("checkpoint: trained on a URDF hand, not a command plant (use hand_and_net)")
+    path = Path(path if path is not None else record.get("path", ""))
+    if not path.is_file():
+        flag = "--mjcf" if kind == "mujoco" else "--plant"
+        raise ValueError(f"{flag}: the checkpoint's model file {str(path)!r} does not exist; name it with {flag}")
+    from cortex_ik.plant import file_sha256
+
+    if file_sha256(path) != record.get("sha256"):
+        raise ValueError(f"plant: {str(path)!r} (sha256 {file_sha256(path)[:12]}…) is not the model file this "
+                         f"checkpoint was trained on (sha256 {str(record.get('sha256'))[:12]}…)")
+    state = ckpt["net"]
+    dtype = dtype or state["w"].dtype
+    cfg = ckpt["config"]
+    plant = make_plant(kind, path, batch, tips=record.get("tips"), base=record.get("base"),
+                       start=cfg.get("start") or None, dtype=dtype, device=device)
+    check_plant_record(record, plant)
+    plant.set_proprio_range(record["proprio_lower"], record["proprio_upper"])
+    net = DirectNet(plant.proprio_lower, plant.proprio_upper, joint_mask=plant.proprio_mask,
+                    output_mask=plant.command_mask, device=device, dtype=dtype, **ckpt["net_args"])
+    try:
+        net.load_state_dict({k: v.to(dtype) if v.is_floating_point() else v for k, v in state.items()})
+    except RuntimeError as exc:
+        raise ValueError(f"checkpoint: network weights do not fit ({str(exc).splitlines()[0]})") from exc
+    return plant, net
 
 
 def hand_and_net(ckpt: dict, *, urdf: str | Path | None = None, device=None, dtype=None):
@@ -207,6 +270,9 @@ def hand_and_net(ckpt: dict, *, urdf: str | Path | None = None, device=None, dty
     from cortex_ik import protocol
     from cortex_ik.hand import Hand
 
+    if plant_kind(ckpt) != "urdf":
+        raise ValueError(f"checkpoint: trained on a {plant_kind(ckpt)} plant, which has no URDF model to solve IK "
+                         "with; its reaches run in the plant (eval/reach.py, cortex_ik.plant_reach.reach_plant)")
     cfg = ckpt["config"]
     if urdf is None:
         urdf = Path(cfg.get("urdf", DEFAULT_URDF))

@@ -32,12 +32,18 @@ def _inv_softplus(y: torch.Tensor) -> torch.Tensor:
 class DirectNet(nn.Module):
     """Radial-basis network G(θ): (..., n) joint angles → (..., n, 3) joint rotation per unit displacement.
 
+    (Or (..., U, 3) command change per unit displacement, with ``output_mask``: the network of a command plant.)
+
     Args:
         lower, upper: (n,) joint limits in rad; the centres are initialised inside them. (F, W) limits make a
             *hand* network: F independent networks, one per finger, stacked along a leading finger axis and
             padded to W joints (see ``joint_mask``); it maps (..., F, W) postures to (..., F, W, 3).
         joint_mask: (F, W) bool, True on each finger's real joints (default: all); padded joints have
             ``lower = upper = 0``, are held at 0 and take no part in any finger's network.
+        output_mask: (F, U) bool (or (U,) for one finger), True on each finger's real outputs, when the network's
+            outputs are not its inputs: on a command plant G(θ) maps a fingertip displacement to a change of the
+            U commands, with θ the sensed joints (passive ones included). Default: the outputs are the joints
+            (``joint_mask``). Padded outputs have zero rows of w and z, which every learner keeps.
         n_basis: K, the number of Gaussian units per context field.
         n_space: workspace dimensions (3).
         shared_context: if True, one set of K centres and widths serves every (i, j) pair (μ_km, σ_km),
@@ -69,6 +75,7 @@ class DirectNet(nn.Module):
         upper,
         *,
         joint_mask=None,
+        output_mask=None,
         n_basis: int = 64,
         n_space: int = 3,
         shared_context: bool = True,
@@ -95,6 +102,15 @@ class DirectNet(nn.Module):
         if (lower.numel() == 0 or lower.shape != upper.shape or not bool((upper > lower)[mask].all())
                 or not bool(mask.any(-1).all())):
             raise ValueError(f"lower, upper: expected equal shapes with upper > lower, got {lower} and {upper}")
+        if output_mask is None:
+            out_mask = mask
+        else:
+            out_mask = torch.as_tensor(output_mask, device=lower.device)
+            if (out_mask.dtype != torch.bool or out_mask.shape[:-1] != lower.shape[:-1] or out_mask.shape[-1] == 0
+                    or not bool(out_mask.any(-1).all())):
+                raise ValueError(f"output_mask: expected a bool tensor of shape ({', '.join(map(str, lower.shape[:-1]))}"
+                                 f"{', ' if lower.ndim > 1 else ''}U) with an output per finger, got {out_mask.dtype} "
+                                 f"{tuple(out_mask.shape)}")
         check_int("n_basis", n_basis)
         check_int("n_space", n_space)
         if generator is not None and not isinstance(generator, torch.Generator):
@@ -104,17 +120,20 @@ class DirectNet(nn.Module):
         n = lower.shape[-1]
         self.chain_shape: tuple[int, ...] = tuple(lower.shape[:-1])  # () or (F,)
         self.n_joints, self.n_space, self.n_basis = n, n_space, n_basis
+        self.n_outputs = int(out_mask.shape[-1])  # U: the rows of G (= n_joints unless output_mask says otherwise)
         self.shared_context = bool(shared_context)
         self.width = float(width)
         self.register_buffer("lower", torch.where(mask, lower, torch.zeros_like(lower)))
         self.register_buffer("upper", torch.where(mask, upper, torch.zeros_like(upper)))
         self.register_buffer("joint_mask", mask)
-        f = self.chain_shape
-        ctx = (*f, n_basis, n) if self.shared_context else (*f, n, n_space, n_basis, n)
+        if output_mask is not None:  # only then: a network whose outputs are its joints keeps its state_dict keys
+            self.register_buffer("output_mask", out_mask)
+        f, u = self.chain_shape, self.n_outputs
+        ctx = (*f, n_basis, n) if self.shared_context else (*f, u, n_space, n_basis, n)
         self.mu = nn.Parameter(torch.empty(ctx, **factory))
         self.raw_sigma = nn.Parameter(torch.empty(ctx, **factory))
-        self.w = nn.Parameter(torch.empty(*f, n, n_space, n_basis, **factory))
-        self.z = nn.Parameter(torch.empty(*f, n, n_space, n_basis, n, **factory))
+        self.w = nn.Parameter(torch.empty(*f, u, n_space, n_basis, **factory))
+        self.z = nn.Parameter(torch.empty(*f, u, n_space, n_basis, n, **factory))
         p = "f" if f else ""  # the einsum letter of the finger axis, if any
         self._eq_local = f"...{p}km,{p}ijkm->...{p}ijk"
         self._eq_blend = f"...{p}k,...{p}ijk->...{p}ij"
@@ -147,7 +166,7 @@ class DirectNet(nn.Module):
         centres = centres.reshape(*self.chain_shape, self.n_basis, self.n_joints)
         raw = raw.reshape(*self.chain_shape, self.n_basis, self.n_joints)
         if not self.shared_context:
-            expand = (*self.chain_shape, self.n_joints, self.n_space, self.n_basis, self.n_joints)
+            expand = (*self.chain_shape, self.n_outputs, self.n_space, self.n_basis, self.n_joints)
             centres = centres[..., None, None, :, :].expand(expand)
             raw = raw[..., None, None, :, :].expand(expand)
         self.mu.copy_(centres)
@@ -234,22 +253,22 @@ class DirectNet(nn.Module):
         caching = not torch.is_grad_enabled() and not torch.compiler.is_compiling()
         if caching and getattr(self, "_factor_cache", (None,))[0] == key:
             return self._factor_cache[1]
-        n, n_space, k = self.n_joints, self.n_space, self.n_basis
+        n, u, n_space, k = self.n_joints, self.n_outputs, self.n_space, self.n_basis
         one = not self.chain_shape
         mu = self.mu[None] if one else self.mu  # (F, K, n)
         sigma = self.sigma[None] if one else self.sigma
-        w = self.w[None] if one else self.w  # (F, n, 3, K)
-        z = self.z[None] if one else self.z  # (F, n, 3, K, n)
+        w = self.w[None] if one else self.w  # (F, U, 3, K)
+        z = self.z[None] if one else self.z  # (F, U, 3, K, n)
         n_f = mu.shape[0]
         inv2 = sigma.reciprocal().square()  # (F, K, n): s_km²
-        zs = z / sigma[:, None, None]  # (F, n, 3, K, n): z_ijkm s_km
-        a = w - (zs * mu[:, None, None]).sum(-1)  # (F, n, 3, K)
+        zs = z / sigma[:, None, None]  # (F, U, 3, K, n): z_ijkm s_km
+        a = w - (zs * mu[:, None, None]).sum(-1)  # (F, U, 3, K)
         factors = (
             inv2.mT,  # (F, n, K)
             (mu * inv2).mT,  # (F, n, K)
             (mu * mu * inv2).sum(-1)[:, None, :],  # (F, 1, K)
-            a.reshape(n_f, n * n_space, k).mT,  # (F, K, n·3)
-            zs.permute(0, 3, 4, 1, 2).reshape(n_f, k, n * n * n_space),  # (F, K, n_m·n·3)
+            a.reshape(n_f, u * n_space, k).mT,  # (F, K, U·3)
+            zs.permute(0, 3, 4, 1, 2).reshape(n_f, k, n * u * n_space),  # (F, K, n_m·U·3)
         )
         if caching:
             self._factor_cache = (key, factors)
@@ -264,19 +283,19 @@ class DirectNet(nn.Module):
             g_ij    = Σ_k φ_k (w_ijk − Σ_m μ_km s_km z_ijkm) + Σ_m θ_m Σ_k φ_k s_km z_ijkm,   φ = softmax_k(log A)
 
         Equal to :meth:`_g_direct` to rounding (the expanded square cancels a little: ~1e-14 relative in
-        float64). q: (..., *F, n) → (..., *F, n, 3); the fingers are the batch axis of every product.
+        float64). q: (..., *F, n) → (..., *F, U, 3); the fingers are the batch axis of every product.
         """
-        n, n_space = self.n_joints, self.n_space
+        n, u, n_space = self.n_joints, self.n_outputs, self.n_space
         inv2_t, mu_inv2_t, mu2, a_t, zs_p = self._factors()
         n_f = inv2_t.shape[0]
         lead = q.shape[: q.ndim - 1 - len(self.chain_shape)]
         qf = q.reshape(-1, n_f, n).transpose(0, 1)  # (F, B, n)
         log_a = -0.5 * ((qf * qf) @ inv2_t - 2.0 * (qf @ mu_inv2_t) + mu2)  # (F, B, K)
         phi = torch.softmax(log_a, dim=-1)
-        g = phi @ a_t  # (F, B, n·3)
-        h = (phi @ zs_p).reshape(n_f, -1, n, n * n_space)  # (F, B, n_m, n·3)
+        g = phi @ a_t  # (F, B, U·3)
+        h = (phi @ zs_p).reshape(n_f, -1, n, u * n_space)  # (F, B, n_m, U·3)
         g = g + (qf[..., None, :] @ h)[..., 0, :]  # Σ_m θ_m h_m
-        return g.transpose(0, 1).reshape(*lead, *self.chain_shape, n, n_space)
+        return g.transpose(0, 1).reshape(*lead, *self.chain_shape, u, n_space)
 
     def features(self, q, dx) -> torch.Tensor:
         """Regressors of the linear-in-(w, z) model: Δθ_i = ⟨features_i, (w_i, z_i)⟩.
@@ -304,16 +323,16 @@ class DirectNet(nn.Module):
         if self.shared_context:
             f = dx[..., :, None, None] * (phi[..., None] * basis)[..., None, :, :]  # (B, *F, 3, K, 1+n)
             return f.reshape(*f.shape[:-3], 1, -1)
-        f = dx[..., None, :, None, None] * phi[..., None] * basis  # (B, *F, n, 3, K, 1+n)
-        return f.reshape(*f.shape[:-4], self.n_joints, -1)
+        f = dx[..., None, :, None, None] * phi[..., None] * basis  # (B, *F, U, 3, K, 1+n)
+        return f.reshape(*f.shape[:-4], self.n_outputs, -1)
 
     @torch.no_grad()
     def set_linear_parameters(self, theta: torch.Tensor) -> None:
         """Write (*F, n, 3·K·(1+n)) solved coefficients back into w and z (see :meth:`features`)."""
         theta = as_float_tensor("theta", theta)
         n_feat = self.n_space * self.n_basis * (1 + self.n_joints)
-        if tuple(theta.shape) != (*self.chain_shape, self.n_joints, n_feat):
-            raise ValueError(f"theta: expected shape {(*self.chain_shape, self.n_joints, n_feat)}, "
+        if tuple(theta.shape) != (*self.chain_shape, self.n_outputs, n_feat):
+            raise ValueError(f"theta: expected shape {(*self.chain_shape, self.n_outputs, n_feat)}, "
                              f"got {tuple(theta.shape)}")
         theta = theta.reshape(*theta.shape[:-1], self.n_space, self.n_basis, 1 + self.n_joints)
         self.w.copy_(theta[..., 0])
@@ -321,7 +340,7 @@ class DirectNet(nn.Module):
 
     def linear_parameters(self) -> torch.Tensor:
         """(*F, n, 3·K·(1+n)) the current (w, z), laid out as :meth:`features` expects."""
-        return torch.cat([self.w[..., None], self.z], dim=-1).reshape(*self.chain_shape, self.n_joints, -1)
+        return torch.cat([self.w[..., None], self.z], dim=-1).reshape(*self.chain_shape, self.n_outputs, -1)
 
     def feature_mask(self) -> torch.Tensor:
         """(*F, 3·K·(1+n)) bool: True on the features a finger really has (its padded joints' are always 0)."""
@@ -336,7 +355,10 @@ class DirectNet(nn.Module):
         if not (isinstance(index, int) and 0 <= index < self.chain_shape[0]):
             raise ValueError(f"finger: expected an index in [0, {self.chain_shape[0]}), got {index!r}")
         n = int(self.joint_mask[index].sum())
+        outputs = getattr(self, "output_mask", None)
+        u = n if outputs is None else int(outputs[index].sum())
         net = DirectNet(self.lower[index, :n], self.upper[index, :n], n_basis=self.n_basis, n_space=self.n_space,
+                        output_mask=None if outputs is None else outputs.new_ones(u),
                         shared_context=self.shared_context, width=self.width, device=self.w.device,
                         dtype=self.w.dtype)
         with torch.no_grad():
@@ -344,10 +366,10 @@ class DirectNet(nn.Module):
                 net.mu.copy_(self.mu[index, :, :n])
                 net.raw_sigma.copy_(self.raw_sigma[index, :, :n])
             else:
-                net.mu.copy_(self.mu[index, :n, :, :, :n])
-                net.raw_sigma.copy_(self.raw_sigma[index, :n, :, :, :n])
-            net.w.copy_(self.w[index, :n])
-            net.z.copy_(self.z[index, :n, :, :, :n])
+                net.mu.copy_(self.mu[index, :u, :, :, :n])
+                net.raw_sigma.copy_(self.raw_sigma[index, :u, :, :, :n])
+            net.w.copy_(self.w[index, :u])
+            net.z.copy_(self.z[index, :u, :, :, :n])
         return net
 
     def extra_repr(self) -> str:

@@ -108,21 +108,25 @@ def hand_figure(hand, result, *, title: str = "Every finger's centre-out reaches
 
     x = result.x.detach().cpu().numpy() * 1000.0  # (T, B, F, 3)
     tgt = result.target.detach().cpu().numpy() * 1000.0  # (B, F, 3)
-    q0 = result.q[0, 0]  # (F, W)
+    fingers = getattr(hand, "fingers", None)  # None: a command plant, known only by its sensed fingertips
+    q0 = result.q[0, 0] if fingers is not None else None  # (F, W)
     fig = plt.figure(figsize=(12.5, 6.0))
     views = ((18, -60, "whole hand"), (0, -90, "along the base frame's y axis (the Shadow palm side)"))
     for k, (elev, azim, name) in enumerate(views):
         ax = fig.add_subplot(1, 2, k + 1, projection="3d")
         pts = []
-        for f, finger in enumerate(hand.fingers):
+        for f, tip in enumerate(hand.tips):
             colour = FINGER_COLOURS[f % len(FINGER_COLOURS)]
-            stick = stick_points(finger, q0[f, : finger.n_joints]) * 1000.0
-            ax.plot(stick[:, 0], stick[:, 1], stick[:, 2], "-o", color="0.35", ms=2.5, lw=2.0)
+            if fingers is not None:
+                finger = fingers[f]
+                stick = stick_points(finger, q0[f, : finger.n_joints]) * 1000.0
+                ax.plot(stick[:, 0], stick[:, 1], stick[:, 2], "-o", color="0.35", ms=2.5, lw=2.0)
+                pts.append(stick)
             for b in range(x.shape[1]):
                 ax.plot(x[:, b, f, 0], x[:, b, f, 1], x[:, b, f, 2], color=colour, lw=1.0,
-                        label=finger.tip if b == 0 else None)
+                        label=tip if b == 0 else None)
             ax.scatter(tgt[:, f, 0], tgt[:, f, 1], tgt[:, f, 2], color=colour, s=10, edgecolors="k", linewidths=0.3)
-            pts += [stick, x[:, :, f].reshape(-1, 3), tgt[:, f]]
+            pts += [x[:, :, f].reshape(-1, 3), tgt[:, f]]
         pts = np.concatenate(pts)
         lo, hi = pts.min(0), pts.max(0)
         centre, half = (lo + hi) / 2, (hi - lo).max() / 2 * 1.05

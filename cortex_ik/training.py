@@ -25,7 +25,7 @@ from pathlib import Path
 import torch
 
 from cortex_ik import protocol
-from cortex_ik._validate import check_int
+from cortex_ik._validate import check_int, check_positive
 from cortex_ik.babbling import LEARNERS, Babbler, make_learner
 from cortex_ik.direct import DirectNet
 from cortex_ik.hand import Hand
@@ -64,6 +64,10 @@ class BabbleConfig:
     base: str | None = None  # base link (None: the tips' deepest common ancestor; the root for one tip)
     start: dict[str, float] = field(default_factory=dict)  # start angles by joint name, degrees (others: default)
     checkpoint_every: int = 1  # checkpoint every this many evaluations (0: only at the end of the run)
+    plant: str = "urdf"  # "urdf" (the kinematic hand of `urdf`), "mujoco" (the MJCF `model`), "user" (a plant file)
+    model: str | None = None  # the MJCF or plant file of a "mujoco" or "user" plant
+    hold_s: float = 0.3  # command plants: seconds each babbling command is held (servo lag, friction)
+    after_s: float = 1.0  # command plants: seconds an evaluation's loop goes on after the movement
 
     def validate(self) -> None:
         """Raise ``ValueError`` naming the first field that is out of range."""
@@ -88,6 +92,13 @@ class BabbleConfig:
                 isinstance(k, str) and isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
                 for k, v in self.start.items()):
             raise ValueError(f"start: expected {{joint name: finite degrees}}, got {self.start!r}")
+        if self.plant not in ("urdf", "mujoco", "user"):
+            raise ValueError(f"plant: expected 'urdf', 'mujoco' or 'user', got {self.plant!r}")
+        if self.plant != "urdf" and (not isinstance(self.model, str) or not self.model):
+            raise ValueError(f"model: a {self.plant} plant needs its file, got {self.model!r}")
+        for name in ("hold_s",):
+            check_positive(name, getattr(self, name))
+        check_positive("after_s", self.after_s, allow_zero=True)
         if self.learner not in LEARNERS:
             raise ValueError(f"learner: expected one of {', '.join(LEARNERS)}, got {self.learner!r}")
         for name in ("ridge", "width", "step_rad") + (("lr",) if self.lr is not None else ()):
@@ -207,6 +218,73 @@ class Evaluator:
         }
 
 
+class PlantEvaluator:
+    """Each finger's 18 targets in a command plant, measured from sensing alone (closed loop, 1 s on, open loop).
+
+    The evaluation plant (18 instances) is brought to rest at the start commands and its state captured, so every
+    evaluation starts from the same state. Targets: the paper's construction around each finger's *sensed* start
+    fingertip for the Shadow fingers (:data:`cortex_ik.protocol.PAPER_TARGET_TIPS`); for any other finger, the
+    sensed fingertips of 18 seeded command offsets (±0.3 of each command, clipped; held 1.5 s), reachable by
+    construction. No model is asked for anything; the sensed fingertips are the simulator's ground truth.
+
+    Args:
+        plant: the trainer's :class:`~cortex_ik.plant.Plant` (its batch does not matter).
+        settings: the loop's parameters. after_s: seconds the closed loop goes on after the movement.
+    """
+
+    def __init__(self, plant, *, settings=None, after_s: float = 1.0):
+        from cortex_ik.reach import ReachSettings
+
+        self.plant = plant.with_batch(18)
+        self.settings = settings or ReachSettings()
+        self.after_s = float(after_s)
+        self.plant.reset()
+        self.start_state = self.plant.get_state()
+        _, x0 = self.plant.sense()  # (18, F, 3)
+        self.x0 = x0[0]
+        targets, planes = [], []
+        posture = self._posture_targets()  # (18, F, 3)
+        for i, tip in enumerate(self.plant.tips):
+            if tip in protocol.PAPER_TARGET_TIPS:
+                targets.append(protocol.targets(self.x0[i]))
+                planes.append(protocol.target_planes())
+            else:
+                targets.append(posture[:, i])
+                planes.append(["posture"] * 18)
+        self.targets = torch.stack(targets, dim=1)  # (18, F, 3)
+        self.planes = planes
+        self.plant.set_state(self.start_state)
+
+    def _posture_targets(self) -> torch.Tensor:
+        gen = torch.Generator().manual_seed(protocol.POSTURE_SEED)
+        lo, hi, start = self.plant.command_lower, self.plant.command_upper, self.plant.start
+        u = torch.rand(18, *start.shape, generator=gen, dtype=torch.float64).to(start)
+        c = torch.maximum(torch.minimum(start + (2.0 * u - 1.0) * protocol.POSTURE_SPREAD_RAD, hi), lo)
+        self.plant.set_state(self.start_state)
+        self.plant.apply(c * self.plant.command_mask, 1.5)
+        return self.plant.sense()[1]
+
+    @torch.no_grad()
+    def __call__(self, net: DirectNet, controller=None) -> dict:
+        """Closed-loop (at the end and ``after_s`` later) and open-loop errors, mm (18, F); no inverse error."""
+        from cortex_ik.plant_reach import reach_plant
+
+        ctrl = controller or DirectController(net)
+        closed = reach_plant(self.plant, ctrl, self.targets, settings=self.settings, start_state=self.start_state,
+                             after_s=self.after_s)
+        open_ = reach_plant(self.plant, ctrl, self.targets, settings=self.settings, start_state=self.start_state,
+                            open_loop=True)
+        f = self.plant.n_fingers
+        return {
+            "reach_error_mm": closed.error_mm.cpu(),
+            "reach_error_after_mm": (closed.error_after_mm if closed.error_after_mm is not None
+                                     else closed.error_mm).cpu(),
+            "open_loop_error_mm": open_.error_mm.cpu(),
+            "inverse_error": float("nan"),  # needs the true Jacobian of commands, which a plant does not have
+            "inverse_error_fingers": torch.full((f,), float("nan")),
+        }
+
+
 def phase_summary(history: list[dict], total_movements: int, key: str = "reach_error_mm",
                   finger: int | None = None) -> dict:
     """Early/middle/late mean ± SD of a per-target error over the evaluation points in each third.
@@ -256,10 +334,14 @@ class Trainer:
             raise ValueError(f"config: expected a BabbleConfig, got {type(cfg).__name__}")
         cfg.validate()
         device, dtype = torch.device(cfg.device), cfg.torch_dtype
+        self.generator = torch.Generator(device=device).manual_seed(cfg.seed)
+        if cfg.plant != "urdf":
+            self._init_plant(device, dtype)
+            return
         model = RobotModel(Path(cfg.urdf))
         self.hand = Hand(model.path, cfg.tips, base=cfg.base, model=model, device=device, dtype=dtype)
         self.q0 = protocol.start_from_names(self.hand, cfg.start, name="start")  # (F, W)
-        self.generator = torch.Generator(device=device).manual_seed(cfg.seed)
+        self.plant = None
         self.net = DirectNet(self.hand.lower, self.hand.upper, joint_mask=self.hand.joint_mask, n_basis=cfg.n_basis,
                              shared_context=cfg.shared_context, width=cfg.width,
                              generator=self.generator, device=device, dtype=dtype)
@@ -268,9 +350,34 @@ class Trainer:
         kwargs = kwargs.get(cfg.learner, {})
         self.learner = make_learner(cfg.learner, self.net, lr=cfg.lr, **kwargs)
         self.evaluator = Evaluator(self.hand, q0=self.q0, probe_size=cfg.probe_size)
-        m, p = cfg.movements, cfg.eval_points
+        self._init_schedule()
+
+    def _init_schedule(self) -> None:
+        m, p = self.config.movements, self.config.eval_points
         self.schedule = sorted({max(1, round(k * m / p)) for k in range(1, p + 1)})
         self.last_loss = float("nan")
+
+    def _init_plant(self, device, dtype) -> None:
+        """A command plant's run: the plant, a network from sensed joints to commands, its babbler and evaluator."""
+        from cortex_ik.babbling import PlantBabbler
+        from cortex_ik.plant import make_plant
+
+        cfg = self.config
+        self.plant = make_plant(cfg.plant, cfg.model, cfg.batch, tips=cfg.tips, base=cfg.base, start=cfg.start,
+                                dtype=dtype, device=device)
+        self.hand = self.plant
+        if self.plant.proprio_lower is None:  # a user plant that gives no joint ranges: sense them
+            self.plant.survey_proprio(generator=self.generator, hold_s=0.6)
+        self.q0 = self.plant.start  # (F, U) start commands
+        self.net = DirectNet(self.plant.proprio_lower, self.plant.proprio_upper, joint_mask=self.plant.proprio_mask,
+                             output_mask=self.plant.command_mask, n_basis=cfg.n_basis,
+                             shared_context=cfg.shared_context, width=cfg.width, generator=self.generator,
+                             device=device, dtype=dtype)
+        self.babbler = PlantBabbler(self.plant, step=cfg.step_rad, hold_s=cfg.hold_s, generator=self.generator)
+        kwargs = {"lstsq": {"ridge": cfg.ridge}, "lstsq-adam": {"ridge": cfg.ridge, "switch_after": cfg.switch_after}}
+        self.learner = make_learner(cfg.learner, self.net, lr=cfg.lr, **kwargs.get(cfg.learner, {}))
+        self.evaluator = PlantEvaluator(self.plant, after_s=cfg.after_s)
+        self._init_schedule()
 
     @property
     def finger(self):
@@ -323,12 +430,16 @@ class Trainer:
         missing = [k for k in self.RESUME_KEYS if k not in state]
         if missing:
             raise ValueError(f"checkpoint: cannot resume, it lacks {', '.join(missing)}")
-        if "urdf_hash" in state and state["urdf_hash"] != self.hand.urdf_hash:
+        if self.plant is None and "urdf_hash" in state and state["urdf_hash"] != self.hand.urdf_hash:
             raise ValueError(
                 f"urdf: {self.config.urdf!r} (sha256 {self.hand.urdf_hash[:12]}…) is not the URDF this "
                 f"checkpoint was trained on (sha256 {str(state['urdf_hash'])[:12]}…)"
             )
-        dev = self.hand.lower.device
+        if self.plant is not None:
+            from cortex_ik.plant import check_plant_record
+
+            check_plant_record(state.get("plant") or {}, self.plant)
+        dev = self.net.w.device
         try:
             self.net.load_state_dict(state["net"])
             self.learner.load_state_dict(state["learner"])
@@ -446,7 +557,8 @@ class Trainer:
         for i, tip in enumerate(self.hand.tips):
             err, ol = last["reach_error_mm"][..., i], last["open_loop_error_mm"][..., i]
             fingers[tip] = {
-                "joints": list(self.hand.finger_joint_names[i]),
+                "joints": list(self.hand.finger_joint_names[i] if self.plant is None
+                               else self.plant.finger_command_names[i]),
                 "phases": phase_summary(self.history, m, finger=i),
                 "open_loop_phases": phase_summary(self.history, m, "open_loop_error_mm", finger=i),
                 "final": {"reach_error_mm_mean": float(err.mean()), "reach_error_mm_max": float(err.max()),
@@ -454,7 +566,13 @@ class Trainer:
                           "open_loop_error_mm_mean": float(ol.mean()),
                           "inverse_error": float(last["inverse_error_fingers"][i])},
             }
+            if "reach_error_after_mm" in last:
+                after = last["reach_error_after_mm"][..., i]
+                fingers[tip]["final"].update(reach_error_after_mm_mean=float(after.mean()),
+                                             reach_error_after_mm_max=float(after.max()),
+                                             within_0_1_mm=int((err <= 0.1).sum()))
         return {
+            "plant": self.config.plant,
             "phases": phase_summary(self.history, m),
             "open_loop_phases": phase_summary(self.history, m, "open_loop_error_mm"),
             "fingers": fingers,

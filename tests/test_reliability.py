@@ -234,7 +234,7 @@ def test_damaged_checkpoints_are_value_errors(adam_checkpoint, tmp_path):
     with pytest.raises(ValueError, match="no such file"):
         load_checkpoint(tmp_path / "none.pt")
     torch.save({**good, "format": "something/else"}, tmp_path / "fmt.pt")
-    with pytest.raises(ValueError, match="is not a cortex_ik.checkpoint/2 file"):
+    with pytest.raises(ValueError, match="is not a cortex_ik.checkpoint/3 file"):
         load_checkpoint(tmp_path / "fmt.pt")
     no_net = {k: v for k, v in good.items() if k != "net"}
     torch.save(no_net, tmp_path / "nonet.pt")

@@ -37,7 +37,8 @@ CHECKPOINT = "checkpoint.pt"
 RUN_FILES = (CHECKPOINT, "metrics.json", "center_out.png", "hand.png")
 #: Options that define the run; with ``--resume`` they come from the checkpoint and may not be given.
 RUN_OPTIONS = ("--seed", "--movements", "--batch", "--learner", "--lr", "--switch-after", "--n-basis", "--per-pair",
-               "--eval-points", "--device", "--dtype", "--urdf", "--tip", "--base", "--start", "--checkpoint-every")
+               "--eval-points", "--device", "--dtype", "--urdf", "--tip", "--base", "--start", "--checkpoint-every",
+               "--mjcf", "--plant", "--hold")
 
 
 def build_parser() -> ArgumentParser:
@@ -64,7 +65,14 @@ def build_parser() -> ArgumentParser:
                    help="save the checkpoint every N evaluations (0: only at the end)")
     p.add_argument("--device", default=d.device)
     p.add_argument("--dtype", choices=("float32", "float64"), default=d.dtype)
-    p.add_argument("--urdf", default=str(DEFAULT_URDF), help="robot file: a finger or a whole hand")
+    p.add_argument("--urdf", default=None, help=f"robot file: a finger or a whole hand (default {DEFAULT_URDF.name})")
+    p.add_argument("--mjcf", default=None, metavar="FILE.xml",
+                   help="a MuJoCo model to learn from what it senses (position actuators; tips are sites), e.g. "
+                        "robots/shadow_hand.xml (needs pip install -e \".[sim]\")")
+    p.add_argument("--plant", default=None, metavar="FILE.py",
+                   help="a user plant: a Python file with make_plant(batch) (DESIGN.md, 'Plants')")
+    p.add_argument("--hold", type=float, default=d.hold_s, metavar="S",
+                   help="command plants: seconds each babbling command is held")
     p.add_argument("--tip", default=None, metavar="T1,T2,...",
                    help="tip links, comma-separated (default: the Shadow fingertips the URDF has)")
     p.add_argument("--base", default=None, metavar="LINK",
@@ -76,6 +84,23 @@ def build_parser() -> ArgumentParser:
                    help="torch intra-op threads (the model's tensors are tiny: a second thread mostly adds contention)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     return p
+
+
+def _parse_named_start(text: str) -> dict[str, float]:
+    """``--start JOINT=DEG,...`` for a command plant (the plant checks the names against its joints)."""
+    from cortex_ik._validate import parse_finite
+
+    out: dict[str, float] = {}
+    for part in (p.strip() for p in str(text).split(",") if p.strip()):
+        if "=" not in part:
+            raise ValueError(f"--start: expected JOINT=DEG entries for a physics plant, got {part!r}")
+        joint, value = (s.strip() for s in part.split("=", 1))
+        if joint in out:
+            raise ValueError(f"--start: joint {joint!r} given twice")
+        out[joint] = parse_finite("--start", value, text)
+    if not out:
+        raise ValueError(f"--start: expected JOINT=DEG,..., got {text!r}")
+    return out
 
 
 def _given(argv: list[str], options) -> list[str]:
@@ -110,8 +135,21 @@ def _prepare(args, argv: list[str]) -> tuple[Trainer, Path, dict | None]:
     tips = None if args.tip is None else tuple(t.strip() for t in args.tip.split(",") if t.strip())
     if tips is not None and not tips:
         raise ValueError(f"--tip: expected comma-separated link names, got {args.tip!r}")
+    given = [flag for flag, v in (("--urdf", args.urdf), ("--mjcf", args.mjcf), ("--plant", args.plant)) if v]
+    if len(given) > 1:
+        raise ValueError(f"{given[0]} and {given[1]}: expected at most one robot, got both")
+    kind, model = "urdf", None
+    if args.mjcf is not None:
+        kind, model = "mujoco", args.mjcf
+    elif args.plant is not None:
+        kind, model = "user", args.plant
+    if model is not None and not Path(model).is_file():
+        raise ValueError(f"{given[0]}: no such file {model!r}")
+    args.urdf = args.urdf or str(DEFAULT_URDF)
     start = {}
-    if args.start is not None:  # by name; the joint names come from the URDF (parsed again by the trainer)
+    if args.start is not None and kind != "urdf":
+        start = _parse_named_start(args.start)
+    elif args.start is not None:  # by name; the joint names come from the URDF (parsed again by the trainer)
         from cortex_ik.hand import Hand
 
         hand = Hand(args.urdf, tips, base=args.base, model=RobotModel(args.urdf))
@@ -122,7 +160,8 @@ def _prepare(args, argv: list[str]) -> tuple[Trainer, Path, dict | None]:
         switch_after=args.switch_after,
         shared_context=not args.per_pair, seed=args.seed, eval_points=args.eval_points, dtype=args.dtype,
         device=args.device, urdf=str(Path(args.urdf).resolve()), tips=tips, base=args.base, start=start,
-        checkpoint_every=args.checkpoint_every,
+        checkpoint_every=args.checkpoint_every, plant=kind,
+        model=None if model is None else str(Path(model).resolve()), hold_s=args.hold,
     )
     out = args.out or Path("runs") / time.strftime("%Y%m%d-%H%M%S")
     if out.exists() and not out.is_dir():
@@ -201,9 +240,20 @@ def main(argv: list[str] | None = None) -> int:
 
     hand, ev = trainer.hand, trainer.evaluator
     with torch.no_grad():
-        final = reach(hand, DirectController(trainer.net), ev.targets, ev.q0)
+        if trainer.plant is None:
+            final = reach(hand, DirectController(trainer.net), ev.targets, ev.q0)
+        else:
+            from cortex_ik.plant_reach import reach_plant
+
+            final = reach_plant(ev.plant, DirectController(trainer.net), ev.targets, settings=ev.settings,
+                                start_state=ev.start_state)
+            summary["timing"].update(_physics_timing(trainer, wall))
     title = f"Centre-out reaching after {trainer.movements} babbling movements"
-    if hand.n_fingers == 1:
+    if trainer.plant is not None:
+        fig = hand_figure(hand, final, title=f"Every finger's reaches in the {trainer.plant.kind} plant after "
+                                             f"{trainer.movements} babbling movements (sensed fingertips)")
+        tag, name = "figures/hand", "hand.png"
+    elif hand.n_fingers == 1:
         fig = center_out_figure(final, ev.planes[0], finger=hand.fingers[0], title=title, finger_index=0)
         tag, name = "figures/center_out", "center_out.png"
     else:
@@ -229,7 +279,18 @@ def main(argv: list[str] | None = None) -> int:
     f = summary["final"]
     print(f"final: reach {f['reach_error_mm_mean']:.4f} mm (max {f['reach_error_mm_max']:.4f}), open loop "
           f"{f['open_loop_error_mm_mean']:.3f} mm, inverse error ||JG-I|| {f['inverse_error']:.3f}")
-    if hand.n_fingers > 1:
+    if trainer.plant is not None:
+        t = summary["timing"]
+        print(f"{trainer.plant.kind} plant: per finger, final closed loop mean / max, 1 s later, open loop (mm)")
+        for tip, row in summary["fingers"].items():
+            fin = row["final"]
+            print(f"  {tip:<10} {fin['reach_error_mm_mean']:.4f} / {fin['reach_error_mm_max']:.4f}  "
+                  f"{fin['reach_error_after_mm_mean']:.4f}  {fin['open_loop_error_mm_mean']:.3f}  "
+                  f"{fin['within_0_1_mm']}/{fin['targets']} within 0.1 mm")
+        if "physics_steps" in t:
+            print(f"physics: {t['physics_steps']:,} instance-steps, {t['physics_steps_per_s']:,.0f}/s inside MuJoCo, "
+                  f"{100 * t['physics_share']:.0f} % of the wall time")
+    elif hand.n_fingers > 1:
         print(f"{'finger':<10} {'DOF':>3} {'late (mm)':>20} {'open loop (mm)':>15} {'||JG-I||':>9} {'reached':>8}")
         for tip, row in summary["fingers"].items():
             late, fin = row["phases"]["late"], row["final"]
@@ -237,6 +298,17 @@ def main(argv: list[str] | None = None) -> int:
                   f"{fin['open_loop_error_mm_mean']:>15.3f} {fin['inverse_error']:>9.3f} "
                   f"{fin['reached']:>4}/{fin['targets']}")
     return 0
+
+
+def _physics_timing(trainer: Trainer, wall: float) -> dict:
+    """Physics steps taken and the share of the run's wall time spent inside the simulator (MuJoCo plants)."""
+    raws = [trainer.plant.raw, trainer.evaluator.plant.raw]
+    if not all(hasattr(r, "physics_steps") for r in raws):
+        return {}
+    steps = sum(int(r.physics_steps) * int(r.batch) for r in raws)  # instance-steps
+    inside = sum(float(r.physics_seconds) for r in raws)
+    return {"physics_steps": steps, "physics_seconds": inside, "physics_steps_per_s": steps / max(inside, 1e-9),
+            "physics_share": inside / max(wall, 1e-9)}
 
 
 def cli(argv: list[str] | None = None) -> int:

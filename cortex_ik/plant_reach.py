@@ -1,0 +1,267 @@
+"""GO-gated reaching in a plant known only through its commands and its senses.
+
+The loop of :mod:`cortex_ik.reach` carried onto a :class:`~cortex_ik.plant.Plant`: at every control period dt,
+
+    θ, x ← sense()                                           (sensed joints, sensed fingertips)
+    Δu  = g(t) · G(θ) (x_T − x̂) · dt                         (closed loop; open loop: G(θ) · d · ṡ(t) dt)
+    u   ← clip(u + Δu),   apply(u, dt)                       (commands held for one control period)
+
+where x̂ is what vision reports (the true fingertip, or with a sensing perturbation the efference-copy estimate
+of :class:`cortex_ik.perturb.Vision`, whose forward model is the controller's own: G⁺ for the learned map). The
+loop never asks the plant for a model; the baselines (:class:`MappedJacobianController`) do, and only they.
+
+On a plant with dynamics the command is an integral of the seen error, so weak servos, friction and gravity are
+overcome by the loop itself: it keeps moving the command while the fingertip is off the target. A movement runs
+``settings.max_duration`` (no finger is frozen early: a fingertip at rest may still be held off the target by
+friction while its command creeps on), then optionally ``after_s`` more with the loop still on, which measures
+whether it stays there. The open loop plans once, runs ``settings.open_loop_duration``, then holds its last command
+for ``settle_s`` so that a lagging servo arrives.
+"""
+
+from __future__ import annotations
+
+import math
+from dataclasses import dataclass
+
+import torch
+
+from cortex_ik.controllers import learned_forward_model
+from cortex_ik.reach import ReachSettings, go_signal
+
+__all__ = ["PlantReach", "reach_plant", "MappedJacobianController", "OPEN_LOOP_SETTLE_S"]
+
+#: Seconds an open-loop movement holds its last command before its error is read (servo lag).
+OPEN_LOOP_SETTLE_S = 0.5
+
+
+@dataclass
+class PlantReach:
+    """Trajectories and outcome of a batch of reaches in a plant (``C`` = (F,), one reach per finger and item).
+
+    Attributes:
+        t: (T,) times, s. theta: (T, B, F, W) sensed joints, rad. x: (T, B, F, 3) sensed fingertips, metres.
+        commands: (T, B, F, U) the commands held from each time on (the last row repeats the final command).
+        target: (B, F, 3) the last target, metres.
+        error_mm: (B, F) fingertip–target distance at the end of the movement, mm.
+        error_after_mm: (B, F) the same ``after_s`` later with the loop still on (None without).
+        reached: (B, F) ``error_mm <= tol_mm``.
+        steps: (B, F) control steps until the fingertip last moved faster than ``settle_speed``.
+        peak_speed: (B, F) largest fingertip speed, m/s.
+        end_index: the row of ``t`` at the end of the movement.
+    """
+
+    t: torch.Tensor
+    theta: torch.Tensor
+    x: torch.Tensor
+    commands: torch.Tensor
+    target: torch.Tensor
+    error_mm: torch.Tensor
+    error_after_mm: torch.Tensor | None
+    reached: torch.Tensor
+    steps: torch.Tensor
+    peak_speed: torch.Tensor
+    end_index: int
+
+    @property
+    def final_x(self) -> torch.Tensor:
+        return self.x[self.end_index]
+
+    @property
+    def final_commands(self) -> torch.Tensor:
+        return self.commands[self.end_index]
+
+
+class MappedJacobianController:
+    """A URDF or simulator Jacobian mapped onto the actuators: G(θ) = M·J(θ)⁺ (or M·DLS), the baselines.
+
+    What a roboticist holding only the model would do: solve for joint rotations with the Jacobian J (3 × P_f per
+    finger, from the URDF at the sensed joints, or the simulator's own site Jacobian), then turn them into command
+    changes through the transmission M (U × P_f: 1 for a joint actuator, the tendon's coefficients for a tendon, so
+    a J0 command moves by Δq1 + Δq2).
+
+    Args:
+        jacobian: θ (B, F, W) → (B, F, 3, W) Jacobian, m/rad (zero columns on padding).
+        command_map: (F, U, W) transmission M per finger.
+        name: ``"pinv"``, ``"dls"``, ``"mujoco-pinv"``...
+        damping: λ, metres: 0 for the pseudoinverse, > 0 for damped least squares Jᵀ(JJᵀ + λ²I)⁻¹.
+    """
+
+    def __init__(self, jacobian, command_map: torch.Tensor, *, name: str = "pinv", damping: float = 0.0):
+        self.jacobian, self.command_map, self.name, self.damping = jacobian, command_map, name, float(damping)
+
+    def __call__(self, theta: torch.Tensor) -> torch.Tensor:
+        jac = self.jacobian(theta)  # (B, F, 3, W)
+        if self.damping > 0:
+            eye = torch.eye(3, dtype=jac.dtype, device=jac.device)
+            inv = torch.linalg.solve(jac @ jac.mT + self.damping**2 * eye, jac).mT  # (B, F, W, 3)
+        else:
+            inv = torch.linalg.pinv(jac)
+        return self.command_map.to(inv) @ inv  # (B, F, U, 3)
+
+    def forward_model(self, theta: torch.Tensor, gain: torch.Tensor | None = None) -> torch.Tensor:
+        """Δx ≈ A Δu with A = (M J⁺)⁺, (B, F, 3, U)."""
+        return learned_forward_model(self(theta) if gain is None else gain)
+
+
+def _vision(perturbations, controller, x0: torch.Tensor, dt: float):
+    """The sensing perturbations' vision filter (None: the true fingertip) and the rotation of the seen error."""
+    from cortex_ik.controllers import forward_model
+    from cortex_ik.perturb import Delay, Noise, Rotate, Vision
+
+    delays = [p for p in perturbations if isinstance(p, Delay)]
+    noises = [p for p in perturbations if isinstance(p, Noise)]
+    rotation = None
+    for r in (p for p in perturbations if isinstance(p, Rotate)):
+        m = r.matrix(x0.dtype, x0.device)
+        rotation = m if rotation is None else m @ rotation
+    if not delays and not noises:
+        return None, rotation
+    delay_steps = round(sum(p.ms for p in delays) / 1000.0 / dt)
+    noise_m = math.sqrt(sum(p.mm**2 for p in noises)) / 1000.0
+    generator = torch.Generator().manual_seed(noises[0].seed) if noises else None
+    trust = any(not p.efference for p in delays + noises)
+
+    def efference(theta, du):
+        return (forward_model(controller, theta) @ du[..., None])[..., 0]
+
+    vision = Vision(x0, delay_steps=delay_steps, noise_m=noise_m, generator=generator,
+                    forward_model=None if trust else efference)
+    return vision, rotation
+
+
+def _command_bounds(plant, perturbations, commands: torch.Tensor):
+    """(B, F, U) per-item command bounds: the ranges, with clamped commands locked (and the start moved there)."""
+    from cortex_ik.perturb import Clamp
+
+    lower = plant.command_lower.expand_as(commands).clone()
+    upper = plant.command_upper.expand_as(commands).clone()
+    commands = commands.clone()
+    for p in perturbations:
+        if not isinstance(p, Clamp):
+            continue
+        if p.joint not in plant.command_names:
+            from cortex_ik._validate import suggest
+
+            raise ValueError(f"clamp: {p.joint!r} is not a command of this plant "
+                             f"({suggest(p.joint, plant.command_names, what='commands')})")
+        flat = torch.zeros(plant.n_commands, dtype=torch.bool)
+        flat[plant.command_names.index(p.joint)] = True
+        slot = plant.pack_commands(flat.to(commands.dtype)).bool().expand_as(commands)
+        if p.deg is not None:
+            value = math.radians(p.deg)
+            lo, hi = float(plant.command_lower[slot][0]), float(plant.command_upper[slot][0])
+            if not lo - 1e-9 <= value <= hi + 1e-9:
+                raise ValueError(f"clamp: {p.joint} = {p.deg:g}° is outside its command range "
+                                 f"[{math.degrees(lo):g}°, {math.degrees(hi):g}°]")
+            commands[slot] = value
+        lower[slot] = commands[slot]
+        upper[slot] = commands[slot]
+    return commands, lower, upper
+
+
+@torch.no_grad()
+def reach_plant(plant, controller, target: torch.Tensor, *, settings: ReachSettings | None = None,
+                start_state=None, start_commands: torch.Tensor | None = None, open_loop: bool = False,
+                after_s: float = 0.0, settle_s: float = OPEN_LOOP_SETTLE_S, perturbations=(),
+                on_command=None) -> PlantReach:
+    """Reach (B, F, 3) targets in ``plant`` (see the module docstring).
+
+    Args:
+        plant: a :class:`~cortex_ik.plant.Plant` of batch B.
+        controller: θ (B, F, W) → G (B, F, U, 3): :class:`~cortex_ik.controllers.DirectController` on a plant
+            network, or :class:`MappedJacobianController`.
+        target: (B, F, 3) or (F, 3) targets, metres, in the plant's base frame.
+        settings: the loop's parameters (``dt`` is replaced by the plant's control period where it has one).
+        start_state: (B, S) captured plant state to start from (default: where the plant is).
+        start_commands: (B, F, U) or (F, U) the commands held at the start (default the plant's start).
+        open_loop: plan once, no visual feedback.
+        after_s: seconds to go on with the loop after the movement (``error_after_mm``).
+        settle_s: seconds an open-loop movement holds its last command before its error is read.
+        perturbations: :class:`~cortex_ik.perturb.Clamp` (a command locked), ``Delay``, ``Noise``, ``Rotate``,
+            ``TargetJump``; others are refused.
+        on_command: called with (step, time, flat commands (B, n)) before each command is applied (traces).
+
+    Raises:
+        ValueError: a wrong shape, a perturbation that has no meaning on a plant, a non-finite plan.
+    """
+    from cortex_ik.perturb import Clamp, Delay, LoopState, Noise, Rotate, TargetJump
+
+    settings = settings or ReachSettings()
+    dt = float(getattr(plant.raw, "control_period", settings.dt))
+    perturbations = list(perturbations)
+    for p in perturbations:
+        if not isinstance(p, (Clamp, Delay, Noise, Rotate, TargetJump)):
+            raise ValueError(f"perturbation: {p.describe()} has no meaning on a {plant.kind} plant (clamp, delay, "
+                             "noise, rotation and target jumps do)")
+    dtype, device = plant.dtype, plant.device
+    target = torch.as_tensor(target, dtype=dtype, device=device)
+    if target.ndim == 2:
+        target = target.expand(plant.batch, *target.shape)
+    if tuple(target.shape) != (plant.batch, plant.n_fingers, 3):
+        raise ValueError(f"target: expected shape ({plant.batch}, {plant.n_fingers}, 3), got {tuple(target.shape)}")
+    if start_state is not None:
+        plant.set_state(start_state)
+    c = plant.start if start_commands is None else torch.as_tensor(start_commands, dtype=dtype, device=device)
+    c = c.expand(plant.batch, *plant.command_mask.shape).clone()
+    c, lower, upper = _command_bounds(plant, perturbations, c)
+    theta, x = plant.sense()
+    vision, rotation = _vision(perturbations, controller, x, dt)
+    state = LoopState(q=theta, x=x, lower=lower, upper=upper, target=target, plant=plant, dt=dt)
+    n_move = max(1, round((settings.open_loop_duration if open_loop else settings.max_duration) / dt))
+    n_extra = max(0, round((settle_s if open_loop else after_s) / dt))
+    if open_loop:
+        times = torch.arange(n_move, dtype=dtype, device=device) * dt
+        rate = go_signal(times, g0=settings.g0, beta=settings.beta)
+        rate = rate / (rate.sum() * dt)
+        direction = target - x
+    ts, thetas, xs, cs = [0.0], [theta], [x], [c]
+    peak = torch.zeros(x.shape[:-1], dtype=dtype, device=device)
+    last_moving = torch.zeros(x.shape[:-1], dtype=torch.long, device=device)
+    error_end = None
+    for k in range(n_move + n_extra):
+        t = k * dt
+        state.k, state.t, state.q, state.x, state.target = k, t, theta, x, target
+        for p in perturbations:
+            new = p.target(state)
+            if new is not None:
+                target = new
+        if open_loop:
+            command = direction * rate[k] if k < n_move else torch.zeros_like(x)
+        else:
+            seen = x if vision is None else vision.estimate
+            error = target - seen  # (B, F, 3)
+            if rotation is not None:
+                error = error @ rotation.T
+            command = go_signal(t, g0=settings.g0, beta=settings.beta) * error
+        gain = controller(theta)  # (B, F, U, 3)
+        dc = (gain @ command[..., None])[..., 0] * dt
+        c_next = torch.maximum(torch.minimum(c + dc, upper), lower)
+        if not bool(torch.isfinite(c_next).all()):
+            name = getattr(controller, "name", type(controller).__name__)
+            raise ValueError(f"controller: {name!r} produced NaN/inf command changes")
+        if on_command is not None:
+            on_command(k, t, plant.unpack_commands(c_next))
+        plant.apply(c_next, dt)
+        theta_next, x_next = plant.sense()
+        if vision is not None:
+            vision.update(theta, c_next - c, x_next)
+        speed = (x_next - x).norm(dim=-1) / dt  # (B, F)
+        peak = torch.maximum(peak, speed)
+        last_moving = torch.where(speed >= settings.settle_speed, torch.full_like(last_moving, k + 1), last_moving)
+        c, theta, x = c_next, theta_next, x_next
+        ts.append(t + dt)
+        thetas.append(theta)
+        xs.append(x)
+        cs.append(c)
+        if k + 1 == n_move:
+            error_end = (target - x).norm(dim=-1) * 1000.0
+    error_last = (target - x).norm(dim=-1) * 1000.0
+    if open_loop:
+        error_end, end_index = error_last, len(ts) - 1
+    else:
+        end_index = n_move
+    return PlantReach(
+        t=torch.tensor(ts, dtype=dtype), theta=torch.stack(thetas), x=torch.stack(xs), commands=torch.stack(cs),
+        target=target, error_mm=error_end, error_after_mm=None if open_loop or n_extra == 0 else error_last,
+        reached=error_end <= settings.tol_mm, steps=last_moving, peak_speed=peak, end_index=end_index,
+    )
