@@ -194,6 +194,27 @@ class Plant:
     def unpack_proprio(self, padded: torch.Tensor) -> torch.Tensor:
         return padded.reshape(*padded.shape[:-2], -1)[..., self._prop_slots.to(padded.device)]
 
+    def pack_jacobian(self, flat: torch.Tensor) -> torch.Tensor:
+        """(..., F, 3, P) tip Jacobians w.r.t. every sensed joint → (..., F, 3, W), each finger's own joints."""
+        f, w = self.proprio_mask.shape
+        out = flat.new_zeros(*flat.shape[:-1], f * w)
+        out[..., self._prop_slots.to(flat.device)] = flat
+        out = out.reshape(*flat.shape[:-1], f, w)  # (..., F, 3, F', W): finger f' 's slots
+        return torch.stack([out[..., i, :, i, :] for i in range(f)], dim=-3)
+
+    def command_map(self) -> torch.Tensor:
+        """(F, U, W) the transmission d(command)/d(sensed joint) per finger (the raw plant's ``command_map``)."""
+        raw = getattr(self.raw, "command_map", None)
+        if raw is None:
+            raise ValueError(f"plant: {type(self.raw).__name__} gives no command_map (the actuators' transmission), "
+                             "which the model-based baselines need")
+        m = self._t(raw)  # (n, P)
+        if m.shape != (self.n_commands, len(self.proprio_names)):
+            raise ValueError(f"plant: command_map must be ({self.n_commands}, {len(self.proprio_names)}), "
+                             f"got {tuple(m.shape)}")
+        rows = self.pack_commands(m.T).permute(1, 2, 0)  # (F, U, P)
+        return self.pack_jacobian(rows)  # (F, U, W)
+
     @staticmethod
     def _pack(flat: torch.Tensor, slots: torch.Tensor, shape) -> torch.Tensor:
         out = flat.new_zeros(*flat.shape[:-1], shape[0] * shape[1])

@@ -22,13 +22,15 @@ from __future__ import annotations
 
 import math
 from dataclasses import dataclass
+from pathlib import Path
 
 import torch
 
 from cortex_ik.controllers import learned_forward_model
 from cortex_ik.reach import ReachSettings, go_signal
 
-__all__ = ["PlantReach", "reach_plant", "MappedJacobianController", "OPEN_LOOP_SETTLE_S"]
+__all__ = ["PlantReach", "reach_plant", "MappedJacobianController", "urdf_controller", "simulator_controller",
+           "OPEN_LOOP_SETTLE_S"]
 
 #: Seconds an open-loop movement holds its last command before its error is read (servo lag).
 OPEN_LOOP_SETTLE_S = 0.5
@@ -101,6 +103,63 @@ class MappedJacobianController:
     def forward_model(self, theta: torch.Tensor, gain: torch.Tensor | None = None) -> torch.Tensor:
         """Δx ≈ A Δu with A = (M J⁺)⁺, (B, F, 3, U)."""
         return learned_forward_model(self(theta) if gain is None else gain)
+
+
+def urdf_controller(plant, urdf, kind: str = "pinv") -> MappedJacobianController:
+    """The URDF's pseudoinverse (``"pinv"``) or damped least squares (``"dls"``) mapped onto the plant's actuators.
+
+    The URDF's joints are matched to the plant's sensed joints by name and its fingers to the plant's tips (the
+    shipped robots/shadow_hand.urdf names them as robots/shadow_hand.xml does). The Jacobian is the URDF's at the
+    *sensed* joint angles; the transmission is the plant's ``command_map``.
+
+    Raises:
+        ValueError: a tip or a sensed joint that the URDF does not have, or a plant without a command map.
+    """
+    from cortex_ik.controllers import DLS_DAMPING_M
+    from cortex_ik.hand import Hand
+
+    hand = Hand(urdf, list(plant.tips), dtype=plant.dtype, device=plant.device)
+    missing = [n for n in plant.proprio_names if n not in hand.joint_names]
+    if missing:
+        raise ValueError(f"urdf: {Path(urdf).name} has no joint {missing[0]!r} of this plant; the URDF baselines "
+                         "need the plant's joints by name")
+    command_map = plant.command_map()
+    urdf_index = torch.tensor([hand.joint_names.index(n) for n in plant.proprio_names])  # (P,) URDF joint of each
+
+    def jacobian(theta: torch.Tensor) -> torch.Tensor:
+        flat = plant.unpack_proprio(theta)  # (B, P)
+        q_urdf = flat.new_zeros(flat.shape[0], hand.n_joints)
+        q_urdf[:, urdf_index] = flat
+        jac = hand._jacobian(hand.clamp(hand.unpack(q_urdf)))  # (B, F, 3, W_urdf)
+        cols = jac.reshape(*jac.shape[:-1], -1)  # per finger its own URDF slots
+        flat_jac = flat.new_zeros(*jac.shape[:-1], len(plant.proprio_names))  # (B, F, 3, P)
+        slots = hand._slots.to(flat.device)[urdf_index.to(flat.device)]  # (P,) padded URDF slot of each
+        for f in range(plant.n_fingers):
+            mine = torch.nonzero(torch.as_tensor(plant.proprio_finger == f)).reshape(-1).to(flat.device)
+            w = hand.width
+            flat_jac[:, f, :, mine] = cols[:, f, :, (slots[mine] - f * w)]
+        return plant.pack_jacobian(flat_jac)
+
+    damping = DLS_DAMPING_M if kind == "dls" else 0.0
+    if kind not in ("pinv", "dls"):
+        raise ValueError(f"controller: expected 'pinv' or 'dls' for a URDF baseline, got {kind!r}")
+    return MappedJacobianController(jacobian, command_map, name=f"urdf-{kind}", damping=damping)
+
+
+def simulator_controller(plant) -> MappedJacobianController:
+    """MuJoCo's own site Jacobian at the current state, mapped onto the actuators: the model-based ideal.
+
+    Raises:
+        ValueError: a plant that has no simulator Jacobian (``site_jacobian``).
+    """
+    if not hasattr(plant.raw, "site_jacobian"):
+        raise ValueError(f"controller: a {plant.kind} plant has no simulator Jacobian (site_jacobian)")
+    command_map = plant.command_map()
+
+    def jacobian(theta: torch.Tensor) -> torch.Tensor:
+        return plant.pack_jacobian(plant._t(plant.raw.site_jacobian()))  # (B, F, 3, W)
+
+    return MappedJacobianController(jacobian, command_map, name="mujoco-pinv")
 
 
 def _vision(perturbations, controller, x0: torch.Tensor, dt: float):
