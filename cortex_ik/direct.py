@@ -108,9 +108,9 @@ class DirectNet(nn.Module):
             out_mask = torch.as_tensor(output_mask, device=lower.device)
             if (out_mask.dtype != torch.bool or out_mask.shape[:-1] != lower.shape[:-1] or out_mask.shape[-1] == 0
                     or not bool(out_mask.any(-1).all())):
-                raise ValueError(f"output_mask: expected a bool tensor of shape ({', '.join(map(str, lower.shape[:-1]))}"
-                                 f"{', ' if lower.ndim > 1 else ''}U) with an output per finger, got {out_mask.dtype} "
-                                 f"{tuple(out_mask.shape)}")
+                want = ", ".join([*map(str, lower.shape[:-1]), "U"])
+                raise ValueError(f"output_mask: expected a bool tensor of shape ({want}) with an output per finger, "
+                                 f"got {out_mask.dtype} {tuple(out_mask.shape)}")
         check_int("n_basis", n_basis)
         check_int("n_space", n_space)
         if generator is not None and not isinstance(generator, torch.Generator):

@@ -683,7 +683,12 @@ def _start_qpos(mujoco, m, start: dict | None) -> np.ndarray:
     joints = _names(m, "joint", m.njnt)
     for name, value in start.items():
         if name not in joints:
-            raise ValueError(f"start: no joint {name!r}; {suggest(str(name), joints, what='joints')}")
+            actuators = _names(m, "actuator", m.nu)
+            if name in actuators:
+                raise ValueError(f"start: {name!r} is an actuator; the start posture is given by joint angles "
+                                 f"(JOINT=DEG; {suggest(str(name), joints, what='joints')})")
+            raise ValueError(f"start: {name!r} is neither a joint nor an actuator of this model; "
+                             f"{suggest(str(name), joints + actuators, what='names')}")
         j = m.joint(name).id
         if m.jnt_type[j] not in (hinge, slide):
             raise ValueError(f"start: joint {name!r} is a ball or free joint; only hinge and slide joints can be set")

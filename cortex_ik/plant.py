@@ -25,14 +25,13 @@ from __future__ import annotations
 
 import hashlib
 import importlib.util
-import math
 import sys
 from pathlib import Path
 
 import numpy as np
 import torch
 
-from cortex_ik._validate import as_float_tensor, check_int
+from cortex_ik._validate import check_int
 
 __all__ = ["Plant", "KinematicPlant", "load_user_plant", "make_plant", "file_sha256", "plant_record",
            "check_plant_record", "PLANT_KINDS"]

@@ -30,6 +30,7 @@ __all__ = [
     "default_start",
     "start_from_names",
     "parse_start",
+    "parse_named_start",
     "targets",
     "target_planes",
     "posture_targets",
@@ -127,6 +128,25 @@ def parse_start(text: str, joint_names: list[str], *, name: str = "--start") -> 
         if joint in out:
             raise ValueError(f"{name}: joint {joint!r} given twice")
         out[joint] = parse_finite(name, value, text)
+    return out
+
+
+def parse_named_start(text: str, *, name: str = "--start") -> dict[str, float]:
+    """``JOINT=DEG,...`` as {joint: degrees} without a joint list (a command plant checks the names itself).
+
+    Raises:
+        ValueError: an entry without ``=``, a joint named twice, a bad number, or nothing given.
+    """
+    out: dict[str, float] = {}
+    for part in (p.strip() for p in str(text).split(",") if p.strip()):
+        if "=" not in part:
+            raise ValueError(f"{name}: expected JOINT=DEG entries for a physics plant, got {part!r}")
+        joint, value = (s.strip() for s in part.split("=", 1))
+        if joint in out:
+            raise ValueError(f"{name}: joint {joint!r} given twice")
+        out[joint] = parse_finite(name, value, text)
+    if not out:
+        raise ValueError(f"{name}: expected JOINT=DEG,..., got {text!r}")
     return out
 
 

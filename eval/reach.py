@@ -48,13 +48,13 @@ import torch  # noqa: E402
 
 from cortex_ik import protocol  # noqa: E402
 from cortex_ik._validate import ArgumentParser, read_csv_columns, read_csv_text_column, run_cli  # noqa: E402
-from cortex_ik.checkpoint import atomic_write_bytes, hand_and_net, load_checkpoint  # noqa: E402
+from cortex_ik.checkpoint import atomic_write_bytes, hand_and_net, load_checkpoint, plant_kind  # noqa: E402
 from cortex_ik.hand import Hand  # noqa: E402
 from cortex_ik.kinematics import DEFAULT_URDF, RobotModel  # noqa: E402
 from cortex_ik.reach import DirectController, DLSController, PinvController, reach  # noqa: E402
 
 PROG = "reach.py"
-CONTROLLERS = ("direct", "pinv", "dls")
+CONTROLLERS = ("direct", "pinv", "dls", "mujoco")
 TARGET_COLUMNS = ("x", "y", "z")
 
 
@@ -74,6 +74,11 @@ def build_parser() -> ArgumentParser:
     p.add_argument("--tip", default=None, help="tip link(s) without a checkpoint, comma-separated (default: the "
                                                "Shadow fingertips the URDF has)")
     p.add_argument("--base", default=None, help="base link without a checkpoint (default: as train/babble.py)")
+    g = p.add_argument_group("command plants (a checkpoint of train/babble.py --mjcf or --plant)")
+    g.add_argument("--mjcf", type=Path, default=None, help="the MJCF (default: the checkpoint's, hash-checked)")
+    g.add_argument("--plant", type=Path, default=None, help="the plant file (default: the checkpoint's, hash-checked)")
+    g.add_argument("--trace", type=Path, default=None, metavar="DIR",
+                   help="MuJoCo: write every reach's initial state and commands to DIR, replayable with MuJoCo alone")
     add_perturbation_arguments(p)
     return p
 
@@ -211,6 +216,15 @@ def main(argv: list[str] | None = None) -> int:
     if args.out.is_dir():
         raise ValueError(f"--out: {str(args.out)!r} is a folder; expected a CSV file name")
     targets = read_csv_columns(args.targets, TARGET_COLUMNS, name="--targets")  # (B, 3) float64, finite
+    ckpt = load_checkpoint(args.checkpoint) if args.checkpoint is not None else None
+    if ckpt is not None and plant_kind(ckpt) != "urdf":
+        return plant_main(args, ckpt, targets)
+    for flag in ("mjcf", "plant", "trace"):
+        if getattr(args, flag) is not None:
+            raise ValueError(f"--{flag}: only for a checkpoint trained on a command plant (train/babble.py --mjcf or "
+                             "--plant)")
+    if args.controller == "mujoco":
+        raise ValueError("--controller mujoco: needs a checkpoint trained on a MuJoCo plant")
     hand, controller, q0 = load_plant_and_controller(args)
     fingers = row_fingers(args, hand, targets.shape[0])
     q0 = start_posture(args, hand, q0)
@@ -230,6 +244,166 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{PROG}: {n_reached}/{targets.shape[0]} targets reached ({controller.name}); "
           f"max error {float(err.max()):.4f} mm -> {args.out}")
     return 0
+
+
+def plant_main(args, ckpt: dict, targets: torch.Tensor) -> int:
+    """eval/reach.py on a command plant: re-create it from the checkpoint and reach every row in it."""
+    from cortex_ik.checkpoint import plant_and_net
+    from cortex_ik.plant_reach import reach_plant, simulator_controller, urdf_controller
+
+    kind = plant_kind(ckpt)
+    override = args.mjcf if kind == "mujoco" else args.plant
+    wrong = args.plant if kind == "mujoco" else args.mjcf
+    if wrong is not None:
+        raise ValueError(f"--{'plant' if kind == 'mujoco' else 'mjcf'}: this checkpoint was trained on a {kind} plant")
+    if args.tip is not None or args.base is not None:
+        raise ValueError("--tip, --base: the plant comes from the checkpoint; drop them")
+    if args.tool is not None:
+        raise ValueError("--tool: not supported on a physics plant (it would need a site added to the model); "
+                         "clamp, delay, noise and rotation are")
+    if args.trace is not None and kind != "mujoco":
+        raise ValueError("--trace: only for a MuJoCo plant")
+    if args.trace is not None and args.trace.exists() and not args.trace.is_dir():
+        raise ValueError(f"--trace: {str(args.trace)!r} is a file; expected a folder")
+    n_rows = targets.shape[0]
+    start = None
+    if args.start is not None:
+        if kind != "mujoco":
+            raise ValueError("--start: a user plant starts at its own start commands")
+        start = protocol.parse_named_start(args.start)
+    ckpt = dict(ckpt)
+    if start is not None:
+        ckpt["config"] = {**ckpt["config"], "start": start}
+    plant, net = plant_and_net(ckpt, path=override, batch=n_rows)
+    net.eval().requires_grad_(False)
+    if args.controller == "direct":
+        controller = DirectController(net)
+    elif args.controller == "mujoco":
+        controller = simulator_controller(plant)
+    else:
+        urdf = args.urdf or Path(__file__).resolve().parent.parent / "robots" / "shadow_hand.urdf"
+        controller = urdf_controller(plant, urdf, args.controller)
+    fingers = row_fingers(args, plant, n_rows)
+    perturbations = plant_perturbations(args, plant)
+    plant.reset()
+    state = plant.get_state()
+    frames = plant.sense()[1].clone()  # (B, F, 3): every other finger is asked to stay where it starts
+    rows = torch.arange(n_rows)
+    frames[rows, torch.tensor(fingers)] = targets.to(frames)
+    trace = _Trace(plant) if args.trace is not None else None
+    with torch.no_grad():
+        result = reach_plant(plant, controller, frames, start_state=state, perturbations=perturbations,
+                             on_command=None if trace is None else trace.record)
+    if trace is not None:
+        trace.write(args.trace, result)
+    atomic_write_bytes(args.out, plant_csv(targets, plant, fingers, result).encode())
+    index = torch.tensor(fingers)
+    err, n_reached = result.error_mm[rows, index], int(result.reached[rows, index].sum())
+    print(f"{PROG}: {n_reached}/{n_rows} targets reached ({controller.name}, {kind} plant); max error "
+          f"{float(err.max()):.4f} mm -> {args.out}" + (f"; trace in {args.trace}" if trace is not None else ""))
+    return 0
+
+
+def plant_perturbations(args, plant) -> list:
+    """--clamp (a command locked; a joint moved by one joint actuator names that actuator), --delay, --noise,
+    --rotate on a command plant."""
+    from cortex_ik import perturb as P
+    from cortex_ik._validate import suggest
+
+    clamp_args, args.clamp = args.clamp, []
+    out = perturbations_from(args, None)
+    args.clamp = clamp_args
+    for text in clamp_args:
+        name, sep, deg = text.partition("=")
+        name = name.strip()
+        value = None
+        if sep:
+            try:
+                value = float(deg)
+            except ValueError:
+                value = float("nan")
+            if not torch.isfinite(torch.tensor(value)):
+                raise ValueError(f"--clamp: expected NAME or NAME=DEG (a finite angle), got {text!r}")
+        if name not in plant.command_names:
+            name = _actuator_of_joint(plant, name) or name
+        if name not in plant.command_names:
+            raise ValueError(f"--clamp: {name!r} is neither a joint nor an actuator of this plant "
+                             f"({suggest(name, plant.command_names + plant.proprio_names, what='names')})")
+        out.append(P.Clamp(name, value))
+    return out
+
+
+def _actuator_of_joint(plant, joint: str) -> str | None:
+    """The actuator that alone moves ``joint`` (a joint servo), or None; a joint of a tendon is refused."""
+    if joint not in plant.proprio_names:
+        return None
+    cmap = getattr(plant.raw, "command_map", None)
+    if cmap is None:
+        return None
+    j = plant.proprio_names.index(joint)
+    movers = [i for i in range(len(plant.command_names)) if cmap[i, j] != 0]
+    if len(movers) == 1 and (cmap[movers[0]] != 0).sum() == 1:
+        return plant.command_names[movers[0]]
+    if movers:
+        raise ValueError(f"--clamp: joint {joint!r} is moved through {plant.command_names[movers[0]]!r} together "
+                         "with other joints; clamp that actuator")
+    raise ValueError(f"--clamp: joint {joint!r} is passive (no actuator moves it alone)")
+
+
+def plant_csv(targets: torch.Tensor, plant, fingers: list[int], result) -> str:
+    """O.csv of a command plant: tip,x,y,z,<commands>,tip_x,tip_y,tip_z,error_mm,reached,steps,peak_speed."""
+    header = ["tip", "x", "y", "z", *plant.command_names, "tip_x", "tip_y", "tip_z", "error_mm", "reached", "steps",
+              "peak_speed"]
+    buf = io.StringIO()
+    buf.write(",".join(header) + "\n")
+    c = plant.unpack_commands(result.final_commands).double().cpu()  # (B, n)
+    tip, err = result.final_x.double().cpu(), result.error_mm.double().cpu()
+    for b, f in enumerate(fingers):
+        cells = [*targets[b].tolist(), *c[b].tolist(), *tip[b, f].tolist(), float(err[b, f])]
+        row = [plant.tips[f]] + [repr(float(v)) for v in cells]
+        row += ["true" if bool(result.reached[b, f]) else "false", str(int(result.steps[b, f])),
+                repr(float(result.peak_speed[b, f]))]
+        buf.write(",".join(row) + "\n")
+    return buf.getvalue()
+
+
+class _Trace:
+    """The commands of a MuJoCo reach as sent, every actuator of the model, and the state each reach starts from."""
+
+    def __init__(self, plant):
+        self.plant = plant
+        self.initial = plant.raw.integration_state()  # (B, S_int) before the first command
+        self.rows: list[tuple[int, float, object]] = []
+
+    def record(self, step: int, t: float, commands: torch.Tensor) -> None:
+        if step == 0:
+            self.initial = self.plant.raw.integration_state()
+        self.rows.append((step, t, self.plant.raw.controls(commands.double().cpu().numpy())))
+
+    def write(self, folder: Path, result) -> None:
+        import json
+
+        import mujoco
+
+        raw = self.plant.raw
+        folder.mkdir(parents=True, exist_ok=True)
+        meta = {"physics_steps_per_command": int(raw.physics_steps_per_command), "timestep": float(raw.timestep),
+                "control_period": float(raw.control_period), "model": str(raw.path), "model_sha256": raw.sha256,
+                "mujoco": mujoco.__version__, "tips": list(raw.tips), "base": raw.base,
+                "state_spec": "mjSTATE_INTEGRATION", "rows": int(self.initial.shape[0]),
+                "end_step": int(result.end_index)}
+        atomic_write_bytes(folder / "meta.json", (json.dumps(meta, indent=2) + "\n").encode())
+        buf = io.StringIO()
+        buf.write("row,state\n")
+        for b, state in enumerate(self.initial):
+            buf.write(f"{b}," + " ".join(repr(float(v)) for v in state) + "\n")
+        atomic_write_bytes(folder / "initial_state.csv", buf.getvalue().encode())
+        buf = io.StringIO()
+        buf.write(",".join(["row", "step", "t", *raw.actuator_names]) + "\n")
+        for b in range(self.initial.shape[0]):
+            for step, t, ctrl in self.rows:
+                buf.write(f"{b},{step},{t!r}," + ",".join(repr(float(v)) for v in ctrl[b]) + "\n")
+        atomic_write_bytes(folder / "commands.csv", buf.getvalue().encode())
 
 
 def cli(argv: list[str] | None = None) -> int:

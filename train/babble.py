@@ -86,23 +86,6 @@ def build_parser() -> ArgumentParser:
     return p
 
 
-def _parse_named_start(text: str) -> dict[str, float]:
-    """``--start JOINT=DEG,...`` for a command plant (the plant checks the names against its joints)."""
-    from cortex_ik._validate import parse_finite
-
-    out: dict[str, float] = {}
-    for part in (p.strip() for p in str(text).split(",") if p.strip()):
-        if "=" not in part:
-            raise ValueError(f"--start: expected JOINT=DEG entries for a physics plant, got {part!r}")
-        joint, value = (s.strip() for s in part.split("=", 1))
-        if joint in out:
-            raise ValueError(f"--start: joint {joint!r} given twice")
-        out[joint] = parse_finite("--start", value, text)
-    if not out:
-        raise ValueError(f"--start: expected JOINT=DEG,..., got {text!r}")
-    return out
-
-
 def _given(argv: list[str], options) -> list[str]:
     """The options of ``options`` that appear on the command line (``--opt v`` or ``--opt=v``)."""
     seen = {a.split("=", 1)[0] for a in argv if a.startswith("--")}
@@ -148,7 +131,7 @@ def _prepare(args, argv: list[str]) -> tuple[Trainer, Path, dict | None]:
     args.urdf = args.urdf or str(DEFAULT_URDF)
     start = {}
     if args.start is not None and kind != "urdf":
-        start = _parse_named_start(args.start)
+        start = protocol.parse_named_start(args.start)
     elif args.start is not None:  # by name; the joint names come from the URDF (parsed again by the trainer)
         from cortex_ik.hand import Hand
 
