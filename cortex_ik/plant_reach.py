@@ -6,9 +6,10 @@ The loop of :mod:`cortex_ik.reach` carried onto a :class:`~cortex_ik.plant.Plant
     Δu  = g(t) · G(θ) (x_T − x̂) · dt                         (closed loop; open loop: G(θ) · d · ṡ(t) dt)
     u   ← clip(u + Δu),   apply(u, dt)                       (commands held for one control period)
 
-where x̂ is what vision reports (the true fingertip, or with a sensing perturbation the efference-copy estimate
-of :class:`cortex_ik.perturb.Vision`, whose forward model is the controller's own: G⁺ for the learned map). The
-loop never asks the plant for a model; the baselines (:class:`MappedJacobianController`) do, and only they.
+where x̂ is the fingertip seen :data:`LEAD_S` ahead along its sensed velocity (x̂ = x + lead·ẋ, so the loop does
+not hunt around the target against the servos' lag and friction), from the true fingertip or, with a sensing
+perturbation, from the efference-copy estimate of :class:`cortex_ik.perturb.Vision`, whose forward model is the
+controller's own: G⁺ for the learned map. The loop never asks the plant for a model; the baselines (:class:`MappedJacobianController`) do, and only they.
 
 On a plant with dynamics the command is an integral of the seen error, so weak servos, friction and gravity are
 overcome by the loop itself: it keeps moving the command while the fingertip is off the target. A movement runs
@@ -30,10 +31,16 @@ from cortex_ik.controllers import learned_forward_model
 from cortex_ik.reach import ReachSettings, go_signal
 
 __all__ = ["PlantReach", "reach_plant", "MappedJacobianController", "urdf_controller", "simulator_controller",
-           "OPEN_LOOP_SETTLE_S"]
+           "OPEN_LOOP_SETTLE_S", "LEAD_S"]
 
 #: Seconds an open-loop movement holds its last command before its error is read (servo lag).
 OPEN_LOOP_SETTLE_S = 0.5
+#: Seconds ahead the closed loop sees the fingertip, extrapolated from its sensed velocity (x̂ = x + lead·ẋ).
+#: A plant with dynamics lags its commands (weak servos, friction); seeing where the fingertip is going instead
+#: of where it is damps the loop, which otherwise hunts around the target in stick–slip. Measured on
+#: robots/shadow_hand.xml (18 targets × 5 fingers, 10,000 babbling movements, g0 = 40/s): the learned map's mean
+#: error at 3 s falls from 0.053 mm (no lead) to 0.0015 mm (0.05 s), the URDF pseudoinverse's from 0.040 to 0.0018.
+LEAD_S = 0.05
 
 
 @dataclass
@@ -221,8 +228,8 @@ def _command_bounds(plant, perturbations, commands: torch.Tensor):
 @torch.no_grad()
 def reach_plant(plant, controller, target: torch.Tensor, *, settings: ReachSettings | None = None,
                 start_state=None, start_commands: torch.Tensor | None = None, open_loop: bool = False,
-                after_s: float = 0.0, settle_s: float = OPEN_LOOP_SETTLE_S, perturbations=(),
-                on_command=None) -> PlantReach:
+                after_s: float = 0.0, settle_s: float = OPEN_LOOP_SETTLE_S, lead_s: float = LEAD_S,
+                perturbations=(), on_command=None) -> PlantReach:
     """Reach (B, F, 3) targets in ``plant`` (see the module docstring).
 
     Args:
@@ -236,6 +243,7 @@ def reach_plant(plant, controller, target: torch.Tensor, *, settings: ReachSetti
         open_loop: plan once, no visual feedback.
         after_s: seconds to go on with the loop after the movement (``error_after_mm``).
         settle_s: seconds an open-loop movement holds its last command before its error is read.
+        lead_s: the closed loop's look-ahead, seconds (:data:`LEAD_S`; 0: the fingertip as sensed).
         perturbations: :class:`~cortex_ik.perturb.Clamp` (a command locked), ``Delay``, ``Noise``, ``Rotate``,
             ``TargetJump``; others are refused.
         on_command: called with (step, time, flat commands (B, n)) before each command is applied (traces).
@@ -277,6 +285,7 @@ def reach_plant(plant, controller, target: torch.Tensor, *, settings: ReachSetti
     peak = torch.zeros(x.shape[:-1], dtype=dtype, device=device)
     last_moving = torch.zeros(x.shape[:-1], dtype=torch.long, device=device)
     error_end = None
+    seen_prev = x
     for k in range(n_move + n_extra):
         t = k * dt
         state.k, state.t, state.q, state.x, state.target = k, t, theta, x, target
@@ -288,7 +297,9 @@ def reach_plant(plant, controller, target: torch.Tensor, *, settings: ReachSetti
             command = direction * rate[k] if k < n_move else torch.zeros_like(x)
         else:
             seen = x if vision is None else vision.estimate
-            error = target - seen  # (B, F, 3)
+            ahead = seen + (lead_s / dt) * (seen - seen_prev)  # (B, F, 3) the fingertip lead_s ahead: x + lead·ẋ
+            seen_prev = seen
+            error = target - ahead
             if rotation is not None:
                 error = error @ rotation.T
             command = go_signal(t, g0=settings.g0, beta=settings.beta) * error
