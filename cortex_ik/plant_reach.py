@@ -7,9 +7,10 @@ The loop of :mod:`cortex_ik.reach` carried onto a :class:`~cortex_ik.plant.Plant
     u   ← clip(u + Δu),   apply(u, dt)                       (commands held for one control period)
 
 where x̂ is the fingertip seen :data:`LEAD_S` ahead along its sensed velocity (x̂ = x + lead·ẋ, so the loop does
-not hunt around the target against the servos' lag and friction), from the true fingertip or, with a sensing
-perturbation, from the efference-copy estimate of :class:`cortex_ik.perturb.Vision`, whose forward model is the
-controller's own: G⁺ for the learned map. The loop never asks the plant for a model; the baselines (:class:`MappedJacobianController`) do, and only they.
+not hunt around the target against the servos' lag and friction); with delayed or noisy vision it is instead the
+efference-copy estimate of :class:`cortex_ik.perturb.Vision`, whose forward model is the controller's own (G⁺ for
+the learned map), and which leads the fingertip by itself. The loop never asks the plant for a model; the
+baselines (:class:`MappedJacobianController`) do, and only they.
 
 On a plant with dynamics the command is an integral of the seen error, so weak servos, friction and gravity are
 overcome by the loop itself: it keeps moving the command while the fingertip is off the target. A movement runs
@@ -31,7 +32,7 @@ from cortex_ik.controllers import learned_forward_model
 from cortex_ik.reach import ReachSettings, go_signal
 
 __all__ = ["PlantReach", "reach_plant", "MappedJacobianController", "urdf_controller", "simulator_controller",
-           "OPEN_LOOP_SETTLE_S", "LEAD_S"]
+           "PathTarget", "OPEN_LOOP_SETTLE_S", "LEAD_S"]
 
 #: Seconds an open-loop movement holds its last command before its error is read (servo lag).
 OPEN_LOOP_SETTLE_S = 0.5
@@ -169,6 +170,43 @@ def simulator_controller(plant) -> MappedJacobianController:
     return MappedJacobianController(jacobian, command_map, name="mujoco-pinv")
 
 
+class PathTarget:
+    """A target schedule that follows a path in time, fed forward (tracking in a plant, eval/track.py).
+
+    At each control step the target is where the path will be at the end of the step, and the path's velocity is
+    added to the spatial command (the loop then only corrects the error, rather than lagging the path by its speed
+    over g0).
+
+    Args:
+        times: (M,) seconds, increasing from 0. points: (M, 3) metres. finger: the finger that follows it.
+        rest: (B, F, 3) the targets of every finger (the others hold theirs).
+    """
+
+    kind = "target"
+
+    def __init__(self, times: torch.Tensor, points: torch.Tensor, finger: int, rest: torch.Tensor):
+        self.times, self.points, self.finger, self.rest = times, points, int(finger), rest
+
+    def _at(self, t: float) -> torch.Tensor:
+        from cortex_ik.tracking import interpolate
+
+        return interpolate(self.times, self.points, torch.tensor([t], dtype=self.times.dtype))[0]  # (3,)
+
+    def target(self, state) -> torch.Tensor:
+        out = self.rest.to(state.target).clone()
+        out[:, self.finger] = self._at(state.t + state.dt).to(out)
+        return out
+
+    def velocity(self, t: float, dt: float, like: torch.Tensor) -> torch.Tensor:
+        """(B, F, 3) the path's velocity over the coming step, m/s (0 for the other fingers)."""
+        out = torch.zeros_like(like)
+        out[:, self.finger] = ((self._at(t + dt) - self._at(t)) / dt).to(out)
+        return out
+
+    def describe(self) -> str:
+        return "path"
+
+
 def _vision(perturbations, controller, x0: torch.Tensor, dt: float):
     """The sensing perturbations' vision filter (None: the true fingertip) and the rotation of the seen error."""
     from cortex_ik.controllers import forward_model
@@ -243,7 +281,8 @@ def reach_plant(plant, controller, target: torch.Tensor, *, settings: ReachSetti
         open_loop: plan once, no visual feedback.
         after_s: seconds to go on with the loop after the movement (``error_after_mm``).
         settle_s: seconds an open-loop movement holds its last command before its error is read.
-        lead_s: the closed loop's look-ahead, seconds (:data:`LEAD_S`; 0: the fingertip as sensed).
+        lead_s: the closed loop's look-ahead, seconds (:data:`LEAD_S`; 0: the fingertip as sensed). Off under a
+            delay or noise, whose efference-copy estimate already leads the fingertip.
         perturbations: :class:`~cortex_ik.perturb.Clamp` (a command locked), ``Delay``, ``Noise``, ``Rotate``,
             ``TargetJump``; others are refused.
         on_command: called with (step, time, flat commands (B, n)) before each command is applied (traces).
@@ -257,7 +296,7 @@ def reach_plant(plant, controller, target: torch.Tensor, *, settings: ReachSetti
     dt = float(getattr(plant.raw, "control_period", settings.dt))
     perturbations = list(perturbations)
     for p in perturbations:
-        if not isinstance(p, (Clamp, Delay, Noise, Rotate, TargetJump)):
+        if not isinstance(p, (Clamp, Delay, Noise, Rotate, TargetJump, PathTarget)):
             raise ValueError(f"perturbation: {p.describe()} has no meaning on a {plant.kind} plant (clamp, delay, "
                              "noise, rotation and target jumps do)")
     dtype, device = plant.dtype, plant.device
@@ -273,6 +312,9 @@ def reach_plant(plant, controller, target: torch.Tensor, *, settings: ReachSetti
     c, lower, upper = _command_bounds(plant, perturbations, c)
     theta, x = plant.sense()
     vision, rotation = _vision(perturbations, controller, x, dt)
+    # Delayed or noisy vision is filtered through the efference copy, whose forward model moves with the command
+    # at once: that estimate already runs ahead of the lagging fingertip, and its velocity would only add noise.
+    lead = float(lead_s) if vision is None else 0.0
     state = LoopState(q=theta, x=x, lower=lower, upper=upper, target=target, plant=plant, dt=dt)
     n_move = max(1, round((settings.open_loop_duration if open_loop else settings.max_duration) / dt))
     n_extra = max(0, round((settle_s if open_loop else after_s) / dt))
@@ -297,12 +339,15 @@ def reach_plant(plant, controller, target: torch.Tensor, *, settings: ReachSetti
             command = direction * rate[k] if k < n_move else torch.zeros_like(x)
         else:
             seen = x if vision is None else vision.estimate
-            ahead = seen + (lead_s / dt) * (seen - seen_prev)  # (B, F, 3) the fingertip lead_s ahead: x + lead·ẋ
+            ahead = seen + (lead / dt) * (seen - seen_prev)  # (B, F, 3) the fingertip lead_s ahead: x + lead·ẋ
             seen_prev = seen
             error = target - ahead
             if rotation is not None:
                 error = error @ rotation.T
             command = go_signal(t, g0=settings.g0, beta=settings.beta) * error
+            for p in perturbations:
+                if isinstance(p, PathTarget):
+                    command = command + p.velocity(t, dt, command)
         gain = controller(theta)  # (B, F, U, 3)
         dc = (gain @ command[..., None])[..., 0] * dt
         c_next = torch.maximum(torch.minimum(c + dc, upper), lower)

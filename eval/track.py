@@ -12,6 +12,12 @@ has one row per path sample::
 (the path point, the joint angles in rad, the fingertip in metres, their distance in mm). The RMS error after
 the first 0.5 s is printed. ``--controller pinv|dls`` track with the baselines in the same loop.
 
+A checkpoint of a command plant (``train/babble.py --mjcf`` or ``--plant``) tracks in the plant: the loop of
+:func:`cortex_ik.plant_reach.reach_plant` with the path as its target schedule and its velocity fed forward
+(:class:`cortex_ik.plant_reach.PathTarget`), from sensing alone; ``O.csv`` then has a column per command (as
+sent), and eval/reach.py's ``--clamp``, ``--delay``, ``--noise`` and ``--rotate`` apply (``--controller mujoco``:
+the simulator's Jacobian; ``pinv``/``dls``: the URDF's, ``--urdf``).
+
 Bad input (a path without ``t`` or with non-increasing ``t``, a non-finite cell, an unknown tip or shape, a bad
 size or frequency) gives a one-line error and exit status 2; nothing is written.
 """
@@ -27,9 +33,12 @@ sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # run from a ch
 import torch  # noqa: E402
 
 from cortex_ik._validate import ArgumentParser, read_csv_columns, run_cli  # noqa: E402
-from cortex_ik.checkpoint import atomic_write_bytes, hand_and_net, load_checkpoint  # noqa: E402
+from cortex_ik.checkpoint import atomic_write_bytes, hand_and_net, load_checkpoint, plant_kind  # noqa: E402
 from cortex_ik.controllers import DirectController, DLSController, PinvController  # noqa: E402
 from cortex_ik.tracking import SHAPES, check_path, interpolate, shape_path, track  # noqa: E402
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+from reach import add_perturbation_arguments, plant_perturbations  # noqa: E402  (eval/reach.py's options)
 
 PROG = "track.py"
 
@@ -45,7 +54,11 @@ def build_parser() -> ArgumentParser:
     p.add_argument("--frequency", type=float, default=0.5, help="--shape laps per second, Hz")
     p.add_argument("--duration", type=float, default=None, help="--shape duration, s (default: two laps)")
     p.add_argument("--tip", default=None, help="the fingertip of a hand checkpoint that follows the path")
-    p.add_argument("--controller", choices=("direct", "pinv", "dls"), default="direct")
+    p.add_argument("--controller", choices=("direct", "pinv", "dls", "mujoco"), default="direct",
+                   help="the learned map, the URDF pseudoinverse or DLS, or (MuJoCo plants) the simulator's Jacobian")
+    p.add_argument("--urdf", type=Path, default=None,
+                   help="command plants, --controller pinv|dls: the URDF (default robots/shadow_hand.urdf)")
+    add_perturbation_arguments(p)
     p.add_argument("--iterations", type=int, default=1, help="DIRECT corrections per 5 ms control step")
     return p
 
@@ -54,7 +67,16 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     if args.out.is_dir():
         raise ValueError(f"--out: {str(args.out)!r} is a folder; expected a CSV file name")
-    hand, net, q0 = hand_and_net(load_checkpoint(args.checkpoint))
+    ckpt = load_checkpoint(args.checkpoint)
+    if plant_kind(ckpt) != "urdf":
+        return plant_track(args, ckpt)
+    if args.controller == "mujoco":
+        raise ValueError("--controller mujoco: needs a checkpoint trained on a MuJoCo plant")
+    given = [f"--{n}" for n in ("clamp", "tool", "delay", "noise", "rotate") if getattr(args, n)]
+    if given or args.urdf is not None:
+        raise ValueError(f"{(given or ['--urdf'])[0]}: tracking a URDF hand takes no perturbations yet (they work on "
+                         "command plants, and in eval/reach.py)")
+    hand, net, q0 = hand_and_net(ckpt)
     net.eval().requires_grad_(False)
     if args.tip is None:
         if hand.n_fingers > 1:
@@ -93,6 +115,72 @@ def main(argv: list[str] | None = None) -> int:
     print(f"{PROG}: {times.numel()} samples over {float(times[-1]):.2f} s ({controller.name}); RMS error after "
           f"0.5 s {rms:.5f} mm, max {float(err.max()):.4f} mm -> {args.out}")
     return 0
+
+
+def plant_track(args, ckpt: dict) -> int:
+    """eval/track.py on a command plant: the loop of :func:`cortex_ik.plant_reach.reach_plant` with the path as its
+    target schedule (fed forward), from the plant's start state; clamp, delay, noise and rotation apply."""
+    from cortex_ik.checkpoint import plant_and_net
+    from cortex_ik.plant_reach import PathTarget, reach_plant, simulator_controller, urdf_controller
+    from cortex_ik.reach import ReachSettings
+    from cortex_ik.tracking import interpolate
+
+    plant, net = plant_and_net(ckpt, batch=1)
+    net.eval().requires_grad_(False)
+    if args.tip is None:
+        if plant.n_fingers > 1:
+            raise ValueError(f"--tip: this checkpoint drives {plant.n_fingers} fingers; name one of "
+                             f"{', '.join(plant.tips)}")
+        f = 0
+    elif args.tip not in plant.tips:
+        raise ValueError(f"--tip: {args.tip!r} is not a fingertip of this checkpoint ({', '.join(plant.tips)})")
+    else:
+        f = plant.tips.index(args.tip)
+    if args.tool is not None:
+        raise ValueError("--tool: not supported on a physics plant; clamp, delay, noise and rotation are")
+    plant.reset()
+    state = plant.get_state()
+    x0 = plant.sense()[1]  # (1, F, 3)
+    if args.path is not None:
+        table = read_csv_columns(args.path, ("t", "x", "y", "z"), name="--path")
+        times, points = check_path(table[:, 0], table[:, 1:])
+    else:
+        times, points = shape_path(args.shape, x0[0, f], size_m=args.size / 1000.0, frequency_hz=args.frequency,
+                                   duration_s=args.duration)
+    times, points = times.to(x0), points.to(x0)
+    if args.controller == "direct":
+        controller = DirectController(net)
+    elif args.controller == "mujoco":
+        controller = simulator_controller(plant)
+    else:
+        urdf = args.urdf or Path(__file__).resolve().parent.parent / "robots" / "shadow_hand.urdf"
+        controller = urdf_controller(plant, urdf, args.controller)
+    path = PathTarget(times, points, f, x0)
+    settings = ReachSettings(max_duration=float(times[-1]))
+    with torch.no_grad():
+        result = reach_plant(plant, controller, path.target(_Start(x0, plant)), settings=settings,
+                             start_state=state, perturbations=[path, *plant_perturbations(args, plant)])
+    c = interpolate(result.t, plant.unpack_commands(result.commands[:, 0]), times)
+    x = interpolate(result.t, result.x[:, 0, f], times)
+    err = (x - points).norm(dim=-1) * 1000.0
+    buf = io.StringIO()
+    buf.write(",".join(["t", "x", "y", "z", *plant.command_names, "tip_x", "tip_y", "tip_z", "error_mm"]) + "\n")
+    for k in range(times.numel()):
+        cells = [float(times[k]), *points[k].tolist(), *c[k].tolist(), *x[k].tolist(), float(err[k])]
+        buf.write(",".join(repr(float(v)) for v in cells) + "\n")
+    atomic_write_bytes(args.out, buf.getvalue().encode())
+    late = times > 0.5
+    rms = float(err[late].pow(2).mean().sqrt()) if bool(late.any()) else float("nan")
+    print(f"{PROG}: {times.numel()} samples over {float(times[-1]):.2f} s ({controller.name}, {plant.kind} plant); "
+          f"RMS error after 0.5 s {rms:.5f} mm, max {float(err.max()):.4f} mm -> {args.out}")
+    return 0
+
+
+class _Start:
+    """The loop state at t = 0, for the path's first target."""
+
+    def __init__(self, x0, plant):
+        self.target, self.t, self.dt = x0, 0.0, float(getattr(plant.raw, "control_period", 0.005))
 
 
 def cli(argv: list[str] | None = None) -> int:
