@@ -205,6 +205,7 @@ def main(argv: list[str] | None = None) -> int:
         logger.log_eval(rec)
         bar.set_postfix(reach_mm=f"{float(rec['reach_error_mm'].mean()):.4f}", inv=f"{rec['inverse_error']:.3f}")
 
+    counted = _physics_counters(trainer)  # physics before the run (building the evaluation plant) is not the run's
     t0 = time.perf_counter()
     try:
         summary = trainer.run(on_eval=on_eval, on_step=on_step, on_checkpoint=checkpoint)
@@ -230,7 +231,7 @@ def main(argv: list[str] | None = None) -> int:
 
             final = reach_plant(ev.plant, DirectController(trainer.net), ev.targets, settings=ev.settings,
                                 start_state=ev.start_state)
-            summary["timing"].update(_physics_timing(trainer, wall))
+            summary["timing"].update(_physics_timing(trainer, counted, time.perf_counter() - t0))
     title = f"Centre-out reaching after {trainer.movements} babbling movements"
     if trainer.plant is not None:
         fig = hand_figure(hand, final, title=f"Every finger's reaches in the {trainer.plant.kind} plant after "
@@ -283,13 +284,23 @@ def main(argv: list[str] | None = None) -> int:
     return 0
 
 
-def _physics_timing(trainer: Trainer, wall: float) -> dict:
-    """Physics steps taken and the share of the run's wall time spent inside the simulator (MuJoCo plants)."""
+def _physics_counters(trainer: Trainer) -> tuple[int, float] | None:
+    """(instance-steps, seconds inside the simulator) so far, over the training and evaluation plants (MuJoCo)."""
+    if trainer.plant is None:
+        return None
     raws = [trainer.plant.raw, trainer.evaluator.plant.raw]
     if not all(hasattr(r, "physics_steps") for r in raws):
+        return None
+    return sum(int(r.physics_steps) * int(r.batch) for r in raws), sum(float(r.physics_seconds) for r in raws)
+
+
+def _physics_timing(trainer: Trainer, before: tuple[int, float] | None, wall: float) -> dict:
+    """Physics steps the run took and the share of its wall time (babbling, evaluations, the final reach) spent
+    inside the simulator (MuJoCo plants)."""
+    now = _physics_counters(trainer)
+    if now is None or before is None:
         return {}
-    steps = sum(int(r.physics_steps) * int(r.batch) for r in raws)  # instance-steps
-    inside = sum(float(r.physics_seconds) for r in raws)
+    steps, inside = now[0] - before[0], now[1] - before[1]
     return {"physics_steps": steps, "physics_seconds": inside, "physics_steps_per_s": steps / max(inside, 1e-9),
             "physics_share": inside / max(wall, 1e-9)}
 
