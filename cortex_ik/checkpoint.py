@@ -24,6 +24,7 @@ from cortex_ik.direct import DirectNet
 from cortex_ik.kinematics import DEFAULT_URDF, RobotModel
 
 __all__ = ["FORMAT", "save_checkpoint", "load_checkpoint", "hand_and_net", "finger_and_net", "plant_and_net",
+           "plant_forward_net",
            "plant_kind", "atomic_write_bytes", "json_ready", "write_json"]
 
 #: Identifies the layout; bump it when the layout changes. Format 3 adds the ``plant`` record.
@@ -250,6 +251,31 @@ def plant_and_net(ckpt: dict, *, path: str | Path | None = None, batch: int = 1,
     except RuntimeError as exc:
         raise ValueError(f"checkpoint: network weights do not fit ({str(exc).splitlines()[0]})") from exc
     return plant, net
+
+
+def plant_forward_net(ckpt: dict, plant, *, device=None, dtype=None):
+    """The forward model Δx ≈ A(θ)Δu babbled alongside a command plant's network, or None if the run had none.
+
+    Args:
+        ckpt: from :func:`load_checkpoint`. plant: its plant (:func:`plant_and_net`).
+
+    Raises:
+        ValueError: weights that do not fit the plant.
+    """
+    state = ckpt.get("forward_net")
+    if not isinstance(state, dict):
+        return None
+    dtype = dtype or state["w"].dtype
+    f, u = plant.command_mask.shape
+    args = {k: v for k, v in ckpt["net_args"].items() if k != "shared_context"}
+    net = DirectNet(plant.proprio_lower, plant.proprio_upper, joint_mask=plant.proprio_mask,
+                    output_mask=torch.ones(f, 3, dtype=torch.bool), n_space=u, shared_context=True, device=device,
+                    dtype=dtype, **args)
+    try:
+        net.load_state_dict({k: v.to(dtype) if v.is_floating_point() else v for k, v in state.items()})
+    except RuntimeError as exc:
+        raise ValueError(f"checkpoint: forward-model weights do not fit ({str(exc).splitlines()[0]})") from exc
+    return net
 
 
 def hand_and_net(ckpt: dict, *, urdf: str | Path | None = None, device=None, dtype=None):

@@ -25,7 +25,9 @@ __all__ = [
     "DirectController",
     "PinvController",
     "DLSController",
+    "ForwardModelController",
     "DLS_DAMPING_M",
+    "FORWARD_DAMPING_M",
     "LEARNED_DAMPING_M",
     "damped_step",
     "learned_forward_model",
@@ -129,6 +131,39 @@ class DLSController(_JacobianController):
         eye = torch.eye(jac.shape[-2], dtype=jac.dtype, device=jac.device)
         jjt = jac @ jac.transpose(-1, -2) + self.damping**2 * eye  # (..., 3, 3)
         return torch.linalg.solve(jjt, jac).transpose(-1, -2)  # (..., n, 3)
+
+
+#: Damping λ, metres, of the inverse of a learned forward model (:class:`ForwardModelController`): small, so the
+#: inverse is nearly exact where the finger is well conditioned and bounded (‖G‖ ≤ 1/(2λ)) where it is not.
+FORWARD_DAMPING_M = 0.002
+
+
+class ForwardModelController:
+    """G(θ) = Aᵀ(AAᵀ + λ²I)⁻¹ of a learned *forward* model A(θ) (..., 3, U): Δx ≈ A Δu, babbled alongside G.
+
+    A forward model is smooth where the inverse is not: near a singularity J⁺ grows without bound and a smooth
+    network G underestimates it (the reach then crawls along that direction), while A stays as smooth as the
+    kinematics; its damped inverse restores the large gains there. Its forward model is A itself.
+
+    Args:
+        net: a :class:`~cortex_ik.direct.DirectNet` with 3 outputs and ``n_space`` = U (sensed joints → (3, U)).
+        damping: λ, metres (default :data:`FORWARD_DAMPING_M`).
+    """
+
+    name = "forward"
+
+    def __init__(self, net, damping: float = FORWARD_DAMPING_M):
+        check_positive("damping", damping)
+        self.net, self.damping = net, float(damping)
+
+    def __call__(self, q: torch.Tensor) -> torch.Tensor:
+        a = self.net(q)  # (..., 3, U)
+        eye = torch.eye(a.shape[-2], dtype=a.dtype, device=a.device)
+        return torch.linalg.solve(a @ a.mT + self.damping**2 * eye, a).mT  # (..., U, 3)
+
+    def forward_model(self, q: torch.Tensor, gain: torch.Tensor | None = None) -> torch.Tensor:
+        """A(θ), (..., 3, U)."""
+        return self.net(q)
 
 
 def forward_model(controller, q: torch.Tensor, gain: torch.Tensor | None = None) -> torch.Tensor:

@@ -358,6 +358,7 @@ class KinematicPlant:
         self.command_lower = self.proprio_lower = hand.pack(hand.lower).double().cpu().numpy()
         self.command_upper = self.proprio_upper = hand.pack(hand.upper).double().cpu().numpy()
         self.start = hand.pack(q0).double().cpu().numpy()
+        self.command_map = np.eye(len(self.command_names))  # commands are the joint angles: M = I
         self.tips = list(hand.tips)
         self._q0 = q0
         self.q = q0.expand(batch, *q0.shape).clone()

@@ -250,10 +250,11 @@ def _command_bounds(plant, perturbations, commands: torch.Tensor):
                              f"({suggest(p.joint, plant.command_names, what='commands')})")
         flat = torch.zeros(plant.n_commands, dtype=torch.bool)
         flat[plant.command_names.index(p.joint)] = True
-        slot = plant.pack_commands(flat.to(commands.dtype)).bool().expand_as(commands)
+        own = plant.pack_commands(flat.to(commands.dtype)).bool()  # (F, U): the clamped command's slot
+        slot = own.expand_as(commands)
         if p.deg is not None:
             value = math.radians(p.deg)
-            lo, hi = float(plant.command_lower[slot][0]), float(plant.command_upper[slot][0])
+            lo, hi = float(plant.command_lower[own][0]), float(plant.command_upper[own][0])
             if not lo - 1e-9 <= value <= hi + 1e-9:
                 raise ValueError(f"clamp: {p.joint} = {p.deg:g}° is outside its command range "
                                  f"[{math.degrees(lo):g}°, {math.degrees(hi):g}°]")

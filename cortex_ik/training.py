@@ -26,7 +26,7 @@ import torch
 
 from cortex_ik import protocol
 from cortex_ik._validate import check_int, check_positive
-from cortex_ik.babbling import LEARNERS, Babbler, make_learner
+from cortex_ik.babbling import LEARNERS, Babbler, LeastSquaresLearner, make_learner
 from cortex_ik.direct import DirectNet
 from cortex_ik.hand import Hand
 from cortex_ik.kinematics import DEFAULT_URDF, RobotModel
@@ -67,6 +67,7 @@ class BabbleConfig:
     plant: str = "urdf"  # "urdf" (the kinematic hand of `urdf`), "mujoco" (the MJCF `model`), "user" (a plant file)
     model: str | None = None  # the MJCF or plant file of a "mujoco" or "user" plant
     hold_s: float = 0.3  # command plants: seconds each babbling command is held (servo lag, friction)
+    forward_model: bool = True  # command plants: babble a forward model Δx ≈ A(θ)Δu alongside G (controller "forward")
     after_s: float = 1.0  # command plants: seconds an evaluation's loop goes on after the movement
 
     def validate(self) -> None:
@@ -342,6 +343,7 @@ class Trainer:
         self.hand = Hand(model.path, cfg.tips, base=cfg.base, model=model, device=device, dtype=dtype)
         self.q0 = protocol.start_from_names(self.hand, cfg.start, name="start")  # (F, W)
         self.plant = None
+        self.forward_net = self.forward_learner = None
         self.net = DirectNet(self.hand.lower, self.hand.upper, joint_mask=self.hand.joint_mask, n_basis=cfg.n_basis,
                              shared_context=cfg.shared_context, width=cfg.width,
                              generator=self.generator, device=device, dtype=dtype)
@@ -366,6 +368,7 @@ class Trainer:
         self.plant = make_plant(cfg.plant, cfg.model, cfg.batch, tips=cfg.tips, base=cfg.base, start=cfg.start,
                                 dtype=dtype, device=device)
         self.hand = self.plant
+        self.forward_net = self.forward_learner = None
         if self.plant.proprio_lower is None:  # a user plant that gives no joint ranges: sense them
             self.plant.survey_proprio(generator=self.generator, hold_s=0.6)
         self.q0 = self.plant.start  # (F, U) start commands
@@ -376,6 +379,15 @@ class Trainer:
         self.babbler = PlantBabbler(self.plant, step=cfg.step_rad, hold_s=cfg.hold_s, generator=self.generator)
         kwargs = {"lstsq": {"ridge": cfg.ridge}, "lstsq-adam": {"ridge": cfg.ridge, "switch_after": cfg.switch_after}}
         self.learner = make_learner(cfg.learner, self.net, lr=cfg.lr, **kwargs.get(cfg.learner, {}))
+        if cfg.forward_model:
+            f, u = self.plant.command_mask.shape
+            self.forward_net = DirectNet(self.plant.proprio_lower, self.plant.proprio_upper,
+                                         joint_mask=self.plant.proprio_mask,
+                                         output_mask=torch.ones(f, 3, dtype=torch.bool, device=device), n_space=u,
+                                         n_basis=cfg.n_basis, shared_context=True, width=cfg.width,
+                                         generator=torch.Generator().manual_seed(cfg.seed + 1),  # babbling's stays
+                                         device=device, dtype=dtype)
+            self.forward_learner = LeastSquaresLearner(self.forward_net, ridge=cfg.ridge)
         self.evaluator = PlantEvaluator(self.plant, after_s=cfg.after_s)
         self._init_schedule()
 
@@ -419,6 +431,8 @@ class Trainer:
             "history": self.history,
             "last_loss": self.last_loss,
             "movements": self.movements,
+            **({"forward_net": self.forward_net.state_dict(), "forward_learner": self.forward_learner.state_dict()}
+               if self.forward_net is not None else {}),
         }
 
     def load_state_dict(self, state: dict) -> None:
@@ -447,6 +461,11 @@ class Trainer:
                                           for k, v in state["babbler"].items()})
             if "babbler_x" in state:  # the exact perceived positions, not a recomputation
                 self.babbler.x = state["babbler_x"].to(self.babbler.q)
+            if self.forward_net is not None:
+                if "forward_net" not in state:
+                    raise KeyError("forward_net (a run without its forward model cannot resume with one)")
+                self.forward_net.load_state_dict(state["forward_net"])
+                self.forward_learner.load_state_dict(state["forward_learner"])
             self.generator.set_state(state["generator"])
         except (RuntimeError, KeyError, TypeError, AttributeError) as exc:
             first = (str(exc).strip().splitlines() or [type(exc).__name__])[0][:200]
@@ -476,6 +495,8 @@ class Trainer:
         """
         q, dq, dx = self.babbler.cycle()
         loss = self.learner.step(q, dq, dx, solve=solve)
+        if self.forward_learner is not None:  # the same movements, the other way round: Δx ≈ A(θ)Δu
+            self.forward_learner.step(q, dx, dq, solve=False)
         if not bool(torch.isfinite(loss)):  # the divergence guard: one scalar check per update
             raise DivergenceError(
                 f"training diverged: the babbling loss is {float(loss)} after {self.movements} movements",
@@ -501,6 +522,13 @@ class Trainer:
         self.learner.sync()
         self.check_parameters()
         rec = {"movements": self.movements, "loss": self.last_loss, **self.evaluator(self.net)}
+        if self.forward_learner is not None and self.movements >= self.config.movements:
+            from cortex_ik.controllers import ForwardModelController
+
+            self.forward_learner.sync()  # the forward model is measured once, at the end of the run
+            fwd = self.evaluator(None, controller=ForwardModelController(self.forward_net))
+            keys = ("reach_error_mm", "open_loop_error_mm", "reach_error_after_mm")
+            rec.update({f"forward_{k}": fwd[k] for k in keys})
         self.history.append(rec)
         return rec
 
@@ -571,6 +599,11 @@ class Trainer:
                 fingers[tip]["final"].update(reach_error_after_mm_mean=float(after.mean()),
                                              reach_error_after_mm_max=float(after.max()),
                                              within_0_1_mm=int((err <= 0.1).sum()))
+            if "forward_reach_error_mm" in last:
+                fe, fo = last["forward_reach_error_mm"][..., i], last["forward_open_loop_error_mm"][..., i]
+                fingers[tip]["final"]["forward"] = {"reach_error_mm_mean": float(fe.mean()),
+                                                    "reach_error_mm_max": float(fe.max()),
+                                                    "open_loop_error_mm_mean": float(fo.mean())}
         return {
             "plant": self.config.plant,
             "phases": phase_summary(self.history, m),

@@ -47,24 +47,28 @@ PROG = "physics.py"
 REPO = Path(__file__).resolve().parent.parent
 DEFAULT_URDF = REPO / "robots" / "shadow_hand.urdf"
 #: Every controller, in table order: the learned map first, then the baselines.
-CONTROLLERS = ("direct", "urdf-pinv", "urdf-dls", "mujoco-pinv")
+CONTROLLERS = ("direct", "forward", "urdf-pinv", "urdf-dls", "mujoco-pinv")
 #: Tolerances of the "within" columns, mm.
 WITHIN_MM = (0.1, 0.05)
 #: What each controller reads besides the sensed joints and fingertips.
-READS = {"direct": "sensing only", "urdf-pinv": "the URDF's Jacobian", "urdf-dls": "the URDF's Jacobian",
+READS = {"direct": "sensing only", "forward": "sensing only (the forward model babbled alongside)",
+         "urdf-pinv": "the URDF's Jacobian", "urdf-dls": "the URDF's Jacobian",
          "mujoco-pinv": "the simulator's Jacobian (ground truth)"}
 
 
 # ---------------------------------------------------------------------------------------------- controllers
-def make_controllers(plant, net, urdf: Path, wanted) -> tuple[dict, list[str]]:
+def make_controllers(plant, net, urdf: Path, wanted, forward_net=None) -> tuple[dict, list[str]]:
     """The controllers named in ``wanted`` ({name: controller}) and notes on any that had to be skipped."""
-    from cortex_ik.controllers import DirectController
+    from cortex_ik.controllers import DirectController, ForwardModelController
     from cortex_ik.plant_reach import simulator_controller, urdf_controller
 
     out, skipped, why = {}, [], ""
     for name in wanted:
         if name == "direct":
             out[name] = DirectController(net)
+        elif name == "forward":
+            if forward_net is not None:
+                out[name] = ForwardModelController(forward_net)
         elif name in ("urdf-pinv", "urdf-dls"):
             try:
                 out[name] = urdf_controller(plant, urdf, name.split("-")[1])
@@ -478,7 +482,11 @@ def run(path: Path, out: Path, *, urdf: Path = DEFAULT_URDF, kinematic_run: Path
     # The figure's kinematic finger first, so a bad --kinematic-run fails before the long evaluation.
     finger, kin_ctrl, kin_label = kinematic_finger(Path(urdf), ev.plant.tips[0], raw.base, kinematic_run)
     reads = _JacobianReads(raw)
-    ctrls, notes = make_controllers(ev.plant, net, Path(urdf), wanted)
+    from cortex_ik.checkpoint import plant_forward_net
+
+    fnet = plant_forward_net(ckpt, plant)
+    ctrls, notes = make_controllers(ev.plant, net, Path(urdf), wanted,
+                                    forward_net=None if fnet is None else fnet.eval().requires_grad_(False))
     rows, timing, closed_direct = [], {}, None
     bar = tqdm(list(ctrls.items()), desc="controllers", unit="ctrl", disable=not progress, file=sys.stderr)
     for name, ctrl in bar:

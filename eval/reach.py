@@ -24,6 +24,16 @@ the same file (its SHA-256 is checked). The pinv and dls baselines need no train
 ``--checkpoint`` they use ``--urdf`` (default the shipped finger), ``--tip`` (comma-separated for a hand) and
 ``--base``.
 
+A checkpoint of a command plant (``train/babble.py --mjcf`` or ``--plant``) re-creates its plant (the model file's
+SHA-256 is checked; ``--mjcf``/``--plant`` name a moved one) and reaches every row in it from its start state,
+from sensing alone (:func:`cortex_ik.plant_reach.reach_plant`); ``O.csv`` is then ``tip,x,y,z,<command names>,
+tip_x,tip_y,tip_z,error_mm,reached,steps,peak_speed`` (the commands as sent last, ``peak_speed`` of the fingertip in
+m/s). ``--controller forward`` inverts the forward model babbled alongside the network, ``mujoco`` uses the
+simulator's own site Jacobian, ``pinv``/``dls`` the URDF's (``--urdf``, default robots/shadow_hand.urdf), each
+mapped onto the actuators. ``--clamp`` locks an actuator (or the joint servo of a named joint); ``--tool`` is not
+supported there. ``--trace DIR`` (MuJoCo) writes ``meta.json``, ``initial_state.csv`` and ``commands.csv``
+(DESIGN.md): replaying those commands from that state with MuJoCo alone gives the reported fingertips.
+
 Perturbations, all on the same checkpoint (no re-learning; :mod:`cortex_ik.perturb`): ``--clamp JOINT[=DEG]``
 (repeatable; the joint locked at its start angle or at DEG), ``--tool [TIP:]DX,DY,DZ`` (a rigid tool on the tip
 link, offset in metres in that link's frame; ``tip_*`` then report the tool's end), ``--delay MS`` (vision reports
@@ -54,7 +64,7 @@ from cortex_ik.kinematics import DEFAULT_URDF, RobotModel  # noqa: E402
 from cortex_ik.reach import DirectController, DLSController, PinvController, reach  # noqa: E402
 
 PROG = "reach.py"
-CONTROLLERS = ("direct", "pinv", "dls", "mujoco")
+CONTROLLERS = ("direct", "pinv", "dls", "mujoco", "forward")
 TARGET_COLUMNS = ("x", "y", "z")
 
 
@@ -223,8 +233,8 @@ def main(argv: list[str] | None = None) -> int:
         if getattr(args, flag) is not None:
             raise ValueError(f"--{flag}: only for a checkpoint trained on a command plant (train/babble.py --mjcf or "
                              "--plant)")
-    if args.controller == "mujoco":
-        raise ValueError("--controller mujoco: needs a checkpoint trained on a MuJoCo plant")
+    if args.controller in ("mujoco", "forward"):
+        raise ValueError(f"--controller {args.controller}: needs a checkpoint trained on a command plant")
     hand, controller, q0 = load_plant_and_controller(args)
     fingers = row_fingers(args, hand, targets.shape[0])
     q0 = start_posture(args, hand, q0)
@@ -249,7 +259,7 @@ def main(argv: list[str] | None = None) -> int:
 def plant_main(args, ckpt: dict, targets: torch.Tensor) -> int:
     """eval/reach.py on a command plant: re-create it from the checkpoint and reach every row in it."""
     from cortex_ik.checkpoint import plant_and_net
-    from cortex_ik.plant_reach import reach_plant, simulator_controller, urdf_controller
+    from cortex_ik.plant_reach import reach_plant
 
     kind = plant_kind(ckpt)
     override = args.mjcf if kind == "mujoco" else args.plant
@@ -276,13 +286,7 @@ def plant_main(args, ckpt: dict, targets: torch.Tensor) -> int:
         ckpt["config"] = {**ckpt["config"], "start": start}
     plant, net = plant_and_net(ckpt, path=override, batch=n_rows)
     net.eval().requires_grad_(False)
-    if args.controller == "direct":
-        controller = DirectController(net)
-    elif args.controller == "mujoco":
-        controller = simulator_controller(plant)
-    else:
-        urdf = args.urdf or Path(__file__).resolve().parent.parent / "robots" / "shadow_hand.urdf"
-        controller = urdf_controller(plant, urdf, args.controller)
+    controller = plant_controller(args, ckpt, plant, net)
     fingers = row_fingers(args, plant, n_rows)
     perturbations = plant_perturbations(args, plant)
     plant.reset()
@@ -302,6 +306,26 @@ def plant_main(args, ckpt: dict, targets: torch.Tensor) -> int:
     print(f"{PROG}: {n_reached}/{n_rows} targets reached ({controller.name}, {kind} plant); max error "
           f"{float(err.max()):.4f} mm -> {args.out}" + (f"; trace in {args.trace}" if trace is not None else ""))
     return 0
+
+
+def plant_controller(args, ckpt: dict, plant, net):
+    """``--controller`` on a command plant: the DIRECT map, the learned forward model inverted, the URDF pinv/DLS,
+    or MuJoCo's own Jacobian (the last three mapped onto the actuators)."""
+    from cortex_ik.checkpoint import plant_forward_net
+    from cortex_ik.controllers import ForwardModelController
+    from cortex_ik.plant_reach import simulator_controller, urdf_controller
+
+    if args.controller == "direct":
+        return DirectController(net)
+    if args.controller == "forward":
+        fnet = plant_forward_net(ckpt, plant)
+        if fnet is None:
+            raise ValueError("--controller forward: this checkpoint has no forward model (trained without one)")
+        return ForwardModelController(fnet.eval().requires_grad_(False))
+    if args.controller == "mujoco":
+        return simulator_controller(plant)
+    urdf = args.urdf or Path(__file__).resolve().parent.parent / "robots" / "shadow_hand.urdf"
+    return urdf_controller(plant, urdf, args.controller)
 
 
 def plant_perturbations(args, plant) -> list:

@@ -38,7 +38,7 @@ from cortex_ik.controllers import DirectController, DLSController, PinvControlle
 from cortex_ik.tracking import SHAPES, check_path, interpolate, shape_path, track  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from reach import add_perturbation_arguments, plant_perturbations  # noqa: E402  (eval/reach.py's options)
+from reach import add_perturbation_arguments, plant_controller, plant_perturbations  # noqa: E402  (reach.py's)
 
 PROG = "track.py"
 
@@ -54,8 +54,9 @@ def build_parser() -> ArgumentParser:
     p.add_argument("--frequency", type=float, default=0.5, help="--shape laps per second, Hz")
     p.add_argument("--duration", type=float, default=None, help="--shape duration, s (default: two laps)")
     p.add_argument("--tip", default=None, help="the fingertip of a hand checkpoint that follows the path")
-    p.add_argument("--controller", choices=("direct", "pinv", "dls", "mujoco"), default="direct",
-                   help="the learned map, the URDF pseudoinverse or DLS, or (MuJoCo plants) the simulator's Jacobian")
+    p.add_argument("--controller", choices=("direct", "pinv", "dls", "mujoco", "forward"), default="direct",
+                   help="the learned map, the URDF pseudoinverse or DLS; on command plants also the simulator's "
+                        "Jacobian (mujoco) or the learned forward model inverted (forward)")
     p.add_argument("--urdf", type=Path, default=None,
                    help="command plants, --controller pinv|dls: the URDF (default robots/shadow_hand.urdf)")
     add_perturbation_arguments(p)
@@ -70,8 +71,8 @@ def main(argv: list[str] | None = None) -> int:
     ckpt = load_checkpoint(args.checkpoint)
     if plant_kind(ckpt) != "urdf":
         return plant_track(args, ckpt)
-    if args.controller == "mujoco":
-        raise ValueError("--controller mujoco: needs a checkpoint trained on a MuJoCo plant")
+    if args.controller in ("mujoco", "forward"):
+        raise ValueError(f"--controller {args.controller}: needs a checkpoint trained on a command plant")
     given = [f"--{n}" for n in ("clamp", "tool", "delay", "noise", "rotate") if getattr(args, n)]
     if given or args.urdf is not None:
         raise ValueError(f"{(given or ['--urdf'])[0]}: tracking a URDF hand takes no perturbations yet (they work on "
@@ -121,7 +122,7 @@ def plant_track(args, ckpt: dict) -> int:
     """eval/track.py on a command plant: the loop of :func:`cortex_ik.plant_reach.reach_plant` with the path as its
     target schedule (fed forward), from the plant's start state; clamp, delay, noise and rotation apply."""
     from cortex_ik.checkpoint import plant_and_net
-    from cortex_ik.plant_reach import PathTarget, reach_plant, simulator_controller, urdf_controller
+    from cortex_ik.plant_reach import PathTarget, reach_plant
     from cortex_ik.reach import ReachSettings
     from cortex_ik.tracking import interpolate
 
@@ -148,13 +149,7 @@ def plant_track(args, ckpt: dict) -> int:
         times, points = shape_path(args.shape, x0[0, f], size_m=args.size / 1000.0, frequency_hz=args.frequency,
                                    duration_s=args.duration)
     times, points = times.to(x0), points.to(x0)
-    if args.controller == "direct":
-        controller = DirectController(net)
-    elif args.controller == "mujoco":
-        controller = simulator_controller(plant)
-    else:
-        urdf = args.urdf or Path(__file__).resolve().parent.parent / "robots" / "shadow_hand.urdf"
-        controller = urdf_controller(plant, urdf, args.controller)
+    controller = plant_controller(args, ckpt, plant, net)
     path = PathTarget(times, points, f, x0)
     settings = ReachSettings(max_duration=float(times[-1]))
     with torch.no_grad():

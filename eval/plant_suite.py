@@ -1,0 +1,152 @@
+"""Hidden targets and perturbations in a command plant: ``python eval/plant_suite.py --run R --out DIR``.
+
+For a checkpoint of ``train/babble.py --mjcf`` or ``--plant`` (the plant is re-created from it, sha256-checked):
+
+* **hidden targets** — ``--hidden N`` (default 200) command vectors drawn uniformly over every command's range
+  (seed ``--seed``), held 2 s; their sensed fingertips are targets that the plant can reach by construction,
+  spread over the whole workspace rather than around the start. Every finger reaches its own from the start state,
+  closed loop, 3 s (:func:`cortex_ik.plant_reach.reach_plant`).
+* **perturbations** — the evaluation's 18 targets per finger (:class:`cortex_ik.training.PlantEvaluator`) with
+  vision delayed 50 and 100 ms, Gaussian vision noise 0.5 mm, the seen displacement rotated 20°, and the second
+  command of the first finger locked at its start (for the Shadow hand rh_A_FFJ3).
+
+Each is measured for the learned map, the learned forward model inverted (``forward``, if the run babbled one) and,
+where the URDF (``--urdf``, default robots/shadow_hand.urdf) has the
+plant's joints, the URDF pseudoinverse mapped onto the actuators. Writes ``DIR/plant_suite.json`` and
+``DIR/plant_suite.md``. Errors are read from the sensed fingertips (a simulator's ground truth).
+"""
+
+from __future__ import annotations
+
+import sys
+import time
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import torch  # noqa: E402
+
+from _common import ArgumentParser, add_io_arguments, checkpoint_path, fmt, run_cli, write_json, write_text  # noqa: E402
+
+PROG = "plant_suite.py"
+DEFAULT_URDF = Path(__file__).resolve().parent.parent / "robots" / "shadow_hand.urdf"
+
+
+def _stats(err: torch.Tensor) -> dict:
+    err = err.reshape(-1).double()
+    within = {f"within_{str(tol).replace('.', '_')}_mm": float((err <= tol).double().mean()) for tol in (0.01, 0.1)}
+    return {"mean_mm": float(err.mean()), "max_mm": float(err.max()), **within, "n": int(err.numel())}
+
+
+def hidden_targets(plant, n: int, seed: int):
+    """(state, targets (n, F, 3)) — the sensed fingertips of n random command vectors, and the start state."""
+    p = plant.with_batch(n)
+    p.reset()
+    start = p.get_state()
+    gen = torch.Generator().manual_seed(seed)
+    lo, hi = p.command_lower, p.command_upper
+    u = torch.rand(n, *lo.shape, generator=gen, dtype=torch.float64).to(lo)
+    p.apply((lo + u * (hi - lo)) * p.command_mask, 2.0)
+    targets = p.sense()[1]
+    p.set_state(start)
+    return p, start, targets
+
+
+def run(path: Path, out: Path, *, urdf: Path, n_hidden: int, seed: int) -> dict:
+    from cortex_ik import perturb as P
+    from cortex_ik.checkpoint import load_checkpoint, plant_and_net, plant_forward_net, plant_kind
+    from cortex_ik.controllers import DirectController, ForwardModelController
+    from cortex_ik.plant_reach import reach_plant, urdf_controller
+    from cortex_ik.training import PlantEvaluator
+
+    ckpt = load_checkpoint(path)
+    if plant_kind(ckpt) == "urdf":
+        raise ValueError("checkpoint: trained on a URDF hand; this suite is for command plants (--mjcf, --plant)")
+    plant, net = plant_and_net(ckpt, batch=18)
+    net.eval().requires_grad_(False)
+    controllers = {"direct": lambda p: DirectController(net)}
+    fnet = plant_forward_net(ckpt, plant)
+    if fnet is not None:
+        fnet.eval().requires_grad_(False)
+        controllers["forward"] = lambda p: ForwardModelController(fnet)
+    note = ""
+    try:
+        urdf_controller(plant, urdf, "pinv")
+        controllers["urdf-pinv"] = lambda p: urdf_controller(p, urdf, "pinv")
+    except ValueError as exc:
+        note = f"URDF baseline skipped: {exc}"
+    t0 = time.perf_counter()
+    res = {"command": "python eval/plant_suite.py " + " ".join(sys.argv[1:]), "checkpoint": str(path),
+           "plant": plant.kind, "tips": plant.tips, "note": note, "hidden": {}, "perturbations": {}}
+    hp, start, targets = hidden_targets(plant, n_hidden, seed)
+    for name, make in controllers.items():
+        r = reach_plant(hp, make(hp), targets, start_state=start)
+        res["hidden"][name] = {"all": _stats(r.error_mm),
+                               **{tip: _stats(r.error_mm[:, f]) for f, tip in enumerate(plant.tips)}}
+    ev = PlantEvaluator(plant)
+    first = plant.finger_command_names[0]
+    locked = first[1] if len(first) > 1 else first[0]
+    cases = {"none": [], "delay 50 ms": [P.Delay(50)], "delay 100 ms": [P.Delay(100)],
+             "noise 0.5 mm": [P.Noise(0.5, seed=seed)], "rotation 20°": [P.Rotate(20)],
+             f"{locked} locked": [P.Clamp(locked)]}
+    for case, perts in cases.items():
+        res["perturbations"][case] = {}
+        for name, make in controllers.items():
+            r = reach_plant(ev.plant, make(ev.plant), ev.targets, start_state=ev.start_state, perturbations=perts)
+            row = _stats(r.error_mm)
+            row["peak_speed_mps"] = float(r.peak_speed.mean())
+            res["perturbations"][case][name] = row
+    res["wall_s"] = time.perf_counter() - t0
+    out.mkdir(parents=True, exist_ok=True)
+    write_json(out / "plant_suite.json", res)
+    write_text(out / "plant_suite.md", render(res))
+    return res
+
+
+def render(res: dict) -> str:
+    names = list(res["hidden"])
+    lines = [f"# Hidden targets and perturbations in the {res['plant']} plant", "",
+             f"`{res['command']}` ({res['wall_s']:.0f} s). Errors from the sensed fingertips, closed loop, 3 s.", ""]
+    if res["note"]:
+        lines += [res["note"], ""]
+    lines += ["## Hidden targets over the whole command box", "",
+              "| finger | " + " | ".join(f"{n} mean mm | {n} ≤0.01 mm | {n} ≤0.1 mm" for n in names) + " |",
+              "|---|" + "---|---|---|" * len(names)]
+    for key in ["all", *res["tips"]]:
+        cells = []
+        for n in names:
+            s = res["hidden"][n][key]
+            cells += [fmt(s["mean_mm"], 4), f"{100 * s['within_0_01_mm']:.1f} %", f"{100 * s['within_0_1_mm']:.1f} %"]
+        lines.append(f"| {key} | " + " | ".join(cells) + " |")
+    lines += ["", "## Perturbations (the evaluation's 18 targets per finger)", "",
+              "| condition | " + " | ".join(f"{n} mean mm | {n} ≤0.1 mm | {n} peak m/s" for n in names) + " |",
+              "|---|" + "---|---|---|" * len(names)]
+    for case, rows in res["perturbations"].items():
+        cells = []
+        for n in names:
+            s = rows[n]
+            cells += [fmt(s["mean_mm"], 4), f"{100 * s['within_0_1_mm']:.0f} %", fmt(s["peak_speed_mps"], 3)]
+        lines.append(f"| {case} | " + " | ".join(cells) + " |")
+    return "\n".join(lines) + "\n"
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = ArgumentParser(prog=PROG, description=__doc__.splitlines()[0], allow_abbrev=False)
+    add_io_arguments(p, out_default="report/physics")
+    p.add_argument("--urdf", type=Path, default=DEFAULT_URDF, help="the URDF of the pseudoinverse baseline")
+    p.add_argument("--hidden", type=int, default=200, help="hidden targets (command vectors)")
+    p.add_argument("--seed", type=int, default=123)
+    args = p.parse_args(argv)
+    if args.hidden < 1:
+        raise ValueError(f"--hidden: expected a positive integer, got {args.hidden}")
+    torch.set_num_threads(1)
+    res = run(checkpoint_path(args), args.out, urdf=args.urdf, n_hidden=args.hidden, seed=args.seed)
+    for name, row in res["hidden"].items():
+        s = row["all"]
+        print(f"{PROG}: hidden targets, {name}: mean {s['mean_mm']:.4f} mm, {100 * s['within_0_01_mm']:.1f} % within "
+              f"0.01 mm, {100 * s['within_0_1_mm']:.1f} % within 0.1 mm")
+    print(f"{PROG}: -> {args.out / 'plant_suite.md'}")
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(run_cli(main, PROG))
