@@ -74,21 +74,29 @@ def learned_forward_model(gain: torch.Tensor) -> torch.Tensor:
 
 
 class DirectController:
-    """G(θ) from a trained :class:`~cortex_ik.direct.DirectNet`; forward model G⁺."""
+    """G(θ) from a trained :class:`~cortex_ik.direct.DirectNet`; forward model G⁺, or a learned one.
+
+    Args:
+        net: the DIRECT network G.
+        forward_net: a forward model A(θ) (..., 3, n) babbled alongside G (command plants); the efference copy
+            then uses it instead of G⁺ (measured on the user finger under a 100 ms vision delay: 0.025 → 0.008 mm).
+    """
 
     name = "direct"
     damping = LEARNED_DAMPING_M
 
-    def __init__(self, net):
+    def __init__(self, net, forward_net=None):
         if not callable(net):
             raise ValueError(f"net: expected a DirectNet (a callable q -> G(q)), got {type(net).__name__}")
-        self.net = net
+        self.net, self.forward_net = net, forward_net
 
     def __call__(self, q: torch.Tensor) -> torch.Tensor:
         return self.net(q)  # (..., n, 3)
 
     def forward_model(self, q: torch.Tensor, gain: torch.Tensor | None = None) -> torch.Tensor:
-        """A(θ) = G(θ)⁺, (..., 3, n) m/rad (``gain``: G(θ) if already computed)."""
+        """A(θ), (..., 3, n): the learned forward model if given, else G(θ)⁺ (``gain``: G(θ) if computed)."""
+        if self.forward_net is not None:
+            return self.forward_net(q)
         return learned_forward_model(self.net(q) if gain is None else gain)
 
 

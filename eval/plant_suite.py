@@ -63,10 +63,11 @@ def run(path: Path, out: Path, *, urdf: Path, n_hidden: int, seed: int) -> dict:
         raise ValueError("checkpoint: trained on a URDF hand; this suite is for command plants (--mjcf, --plant)")
     plant, net = plant_and_net(ckpt, batch=18)
     net.eval().requires_grad_(False)
-    controllers = {"direct": lambda p: DirectController(net)}
     fnet = plant_forward_net(ckpt, plant)
     if fnet is not None:
         fnet.eval().requires_grad_(False)
+    controllers = {"direct": lambda p: DirectController(net, forward_net=fnet)}
+    if fnet is not None:
         controllers["forward"] = lambda p: ForwardModelController(fnet)
     note = ""
     try:

@@ -315,13 +315,15 @@ def plant_controller(args, ckpt: dict, plant, net):
     from cortex_ik.controllers import ForwardModelController
     from cortex_ik.plant_reach import simulator_controller, urdf_controller
 
+    fnet = plant_forward_net(ckpt, plant)
+    if fnet is not None:
+        fnet.eval().requires_grad_(False)
     if args.controller == "direct":
-        return DirectController(net)
+        return DirectController(net, forward_net=fnet)  # its efference copy uses the forward model, if babbled
     if args.controller == "forward":
-        fnet = plant_forward_net(ckpt, plant)
         if fnet is None:
             raise ValueError("--controller forward: this checkpoint has no forward model (trained without one)")
-        return ForwardModelController(fnet.eval().requires_grad_(False))
+        return ForwardModelController(fnet)
     if args.controller == "mujoco":
         return simulator_controller(plant)
     urdf = args.urdf or Path(__file__).resolve().parent.parent / "robots" / "shadow_hand.urdf"
