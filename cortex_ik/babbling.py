@@ -17,6 +17,8 @@ batched Cholesky factorisation.
 
 from __future__ import annotations
 
+import math
+
 import torch
 
 from cortex_ik._validate import as_float_tensor, check_finite, check_int, check_last_dim, check_positive
@@ -273,13 +275,42 @@ class LeastSquaresLearner:
         return torch.diagonal(sol, dim1=-3, dim2=-1).transpose(-1, -2)  # (*F, n, X): output i from group i
 
     def state_dict(self) -> dict:
-        state = {"gram": self.gram.clone(), "moment": self.moment.clone()}
+        """The normal equations; ΦᵀΦ is symmetric, so only its upper triangle is kept (``gram_triu``: half the bytes
+        of the largest thing in a checkpoint)."""
+        rows, cols = self._triu()
+        state = {"gram_triu": self.gram[..., rows, cols].clone(), "moment": self.moment.clone()}
         if self.context_optimizer is not None:
             state["context_optimizer"] = self.context_optimizer.state_dict()
         return state
 
+    @staticmethod
+    def saved_gram(state: dict) -> torch.Tensor | None:
+        """The full ΦᵀΦ of a saved :meth:`state_dict` (either layout), or None if it holds none."""
+        if "gram" in state:
+            return state["gram"]
+        packed = state.get("gram_triu")
+        if packed is None:
+            return None
+        m = packed.shape[-1]
+        n = int(round((math.sqrt(8 * m + 1) - 1) / 2))
+        rows, cols = torch.triu_indices(n, n)
+        gram = packed.new_zeros(*packed.shape[:-1], n, n)
+        gram[..., rows, cols] = packed
+        gram[..., cols, rows] = packed
+        return gram
+
+    def _triu(self) -> tuple[torch.Tensor, torch.Tensor]:
+        n = self.gram.shape[-1]
+        return tuple(torch.triu_indices(n, n, device=self.gram.device))
+
     def load_state_dict(self, state: dict) -> None:
-        self.gram.copy_(state["gram"])
+        if "gram_triu" in state:
+            rows, cols = self._triu()
+            packed = state["gram_triu"].to(self.gram)
+            self.gram[..., rows, cols] = packed
+            self.gram[..., cols, rows] = packed
+        else:  # checkpoints before the packed layout
+            self.gram.copy_(state["gram"])
         self.moment.copy_(state["moment"])
         self.stale = False  # a checkpoint holds the solved network
         if self.context_optimizer is not None and "context_optimizer" in state:

@@ -118,10 +118,10 @@ def adapt_growth(ckpt: dict, hand, net, finger_index: int, factor: float, q0: to
     adapted = copy.deepcopy(own).requires_grad_(False)
     learner = LeastSquaresLearner(adapted, ridge=float(ckpt["config"].get("ridge", 1e-3)))
     state = ckpt.get("learner")
-    if isinstance(state, dict) and "gram" in state and hand.n_fingers == 1:
+    gram = LeastSquaresLearner.saved_gram(state) if isinstance(state, dict) else None
+    if gram is not None and hand.n_fingers == 1:
         n = hand.fingers[finger_index].n_joints
-        learner.gram.copy_(state["gram"][finger_index] * ADAPT_PRIOR if state["gram"].ndim == 4 else
-                           state["gram"] * ADAPT_PRIOR)
+        learner.gram.copy_(gram[finger_index] * ADAPT_PRIOR if gram.ndim == 4 else gram * ADAPT_PRIOR)
         learner.moment.copy_((state["moment"][finger_index] if state["moment"].ndim == 4 else state["moment"])
                              [..., :n] * ADAPT_PRIOR)
     gen = torch.Generator().manual_seed(2026)
