@@ -264,6 +264,16 @@ def _command_bounds(plant, perturbations, commands: torch.Tensor):
     return commands, lower, upper
 
 
+def _replan(controller, theta: torch.Tensor, gain: torch.Tensor, step: torch.Tensor, free: torch.Tensor):
+    """The command step over the free commands that best makes the spatial step, through the controller's own
+    forward model A (G⁺, or the forward model babbled alongside): Δu = A_fᵀ(A_f A_fᵀ + λ²I)⁻¹ Δx, with A_f the
+    columns of the free commands and λ the controller's re-plan damping. (B, F, U)."""
+    from cortex_ik.controllers import damped_step, forward_model, replan_damping
+
+    a = forward_model(controller, theta, gain) * free[..., None, :].to(gain.dtype)  # (B, F, 3, U)
+    return damped_step(a, step, replan_damping(controller))
+
+
 @torch.no_grad()
 def reach_plant(plant, controller, target: torch.Tensor, *, settings: ReachSettings | None = None,
                 start_state=None, start_commands: torch.Tensor | None = None, open_loop: bool = False,
@@ -284,7 +294,8 @@ def reach_plant(plant, controller, target: torch.Tensor, *, settings: ReachSetti
         settle_s: seconds an open-loop movement holds its last command before its error is read.
         lead_s: the closed loop's look-ahead, seconds (:data:`LEAD_S`; 0: the fingertip as sensed). Off under a
             delay or noise, whose efference-copy estimate already leads the fingertip.
-        perturbations: :class:`~cortex_ik.perturb.Clamp` (a command locked), ``Delay``, ``Noise``, ``Rotate``,
+        perturbations: :class:`~cortex_ik.perturb.Clamp` (a command locked: its finger's step is re-planned over
+            the free commands through the controller's forward model), ``Delay``, ``Noise``, ``Rotate``,
             ``TargetJump``; others are refused.
         on_command: called with (step, time, flat commands (B, n)) before each command is applied (traces).
 
@@ -311,6 +322,12 @@ def reach_plant(plant, controller, target: torch.Tensor, *, settings: ReachSetti
     c = plant.start if start_commands is None else torch.as_tensor(start_commands, dtype=dtype, device=device)
     c = c.expand(plant.batch, *plant.command_mask.shape).clone()
     c, lower, upper = _command_bounds(plant, perturbations, c)
+    locked = (upper <= lower) & plant.command_mask  # (B, F, U) commands a clamp holds
+    if bool(locked.any()):
+        free = plant.command_mask & ~locked
+        locked_fingers = locked.any(-1, keepdim=True)  # (B, F, 1)
+    else:
+        locked = None
     theta, x = plant.sense()
     vision, rotation = _vision(perturbations, controller, x, dt)
     # Delayed or noisy vision is filtered through the efference copy, whose forward model moves with the command
@@ -351,6 +368,8 @@ def reach_plant(plant, controller, target: torch.Tensor, *, settings: ReachSetti
                     command = command + p.velocity(t, dt, command)
         gain = controller(theta)  # (B, F, U, 3)
         dc = (gain @ command[..., None])[..., 0] * dt
+        if locked is not None:  # re-plan the locked fingers' step over the commands they still have
+            dc = torch.where(locked_fingers, _replan(controller, theta, gain, command * dt, free), dc)
         c_next = torch.maximum(torch.minimum(c + dc, upper), lower)
         if not bool(torch.isfinite(c_next).all()):
             name = getattr(controller, "name", type(controller).__name__)
