@@ -29,7 +29,7 @@ from pathlib import Path
 import torch
 
 from cortex_ik.controllers import learned_forward_model
-from cortex_ik.reach import ReachSettings, go_signal
+from cortex_ik.reach import ReachSettings, _vision, go_signal
 
 __all__ = ["PlantReach", "reach_plant", "MappedJacobianController", "urdf_controller", "simulator_controller",
            "PathTarget", "OPEN_LOOP_SETTLE_S", "LEAD_S"]
@@ -205,32 +205,6 @@ class PathTarget:
 
     def describe(self) -> str:
         return "path"
-
-
-def _vision(perturbations, controller, x0: torch.Tensor, dt: float):
-    """The sensing perturbations' vision filter (None: the true fingertip) and the rotation of the seen error."""
-    from cortex_ik.controllers import forward_model
-    from cortex_ik.perturb import Delay, Noise, Rotate, Vision
-
-    delays = [p for p in perturbations if isinstance(p, Delay)]
-    noises = [p for p in perturbations if isinstance(p, Noise)]
-    rotation = None
-    for r in (p for p in perturbations if isinstance(p, Rotate)):
-        m = r.matrix(x0.dtype, x0.device)
-        rotation = m if rotation is None else m @ rotation
-    if not delays and not noises:
-        return None, rotation
-    delay_steps = round(sum(p.ms for p in delays) / 1000.0 / dt)
-    noise_m = math.sqrt(sum(p.mm**2 for p in noises)) / 1000.0
-    generator = torch.Generator().manual_seed(noises[0].seed) if noises else None
-    trust = any(not p.efference for p in delays + noises)
-
-    def efference(theta, du):
-        return (forward_model(controller, theta) @ du[..., None])[..., 0]
-
-    vision = Vision(x0, delay_steps=delay_steps, noise_m=noise_m, generator=generator,
-                    forward_model=None if trust else efference)
-    return vision, rotation
 
 
 def _command_bounds(plant, perturbations, commands: torch.Tensor):

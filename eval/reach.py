@@ -28,7 +28,8 @@ A checkpoint of a command plant (``train/babble.py --mjcf`` or ``--plant``) re-c
 SHA-256 is checked; ``--mjcf``/``--plant`` name a moved one) and reaches every row in it from its start state,
 from sensing alone (:func:`cortex_ik.plant_reach.reach_plant`); ``O.csv`` is then ``tip,x,y,z,<command names>,
 tip_x,tip_y,tip_z,error_mm,reached,steps,peak_speed`` (the commands as sent last, ``peak_speed`` of the fingertip in
-m/s). ``--controller forward`` inverts the forward model babbled alongside the network, ``mujoco`` uses the
+m/s). ``--controller forward`` (the default there when the run babbled a forward model, as it does by default)
+inverts the forward model babbled alongside the network, ``direct`` is the DIRECT network G, ``mujoco`` uses the
 simulator's own site Jacobian, ``pinv``/``dls`` the URDF's (``--urdf``, default robots/shadow_hand.urdf), each
 mapped onto the actuators. ``--clamp`` locks an actuator (or the joint servo of a named joint); ``--tool`` is not
 supported there. ``--trace DIR`` (MuJoCo) writes ``meta.json``, ``initial_state.csv`` and ``commands.csv``
@@ -75,8 +76,10 @@ def build_parser() -> ArgumentParser:
     p.add_argument("--targets", type=Path, required=True,
                    help="CSV with a header x,y,z (metres), and a tip column for a hand")
     p.add_argument("--out", type=Path, required=True, help="output CSV, one row per target")
-    p.add_argument("--controller", choices=CONTROLLERS, default="direct",
-                   help="the learned map G (default), the pseudoinverse J+ or damped least squares")
+    p.add_argument("--controller", choices=CONTROLLERS, default=None,
+                   help="the learned map G (default on a URDF), the pseudoinverse J+ or damped least squares; on a "
+                        "command plant also the learned forward model inverted (forward: its default when the run "
+                        "babbled one) and MuJoCo's own Jacobian (mujoco)")
     p.add_argument("--start", default=None, metavar="JOINT=DEG,...",
                    help="start angles by joint name, degrees (default: the checkpoint's start posture)")
     p.add_argument("--urdf", type=Path, default=None,
@@ -154,8 +157,9 @@ def perturbations_from(args, plant) -> list:
     return out
 
 
-def load_plant_and_controller(args) -> tuple[Hand, object, torch.Tensor]:
-    """The hand, controller and start posture (F, W) the options ask for (float64 CPU without a checkpoint)."""
+def load_plant_and_controller(args, ckpt: dict | None = None) -> tuple[Hand, object, torch.Tensor]:
+    """The hand, controller and start posture (F, W) the options ask for (float64 CPU without a checkpoint;
+    ``ckpt``: the checkpoint of ``--checkpoint`` if already loaded)."""
     if args.checkpoint is None:
         if args.controller == "direct":
             raise ValueError("--checkpoint: required for --controller direct (pinv and dls can do without)")
@@ -166,7 +170,7 @@ def load_plant_and_controller(args) -> tuple[Hand, object, torch.Tensor]:
     else:
         if args.tip is not None or args.base is not None:
             raise ValueError("--tip, --base: the hand comes from the checkpoint; drop them or --checkpoint")
-        hand, net, q0 = hand_and_net(load_checkpoint(args.checkpoint), urdf=args.urdf)
+        hand, net, q0 = hand_and_net(ckpt if ckpt is not None else load_checkpoint(args.checkpoint), urdf=args.urdf)
         net.eval().requires_grad_(False)
     if args.controller == "direct":
         controller = DirectController(net)
@@ -229,13 +233,14 @@ def main(argv: list[str] | None = None) -> int:
     ckpt = load_checkpoint(args.checkpoint) if args.checkpoint is not None else None
     if ckpt is not None and plant_kind(ckpt) != "urdf":
         return plant_main(args, ckpt, targets)
+    args.controller = args.controller or "direct"
     for flag in ("mjcf", "plant", "trace"):
         if getattr(args, flag) is not None:
             raise ValueError(f"--{flag}: only for a checkpoint trained on a command plant (train/babble.py --mjcf or "
                              "--plant)")
     if args.controller in ("mujoco", "forward"):
         raise ValueError(f"--controller {args.controller}: needs a checkpoint trained on a command plant")
-    hand, controller, q0 = load_plant_and_controller(args)
+    hand, controller, q0 = load_plant_and_controller(args, ckpt)
     fingers = row_fingers(args, hand, targets.shape[0])
     q0 = start_posture(args, hand, q0)
     perturbations = perturbations_from(args, hand)
@@ -318,6 +323,8 @@ def plant_controller(args, ckpt: dict, plant, net):
     fnet = plant_forward_net(ckpt, plant)
     if fnet is not None:
         fnet.eval().requires_grad_(False)
+    if args.controller is None:  # the most accurate learned controller the run has (docs/physics.md)
+        args.controller = "forward" if fnet is not None else "direct"
     if args.controller == "direct":
         return DirectController(net, forward_net=fnet)  # its efference copy uses the forward model, if babbled
     if args.controller == "forward":

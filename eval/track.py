@@ -54,9 +54,10 @@ def build_parser() -> ArgumentParser:
     p.add_argument("--frequency", type=float, default=0.5, help="--shape laps per second, Hz")
     p.add_argument("--duration", type=float, default=None, help="--shape duration, s (default: two laps)")
     p.add_argument("--tip", default=None, help="the fingertip of a hand checkpoint that follows the path")
-    p.add_argument("--controller", choices=("direct", "pinv", "dls", "mujoco", "forward"), default="direct",
-                   help="the learned map, the URDF pseudoinverse or DLS; on command plants also the simulator's "
-                        "Jacobian (mujoco) or the learned forward model inverted (forward)")
+    p.add_argument("--controller", choices=("direct", "pinv", "dls", "mujoco", "forward"), default=None,
+                   help="the learned map (default on a URDF), the URDF pseudoinverse or DLS; on command plants also "
+                        "the simulator's Jacobian (mujoco) or the learned forward model inverted (forward: the "
+                        "default there when the run babbled one)")
     p.add_argument("--urdf", type=Path, default=None,
                    help="command plants, --controller pinv|dls: the URDF (default robots/shadow_hand.urdf)")
     add_perturbation_arguments(p)
@@ -73,6 +74,7 @@ def main(argv: list[str] | None = None) -> int:
         return plant_track(args, ckpt)
     if args.controller in ("mujoco", "forward"):
         raise ValueError(f"--controller {args.controller}: needs a checkpoint trained on a command plant")
+    args.controller = args.controller or "direct"
     given = [f"--{n}" for n in ("clamp", "tool", "delay", "noise", "rotate") if getattr(args, n)]
     if given or args.urdf is not None:
         raise ValueError(f"{(given or ['--urdf'])[0]}: tracking a URDF hand takes no perturbations yet (they work on "
@@ -104,18 +106,24 @@ def main(argv: list[str] | None = None) -> int:
         result = track(finger, controller, times, points, start, iterations=args.iterations)
     q = interpolate(result.t, result.q, times.to(result.t))
     x = interpolate(result.t, result.x, times.to(result.t))
-    err = (x - points.to(x)).norm(dim=-1) * 1000.0
+    write_samples(args.out, times, points.to(x), finger.joint_names, q, x, controller.name)
+    return 0
+
+
+def write_samples(out: Path, times: torch.Tensor, points: torch.Tensor, names: list[str], values: torch.Tensor,
+                  x: torch.Tensor, label: str) -> None:
+    """O.csv (``t,x,y,z,<names>,tip_x,tip_y,tip_z,error_mm``, one row per path sample) and the printed summary."""
+    err = (x - points).norm(dim=-1) * 1000.0
     buf = io.StringIO()
-    buf.write(",".join(["t", "x", "y", "z", *finger.joint_names, "tip_x", "tip_y", "tip_z", "error_mm"]) + "\n")
+    buf.write(",".join(["t", "x", "y", "z", *names, "tip_x", "tip_y", "tip_z", "error_mm"]) + "\n")
     for k in range(times.numel()):
-        cells = [float(times[k]), *points[k].tolist(), *q[k].tolist(), *x[k].tolist(), float(err[k])]
+        cells = [float(times[k]), *points[k].tolist(), *values[k].tolist(), *x[k].tolist(), float(err[k])]
         buf.write(",".join(repr(float(v)) for v in cells) + "\n")
-    atomic_write_bytes(args.out, buf.getvalue().encode())
+    atomic_write_bytes(out, buf.getvalue().encode())
     late = times > 0.5
     rms = float(err[late].pow(2).mean().sqrt()) if bool(late.any()) else float("nan")
-    print(f"{PROG}: {times.numel()} samples over {float(times[-1]):.2f} s ({controller.name}); RMS error after "
-          f"0.5 s {rms:.5f} mm, max {float(err.max()):.4f} mm -> {args.out}")
-    return 0
+    print(f"{PROG}: {times.numel()} samples over {float(times[-1]):.2f} s ({label}); RMS error after "
+          f"0.5 s {rms:.5f} mm, max {float(err.max()):.4f} mm -> {out}")
 
 
 def plant_track(args, ckpt: dict) -> int:
@@ -157,17 +165,7 @@ def plant_track(args, ckpt: dict) -> int:
                              start_state=state, perturbations=[path, *plant_perturbations(args, plant)])
     c = interpolate(result.t, plant.unpack_commands(result.commands[:, 0]), times)
     x = interpolate(result.t, result.x[:, 0, f], times)
-    err = (x - points).norm(dim=-1) * 1000.0
-    buf = io.StringIO()
-    buf.write(",".join(["t", "x", "y", "z", *plant.command_names, "tip_x", "tip_y", "tip_z", "error_mm"]) + "\n")
-    for k in range(times.numel()):
-        cells = [float(times[k]), *points[k].tolist(), *c[k].tolist(), *x[k].tolist(), float(err[k])]
-        buf.write(",".join(repr(float(v)) for v in cells) + "\n")
-    atomic_write_bytes(args.out, buf.getvalue().encode())
-    late = times > 0.5
-    rms = float(err[late].pow(2).mean().sqrt()) if bool(late.any()) else float("nan")
-    print(f"{PROG}: {times.numel()} samples over {float(times[-1]):.2f} s ({controller.name}, {plant.kind} plant); "
-          f"RMS error after 0.5 s {rms:.5f} mm, max {float(err.max()):.4f} mm -> {args.out}")
+    write_samples(args.out, times, points, plant.command_names, c, x, f"{controller.name}, {plant.kind} plant")
     return 0
 
 
