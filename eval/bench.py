@@ -267,11 +267,13 @@ def pk_ik_solver(finger: Finger, q0: torch.Tensor, restarts: int, seed: int):
 
 def ik_methods(finger: Finger, net: DirectNet, q0: torch.Tensor, seed: int) -> list[tuple[str, object, bool]]:
     """(name, targets → q, fast?) for every IK method compared."""
-    solve = DirectIK(finger, net, mode="solve")
+    default = DirectIK(finger, net)  # the defaults users get
+    solve = DirectIK(finger, net, mode="solve", solve_steps=12, polish_steps=0)
     hybrid = DirectIK(finger, net, mode="solve", solve_steps=8, polish_steps=1)
     movement = DirectIK(finger, net, mode="movement")
     pinv, dls = PinvController(finger), DLSController(finger)
     return [
+        (f"DirectIK defaults ({default.solve_steps} DIRECT + {default.polish_steps} GN)", default, True),
         ("DirectIK solve (12 DIRECT steps)", solve, True),
         ("DirectIK solve hybrid (8 DIRECT + 1 GN)", hybrid, True),
         ("DirectIK movement (GO-gated)", movement, False),
@@ -460,14 +462,18 @@ def hand_ik_bench(args, hand, net, q0: torch.Tensor, device) -> dict:
     frames = hand_frames(hand, q0, args.hand_frames, args.seed + 2)
     start = hand.pack(q0)
     few = frames[: args.dex_frames]  # the slow, one-frame-at-a-time methods get the first frames
-    layers = [("DirectIK hybrid (4 DIRECT + 2 GN)", DirectIK(hand, net, q0=start, solve_steps=4, polish_steps=2),
+    default = DirectIK(hand, net, q0=start)  # the defaults users get
+    layers = [(f"DirectIK defaults ({default.solve_steps} DIRECT + {default.polish_steps} GN)", default, frames,
+               args.repeats),
+              ("DirectIK hybrid (4 DIRECT + 2 GN)", DirectIK(hand, net, q0=start, solve_steps=4, polish_steps=2),
                frames, args.repeats),
               ("DirectIK hybrid (4 DIRECT + 2 GN), float32",
                DirectIK(hand, net, q0=start, solve_steps=4, polish_steps=2, dtype=torch.float32),
                frames.float(), args.repeats),
               ("DirectIK hybrid (8 DIRECT + 1 GN)", DirectIK(hand, net, q0=start, solve_steps=8, polish_steps=1),
                frames, args.repeats),
-              ("DirectIK solve (12 DIRECT steps)", DirectIK(hand, net, q0=start), frames, args.repeats),
+              ("DirectIK solve (12 DIRECT steps)", DirectIK(hand, net, q0=start, solve_steps=12, polish_steps=0),
+               frames, args.repeats),
               ("DirectIK movement (GO-gated)", DirectIK(hand, net, q0=start, mode="movement"), few, 1)]
     rows = []
     for name, layer, batch, repeats in layers:

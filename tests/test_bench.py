@@ -35,12 +35,12 @@ def test_tiny_bench_run_writes_every_section(tmp_path, capsys):
     assert all(r["movements_per_s"] > 0 for r in result["babbling"])
     assert [r["learner"] for r in result["training"]] == ["lstsq", "lstsq", "adam", "sgd"]
     methods = [r["method"] for r in result["ik"]]
-    assert len(methods) == 7 and any("PseudoInverseIK, 10 restarts" in m for m in methods)
+    assert len(methods) == 8 and any("PseudoInverseIK, 10 restarts" in m for m in methods)
     for row in result["ik"]:
         assert row["goals"] == 24 and row["goals_per_s"] > 0 and row["peak_mib"] is None
         assert 0.0 <= row["within_0.01mm"] <= row["within_0.1mm"] <= 1.0
         assert row["method"] in printed
-    assert result["ik"][0]["method"].startswith("DirectIK solve")
+    assert result["ik"][0]["method"].startswith("DirectIK defaults")
     grads = {(r["mode"], r["gradient"]): r for r in result["gradients"]}
     assert grads[("solve", "unrolled")]["fd_rel_err_median"] < 1e-5
     assert {r["op"] for r in result["hot_paths"]} == {"fk", "jacobian", "G(q)"}
@@ -48,7 +48,7 @@ def test_tiny_bench_run_writes_every_section(tmp_path, capsys):
     assert [f["tip"] for f in hand["fingers"]] == ["rh_fftip", "rh_mftip", "rh_rftip", "rh_lftip", "rh_thtip"]
     assert hand["wall_s"] > 0 and hand["one_finger_wall_s"] > 0
     methods = [r["method"] for r in result["hand_ik"]["rows"]]
-    assert methods[0].startswith("DirectIK hybrid") and any("one solve per finger" in m for m in methods)
+    assert methods[0].startswith("DirectIK defaults") and any("one solve per finger" in m for m in methods)
     for row in result["hand_ik"]["rows"]:
         assert row["frames_per_s"] > 0 and 0.0 <= row["within_0.01mm"] <= row["within_0.1mm"] <= 1.0
     try:  # dex-retargeting is an optional extra: its rows appear when it is installed, a note when it is not

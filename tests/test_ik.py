@@ -97,7 +97,7 @@ def test_polish_steps_make_a_more_exact_hybrid(model):
     finger, net = model
     targets = near_start(finger, 300, seed=4)
     with torch.no_grad():
-        pure = error_mm(finger, DirectIK(finger, net, solve_steps=4)(targets), targets)
+        pure = error_mm(finger, DirectIK(finger, net, solve_steps=4, polish_steps=0)(targets), targets)
         hybrid = error_mm(finger, DirectIK(finger, net, solve_steps=4, polish_steps=2)(targets), targets)
     assert float(hybrid.median()) < 1e-6 < float(pure.median())
 
@@ -171,12 +171,14 @@ def dq_dx(layer, targets):
 
 @pytest.mark.parametrize(
     ("options", "median_tol", "max_tol"),
-    [({}, 1e-6, 1e-2), ({"polish_steps": 1}, 1e-9, 1e-6), ({"gradient": "implicit"}, 1e-9, 1e-3)],
+    [({"solve_steps": 12, "polish_steps": 0}, 1e-6, 1e-2), ({"solve_steps": 12, "polish_steps": 1}, 1e-9, 1e-6),
+     ({"solve_steps": 12, "polish_steps": 0, "gradient": "implicit"}, 1e-9, 1e-3), ({}, 1e-9, 1e-6)],
 )
 def test_fingertip_jacobian_times_dq_dx_is_identity_for_interior_targets(model, options, median_tol, max_tol):
     # Unrolled pure DIRECT: J ∂q/∂x = I − (I − JG)^N, so it is I up to the contraction left after N steps;
     # a final Gauss–Newton step, or the implicit gradient, makes it I at the solution (the implicit one is taken
-    # at the unpolished q*, so a target the 12 steps left short of convergence keeps a small residual).
+    # at the unpolished q*, so a target the 12 steps left short of convergence keeps a small residual). The default
+    # layer (4 DIRECT steps, then 2 Gauss–Newton steps) ends on an exact step too.
     finger, net = model
     layer = DirectIK(finger, net, **options)
     q, grad = dq_dx(layer, near_start(finger, 64, seed=8, interior=True))

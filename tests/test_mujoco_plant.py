@@ -367,7 +367,8 @@ def test_an_actuator_spanning_two_fingers(two, tmp_path):
 
 
 def test_bad_start_postures(finger):
-    with pytest.raises(ValueError, match=r"start: 'j3' is neither a joint nor an actuator of this model; did you mean 'J3'"):
+    with pytest.raises(ValueError, match=r"start: 'j3' is neither a joint nor an actuator of this model; did you "
+                                         r"mean 'J3'"):
         MujocoPlant(FINGER, start={"j3": 10.0})
     with pytest.raises(ValueError, match=r"start: J3=120 deg is outside its range \[-15, 90\] deg"):
         MujocoPlant(FINGER, start={"J3": 120})
