@@ -30,6 +30,7 @@ __all__ = [
     "FORWARD_DAMPING_M",
     "LEARNED_DAMPING_M",
     "damped_step",
+    "damped_inverse",
     "learned_forward_model",
     "forward_model",
     "replan_damping",
@@ -57,6 +58,13 @@ def damped_step(jac: torch.Tensor, err: torch.Tensor, damping: float) -> torch.T
     eye = torch.eye(jac.shape[-2], dtype=jac.dtype, device=jac.device)
     jjt = jac @ jac.transpose(-1, -2) + damping**2 * eye  # (..., 3, 3)
     return (jac.transpose(-1, -2) @ torch.linalg.solve(jjt, err[..., None]))[..., 0]
+
+
+def damped_inverse(jac: torch.Tensor, damping: float) -> torch.Tensor:
+    """The damped least-squares inverse Jᵀ(JJᵀ + λ²I)⁻¹, (..., n, 3), of a (..., 3, n) Jacobian or forward model
+    (λ in metres; the matrix form of :func:`damped_step`)."""
+    eye = torch.eye(jac.shape[-2], dtype=jac.dtype, device=jac.device)
+    return torch.linalg.solve(jac @ jac.transpose(-1, -2) + damping**2 * eye, jac).transpose(-1, -2)
 
 
 def learned_forward_model(gain: torch.Tensor) -> torch.Tensor:
@@ -135,10 +143,7 @@ class DLSController(_JacobianController):
         self.damping = float(damping)
 
     def __call__(self, q: torch.Tensor) -> torch.Tensor:
-        jac = self.finger._jacobian(q)  # (..., 3, n)
-        eye = torch.eye(jac.shape[-2], dtype=jac.dtype, device=jac.device)
-        jjt = jac @ jac.transpose(-1, -2) + self.damping**2 * eye  # (..., 3, 3)
-        return torch.linalg.solve(jjt, jac).transpose(-1, -2)  # (..., n, 3)
+        return damped_inverse(self.finger._jacobian(q), self.damping)  # (..., n, 3)
 
 
 #: Damping λ, metres, of the inverse of a learned forward model (:class:`ForwardModelController`): small, so the
@@ -165,9 +170,7 @@ class ForwardModelController:
         self.net, self.damping = net, float(damping)
 
     def __call__(self, q: torch.Tensor) -> torch.Tensor:
-        a = self.net(q)  # (..., 3, U)
-        eye = torch.eye(a.shape[-2], dtype=a.dtype, device=a.device)
-        return torch.linalg.solve(a @ a.mT + self.damping**2 * eye, a).mT  # (..., U, 3)
+        return damped_inverse(self.net(q), self.damping)  # (..., U, 3) from A (..., 3, U)
 
     def forward_model(self, q: torch.Tensor, gain: torch.Tensor | None = None) -> torch.Tensor:
         """A(θ), (..., 3, U)."""

@@ -28,7 +28,7 @@ from pathlib import Path
 
 import torch
 
-from cortex_ik.controllers import learned_forward_model
+from cortex_ik.controllers import damped_inverse, learned_forward_model
 from cortex_ik.reach import ReachSettings, _vision, go_signal
 
 __all__ = ["PlantReach", "reach_plant", "MappedJacobianController", "urdf_controller", "simulator_controller",
@@ -101,11 +101,7 @@ class MappedJacobianController:
 
     def __call__(self, theta: torch.Tensor) -> torch.Tensor:
         jac = self.jacobian(theta)  # (B, F, 3, W)
-        if self.damping > 0:
-            eye = torch.eye(3, dtype=jac.dtype, device=jac.device)
-            inv = torch.linalg.solve(jac @ jac.mT + self.damping**2 * eye, jac).mT  # (B, F, W, 3)
-        else:
-            inv = torch.linalg.pinv(jac)
+        inv = damped_inverse(jac, self.damping) if self.damping > 0 else torch.linalg.pinv(jac)  # (B, F, W, 3)
         return self.command_map.to(inv) @ inv  # (B, F, U, 3)
 
     def forward_model(self, theta: torch.Tensor, gain: torch.Tensor | None = None) -> torch.Tensor:
