@@ -67,7 +67,8 @@ class BabbleConfig:
     plant: str = "urdf"  # "urdf" (the kinematic hand of `urdf`), "mujoco" (the MJCF `model`), "user" (a plant file)
     model: str | None = None  # the MJCF or plant file of a "mujoco" or "user" plant
     hold_s: float = 0.3  # command plants: seconds each babbling command is held (servo lag, friction)
-    forward_model: bool = True  # command plants: babble a forward model Δx ≈ A(θ)Δu alongside G (controller "forward")
+    # Babble a forward model Δx ≈ A(θ)Δu alongside G (controller "forward"); None: on command plants only.
+    forward_model: bool | None = None
     after_s: float = 1.0  # command plants: seconds an evaluation's loop goes on after the movement
 
     def validate(self) -> None:
@@ -79,6 +80,8 @@ class BabbleConfig:
             raise ValueError(f"seed: expected an integer below 2**63, got {self.seed!r}")
         check_int("checkpoint_every", self.checkpoint_every, minimum=0)
         check_int("switch_after", self.switch_after, minimum=0)
+        if self.forward_model is not None and not isinstance(self.forward_model, bool):
+            raise ValueError(f"forward_model: expected True, False or None, got {self.forward_model!r}")
         if not isinstance(self.shared_context, bool):
             raise ValueError(f"shared_context: expected True or False, got {self.shared_context!r}")
         for name in ("urdf", "device"):
@@ -194,10 +197,11 @@ class Evaluator:
         self.probe_target = eye  # (P, F, 3, 3)
 
     @torch.no_grad()
-    def inverse_errors(self, net: DirectNet) -> torch.Tensor:
+    def inverse_errors(self, net: DirectNet, controller=None) -> torch.Tensor:
         """(F,) per finger, the mean over the probe set of ‖J(θ)G(θ) − I‖_F (0 for a perfect inverse; a finger
-        of fewer than three joints is measured against J J⁺, the identity on the directions it can move)."""
-        jg = self.probe_jacobian @ net(self.probe)  # (P, F, 3, 3)
+        of fewer than three joints is measured against J J⁺, the identity on the directions it can move). G is the
+        network's, or ``controller``'s (e.g. a learned forward model's damped inverse)."""
+        jg = self.probe_jacobian @ (net(self.probe) if controller is None else controller(self.probe))  # (P, F, 3, 3)
         return (jg - self.probe_target).norm(dim=(-2, -1)).mean(0)
 
     def inverse_error(self, net: DirectNet) -> float:
@@ -205,12 +209,13 @@ class Evaluator:
         return float(self.inverse_errors(net).mean())
 
     @torch.no_grad()
-    def __call__(self, net: DirectNet) -> dict:
-        """Closed-loop and open-loop reach errors (mm, (18, F)) and the inverse-model errors, all fingers at once."""
-        ctrl = DirectController(net)
+    def __call__(self, net: DirectNet, controller=None) -> dict:
+        """Closed-loop and open-loop reach errors (mm, (18, F)) and the inverse-model errors, all fingers at once
+        (of the network's :class:`DirectController`, or of ``controller``)."""
+        ctrl = controller or DirectController(net)
         closed = reach(self.hand, ctrl, self.targets, self.q0)
         open_ = reach(self.hand, ctrl, self.targets, self.q0, open_loop=True)
-        inv = self.inverse_errors(net).cpu()
+        inv = self.inverse_errors(net, controller).cpu()
         return {
             "reach_error_mm": closed.error_mm.cpu(),
             "open_loop_error_mm": open_.error_mm.cpu(),
@@ -351,6 +356,8 @@ class Trainer:
         kwargs = {"lstsq": {"ridge": cfg.ridge}, "lstsq-adam": {"ridge": cfg.ridge, "switch_after": cfg.switch_after}}
         kwargs = kwargs.get(cfg.learner, {})
         self.learner = make_learner(cfg.learner, self.net, lr=cfg.lr, **kwargs)
+        if cfg.forward_model:
+            self._init_forward(self.hand.lower, self.hand.upper, self.hand.joint_mask, self.hand.width, device, dtype)
         self.evaluator = Evaluator(self.hand, q0=self.q0, probe_size=cfg.probe_size)
         self._init_schedule()
 
@@ -358,6 +365,17 @@ class Trainer:
         m, p = self.config.movements, self.config.eval_points
         self.schedule = sorted({max(1, round(k * m / p)) for k in range(1, p + 1)})
         self.last_loss = float("nan")
+
+    def _init_forward(self, lower, upper, mask, n_commands: int, device, dtype) -> None:
+        """A forward model A(θ) (3 outputs, ``n_commands`` inputs) and its least-squares learner, with its own
+        generator, so that babbling and G are the same with or without it."""
+        cfg = self.config
+        f = lower.shape[0]
+        self.forward_net = DirectNet(lower, upper, joint_mask=mask, n_space=n_commands,
+                                     output_mask=torch.ones(f, 3, dtype=torch.bool, device=device),
+                                     n_basis=cfg.n_basis, shared_context=True, width=cfg.width,
+                                     generator=torch.Generator().manual_seed(cfg.seed + 1), device=device, dtype=dtype)
+        self.forward_learner = LeastSquaresLearner(self.forward_net, ridge=cfg.ridge)
 
     def _init_plant(self, device, dtype) -> None:
         """A command plant's run: the plant, a network from sensed joints to commands, its babbler and evaluator."""
@@ -379,15 +397,9 @@ class Trainer:
         self.babbler = PlantBabbler(self.plant, step=cfg.step_rad, hold_s=cfg.hold_s, generator=self.generator)
         kwargs = {"lstsq": {"ridge": cfg.ridge}, "lstsq-adam": {"ridge": cfg.ridge, "switch_after": cfg.switch_after}}
         self.learner = make_learner(cfg.learner, self.net, lr=cfg.lr, **kwargs.get(cfg.learner, {}))
-        if cfg.forward_model:
-            f, u = self.plant.command_mask.shape
-            self.forward_net = DirectNet(self.plant.proprio_lower, self.plant.proprio_upper,
-                                         joint_mask=self.plant.proprio_mask,
-                                         output_mask=torch.ones(f, 3, dtype=torch.bool, device=device), n_space=u,
-                                         n_basis=cfg.n_basis, shared_context=True, width=cfg.width,
-                                         generator=torch.Generator().manual_seed(cfg.seed + 1),  # babbling's stays
-                                         device=device, dtype=dtype)
-            self.forward_learner = LeastSquaresLearner(self.forward_net, ridge=cfg.ridge)
+        if cfg.forward_model is not False:
+            self._init_forward(self.plant.proprio_lower, self.plant.proprio_upper, self.plant.proprio_mask,
+                               self.plant.command_mask.shape[-1], device, dtype)
         self.evaluator = PlantEvaluator(self.plant, after_s=cfg.after_s)
         self._init_schedule()
 
@@ -527,8 +539,8 @@ class Trainer:
 
             self.forward_learner.sync()  # the forward model is measured once, at the end of the run
             fwd = self.evaluator(None, controller=ForwardModelController(self.forward_net))
-            keys = ("reach_error_mm", "open_loop_error_mm", "reach_error_after_mm")
-            rec.update({f"forward_{k}": fwd[k] for k in keys})
+            keys = ("reach_error_mm", "open_loop_error_mm", "reach_error_after_mm", "inverse_error_fingers")
+            rec.update({f"forward_{k}": fwd[k] for k in keys if k in fwd})
         self.history.append(rec)
         return rec
 
@@ -603,7 +615,8 @@ class Trainer:
                 fe, fo = last["forward_reach_error_mm"][..., i], last["forward_open_loop_error_mm"][..., i]
                 fingers[tip]["final"]["forward"] = {"reach_error_mm_mean": float(fe.mean()),
                                                     "reach_error_mm_max": float(fe.max()),
-                                                    "open_loop_error_mm_mean": float(fo.mean())}
+                                                    "open_loop_error_mm_mean": float(fo.mean()),
+                                                    "inverse_error": float(last["forward_inverse_error_fingers"][i])}
         return {
             "plant": self.config.plant,
             "phases": phase_summary(self.history, m),

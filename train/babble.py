@@ -38,7 +38,7 @@ RUN_FILES = (CHECKPOINT, "metrics.json", "center_out.png", "hand.png")
 #: Options that define the run; with ``--resume`` they come from the checkpoint and may not be given.
 RUN_OPTIONS = ("--seed", "--movements", "--batch", "--learner", "--lr", "--switch-after", "--n-basis", "--per-pair",
                "--eval-points", "--device", "--dtype", "--urdf", "--tip", "--base", "--start", "--checkpoint-every",
-               "--mjcf", "--plant", "--hold")
+               "--mjcf", "--plant", "--hold", "--forward-model", "--no-forward-model")
 
 
 def build_parser() -> ArgumentParser:
@@ -73,6 +73,9 @@ def build_parser() -> ArgumentParser:
                    help="a user plant: a Python file with make_plant(batch) (DESIGN.md, 'Plants')")
     p.add_argument("--hold", type=float, default=d.hold_s, metavar="S",
                    help="command plants: seconds each babbling command is held")
+    p.add_argument("--forward-model", action=argparse.BooleanOptionalAction, default=None,
+                   help="babble a forward model alongside G and measure its damped inverse at the end (default: on "
+                        "for command plants, off for a URDF)")
     p.add_argument("--tip", default=None, metavar="T1,T2,...",
                    help="tip links, comma-separated (default: the Shadow fingertips the URDF has)")
     p.add_argument("--base", default=None, metavar="LINK",
@@ -144,7 +147,7 @@ def _prepare(args, argv: list[str]) -> tuple[Trainer, Path, dict | None]:
         shared_context=not args.per_pair, seed=args.seed, eval_points=args.eval_points, dtype=args.dtype,
         device=args.device, urdf=str(Path(args.urdf).resolve()), tips=tips, base=args.base, start=start,
         checkpoint_every=args.checkpoint_every, plant=kind,
-        model=None if model is None else str(Path(model).resolve()), hold_s=args.hold,
+        model=None if model is None else str(Path(model).resolve()), hold_s=args.hold, forward_model=args.forward_model,
     )
     out = args.out or Path("runs") / time.strftime("%Y%m%d-%H%M%S")
     if out.exists() and not out.is_dir():
@@ -263,6 +266,14 @@ def main(argv: list[str] | None = None) -> int:
     f = summary["final"]
     print(f"final: reach {f['reach_error_mm_mean']:.4f} mm (max {f['reach_error_mm_max']:.4f}), open loop "
           f"{f['open_loop_error_mm_mean']:.3f} mm, inverse error ||JG-I|| {f['inverse_error']:.3f}")
+    if trainer.forward_net is not None:
+        print("forward model (babbled alongside, its damped inverse as the controller): closed loop / open loop (mm), "
+              "||JG-I||")
+        for tip, row in summary["fingers"].items():
+            fw = row["final"].get("forward", {})
+            if fw:
+                print(f"  {tip:<10} {fw['reach_error_mm_mean']:.4f}  {fw['open_loop_error_mm_mean']:.3f}  "
+                      f"{fw['inverse_error']:.3f}")
     if trainer.plant is not None:
         t = summary["timing"]
         print(f"{trainer.plant.kind} plant: per finger, final closed loop mean / max, 1 s later, open loop (mm)")

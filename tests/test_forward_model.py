@@ -1,0 +1,50 @@
+"""The forward model babbled alongside G: it leaves G's run untouched and its damped inverse is a better map."""
+
+from __future__ import annotations
+
+import torch
+
+from cortex_ik.checkpoint import load_checkpoint, plant_and_net, plant_forward_net, save_checkpoint
+from cortex_ik.controllers import ForwardModelController
+from cortex_ik.training import BabbleConfig, Trainer
+
+
+def _run(**kw) -> Trainer:
+    trainer = Trainer(BabbleConfig(movements=2000, eval_points=2, **kw))
+    trainer.run()
+    return trainer
+
+
+def test_a_forward_model_leaves_the_direct_run_bit_for_bit_unchanged():
+    plain, with_forward = _run(), _run(forward_model=True)
+    assert plain.forward_net is None and with_forward.forward_net is not None
+    for a, b in zip(plain.history, with_forward.history, strict=True):
+        torch.testing.assert_close(a["reach_error_mm"], b["reach_error_mm"], rtol=0, atol=0)
+        torch.testing.assert_close(a["open_loop_error_mm"], b["open_loop_error_mm"], rtol=0, atol=0)
+    for name, p in plain.net.named_parameters():
+        torch.testing.assert_close(p, dict(with_forward.net.named_parameters())[name], rtol=0, atol=0)
+
+
+def test_the_forward_models_inverse_is_closer_to_the_true_inverse_than_g():
+    trainer = _run(forward_model=True)
+    final = trainer.summary()["fingers"]["rh_fftip"]["final"]
+    forward = final["forward"]
+    assert forward["inverse_error"] < 0.5 * final["inverse_error"]  # ‖JG − I‖: measured 0.08 against 0.45
+    assert forward["open_loop_error_mm_mean"] < 0.5 * final["open_loop_error_mm_mean"]
+    assert forward["reach_error_mm_max"] < 0.01
+
+
+def test_a_user_plant_checkpoint_rebuilds_its_forward_model(tmp_path):
+    trainer = Trainer(BabbleConfig(plant="user", model="examples/user_plant_finger.py", movements=600,
+                                   eval_points=1))
+    trainer.run()
+    save_checkpoint(tmp_path / "c.pt", trainer)
+    ckpt = load_checkpoint(tmp_path / "c.pt")
+    plant, _ = plant_and_net(ckpt, batch=4)
+    fnet = plant_forward_net(ckpt, plant)
+    theta = plant.sense()[0]
+    with torch.no_grad():
+        torch.testing.assert_close(fnet(theta), trainer.forward_net(theta))
+        gain = ForwardModelController(fnet)(theta)  # (4, 1, U, 3): a right inverse of A up to the damping
+        product = fnet(theta) @ gain
+    torch.testing.assert_close(product, torch.eye(3, dtype=product.dtype).expand_as(product), atol=0.05, rtol=0)
