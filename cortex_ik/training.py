@@ -100,8 +100,7 @@ class BabbleConfig:
             raise ValueError(f"plant: expected 'urdf', 'mujoco' or 'user', got {self.plant!r}")
         if self.plant != "urdf" and (not isinstance(self.model, str) or not self.model):
             raise ValueError(f"model: a {self.plant} plant needs its file, got {self.model!r}")
-        for name in ("hold_s",):
-            check_positive(name, getattr(self, name))
+        check_positive("hold_s", self.hold_s)
         check_positive("after_s", self.after_s, allow_zero=True)
         if self.learner not in LEARNERS:
             raise ValueError(f"learner: expected one of {', '.join(LEARNERS)}, got {self.learner!r}")
@@ -353,13 +352,17 @@ class Trainer:
                              shared_context=cfg.shared_context, width=cfg.width,
                              generator=self.generator, device=device, dtype=dtype)
         self.babbler = Babbler(self.hand, cfg.batch, step_rad=cfg.step_rad, generator=self.generator)
-        kwargs = {"lstsq": {"ridge": cfg.ridge}, "lstsq-adam": {"ridge": cfg.ridge, "switch_after": cfg.switch_after}}
-        kwargs = kwargs.get(cfg.learner, {})
-        self.learner = make_learner(cfg.learner, self.net, lr=cfg.lr, **kwargs)
+        self.learner = self._make_learner()
         if cfg.forward_model:
             self._init_forward(self.hand.lower, self.hand.upper, self.hand.joint_mask, self.hand.width, device, dtype)
         self.evaluator = Evaluator(self.hand, q0=self.q0, probe_size=cfg.probe_size)
         self._init_schedule()
+
+    def _make_learner(self):
+        """The config's learner for :attr:`net`."""
+        cfg = self.config
+        kwargs = {"lstsq": {"ridge": cfg.ridge}, "lstsq-adam": {"ridge": cfg.ridge, "switch_after": cfg.switch_after}}
+        return make_learner(cfg.learner, self.net, lr=cfg.lr, **kwargs.get(cfg.learner, {}))
 
     def _init_schedule(self) -> None:
         m, p = self.config.movements, self.config.eval_points
@@ -395,8 +398,7 @@ class Trainer:
                              shared_context=cfg.shared_context, width=cfg.width, generator=self.generator,
                              device=device, dtype=dtype)
         self.babbler = PlantBabbler(self.plant, step=cfg.step_rad, hold_s=cfg.hold_s, generator=self.generator)
-        kwargs = {"lstsq": {"ridge": cfg.ridge}, "lstsq-adam": {"ridge": cfg.ridge, "switch_after": cfg.switch_after}}
-        self.learner = make_learner(cfg.learner, self.net, lr=cfg.lr, **kwargs.get(cfg.learner, {}))
+        self.learner = self._make_learner()
         if cfg.forward_model is not False:
             self._init_forward(self.plant.proprio_lower, self.plant.proprio_upper, self.plant.proprio_mask,
                                self.plant.command_mask.shape[-1], device, dtype)
@@ -464,7 +466,7 @@ class Trainer:
         if self.plant is not None:
             from cortex_ik.plant import check_plant_record
 
-            check_plant_record(state.get("plant") or {}, self.plant)
+            check_plant_record(state.get("plant") or {}, self.plant, self.config.model)
         dev = self.net.w.device
         try:
             self.net.load_state_dict(state["net"])
