@@ -81,15 +81,7 @@ def main(argv: list[str] | None = None) -> int:
                          "command plants, and in eval/reach.py)")
     hand, net, q0 = hand_and_net(ckpt)
     net.eval().requires_grad_(False)
-    if args.tip is None:
-        if hand.n_fingers > 1:
-            raise ValueError(f"--tip: this checkpoint drives {hand.n_fingers} fingers; name one of "
-                             f"{', '.join(hand.tips)}")
-        f = 0
-    elif args.tip not in hand.tips:
-        raise ValueError(f"--tip: {args.tip!r} is not a fingertip of this checkpoint ({', '.join(hand.tips)})")
-    else:
-        f = hand.tips.index(args.tip)
+    f = tip_index(args.tip, hand.tips)
     finger = hand.fingers[f]
     start = q0[f, : finger.n_joints]
     if args.path is not None:
@@ -108,6 +100,17 @@ def main(argv: list[str] | None = None) -> int:
     x = interpolate(result.t, result.x, times.to(result.t))
     write_samples(args.out, times, points.to(x), finger.joint_names, q, x, controller.name)
     return 0
+
+
+def tip_index(tip: str | None, tips: list[str]) -> int:
+    """The finger that follows the path: ``--tip`` (needed when the checkpoint drives several), else the only one."""
+    if tip is None:
+        if len(tips) > 1:
+            raise ValueError(f"--tip: this checkpoint drives {len(tips)} fingers; name one of {', '.join(tips)}")
+        return 0
+    if tip not in tips:
+        raise ValueError(f"--tip: {tip!r} is not a fingertip of this checkpoint ({', '.join(tips)})")
+    return tips.index(tip)
 
 
 def write_samples(out: Path, times: torch.Tensor, points: torch.Tensor, names: list[str], values: torch.Tensor,
@@ -136,15 +139,7 @@ def plant_track(args, ckpt: dict) -> int:
 
     plant, net = plant_and_net(ckpt, batch=1)
     net.eval().requires_grad_(False)
-    if args.tip is None:
-        if plant.n_fingers > 1:
-            raise ValueError(f"--tip: this checkpoint drives {plant.n_fingers} fingers; name one of "
-                             f"{', '.join(plant.tips)}")
-        f = 0
-    elif args.tip not in plant.tips:
-        raise ValueError(f"--tip: {args.tip!r} is not a fingertip of this checkpoint ({', '.join(plant.tips)})")
-    else:
-        f = plant.tips.index(args.tip)
+    f = tip_index(args.tip, plant.tips)
     if args.tool is not None:
         raise ValueError("--tool: not supported on a physics plant; clamp, delay, noise and rotation are")
     plant.reset()

@@ -444,3 +444,22 @@ def test_an_interrupted_plant_run_resumed_ends_as_the_uninterrupted_one(tmp_path
     assert babble_script.cli(["--resume", str(cut), "--no-progress"]) == 0
     assert "resumed at 100" in capsys.readouterr().out
     assert _metrics_without_timing(cut) == _metrics_without_timing(whole)
+
+
+def test_track_follows_a_path_in_the_plant_with_perturbations(toy_run, tmp_path, capsys):
+    track_script = load_script(ROOT / "eval" / "track.py", "_plant_cli_track")
+    out = tmp_path / "track.csv"
+    args = ["--checkpoint", str(toy_run / "checkpoint.pt"), "--shape", "circle", "--size", "4", "--frequency", "0.5",
+            "--duration", "2", "--out", str(out)]
+    assert track_script.cli(args) == 0, capsys.readouterr().err
+    assert "mujoco plant" in capsys.readouterr().out
+    header, rows = read_rows(out)
+    assert header == ["t", "x", "y", "z", "A_J4", "A_J3", "A_J0", "tip_x", "tip_y", "tip_z", "error_mm"]
+    late = [float(r["error_mm"]) for r in rows if float(r["t"]) > 0.5]
+    assert late and max(late) < 1.0  # a 4 mm circle followed to well under a millimetre
+    clamped = tmp_path / "clamped.csv"
+    assert track_script.cli([*args[:-1], str(clamped), "--clamp", "A_J4", "--delay", "20"]) == 0
+    _, rows = read_rows(clamped)
+    assert len({r["A_J4"] for r in rows}) == 1  # the locked command never moved
+    assert track_script.cli([*args[:-1], str(tmp_path / "x.csv"), "--tool", "0,0,0.01"]) == 2
+    assert "--tool" in capsys.readouterr().err and not (tmp_path / "x.csv").exists()
