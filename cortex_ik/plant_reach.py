@@ -32,7 +32,7 @@ from cortex_ik.controllers import damped_inverse, learned_forward_model
 from cortex_ik.reach import ReachSettings, _vision, go_signal
 
 __all__ = ["PlantReach", "reach_plant", "MappedJacobianController", "urdf_controller", "simulator_controller",
-           "PathTarget", "OPEN_LOOP_SETTLE_S", "LEAD_S"]
+           "PathTarget", "measure_lag", "OPEN_LOOP_SETTLE_S", "LEAD_S"]
 
 #: Seconds an open-loop movement holds its last command before its error is read (servo lag).
 OPEN_LOOP_SETTLE_S = 0.5
@@ -203,6 +203,31 @@ class PathTarget:
         return "path"
 
 
+@torch.no_grad()
+def measure_lag(plant, *, step: float = 0.05, seconds: float = 0.5) -> torch.Tensor:
+    """(F,) each finger's servo time constant, seconds, from sensing alone: the time its fingertip takes to cover
+    1 − 1/e of the way after a step of every command by ``step`` from rest at the start (a first-order fit).
+
+    Uses a one-instance copy of the plant (its own state; the caller's plant is not moved).
+    """
+    probe = plant.with_batch(1) if plant.batch != 1 else plant
+    probe.reset()
+    dt = float(getattr(probe.raw, "control_period", 0.005))
+    x0 = probe.sense()[1][0]  # (F, 3)
+    c = torch.minimum(probe.start + step * probe.command_mask, probe.command_upper)
+    xs = []
+    for _ in range(max(2, round(seconds / dt))):
+        probe.apply(c, dt)
+        xs.append(probe.sense()[1][0])
+    xs = torch.stack(xs)  # (T, F, 3)
+    final = xs[-1] - x0
+    share = ((xs - x0) * final).sum(-1) / (final * final).sum(-1).clamp_min(1e-18)  # (T, F), 0 → 1
+    reached = share >= 1.0 - math.exp(-1.0)
+    first = torch.where(reached.any(0), reached.double().argmax(0), torch.full_like(reached[0], len(xs) - 1,
+                                                                                    dtype=torch.long))
+    return (first.to(torch.float64) + 1.0) * dt
+
+
 def _command_bounds(plant, perturbations, commands: torch.Tensor):
     """(B, F, U) per-item command bounds: the ranges, with clamped commands locked (and the start moved there)."""
     from cortex_ik.perturb import Clamp
@@ -248,7 +273,7 @@ def _replan(controller, theta: torch.Tensor, gain: torch.Tensor, step: torch.Ten
 def reach_plant(plant, controller, target: torch.Tensor, *, settings: ReachSettings | None = None,
                 start_state=None, start_commands: torch.Tensor | None = None, open_loop: bool = False,
                 after_s: float = 0.0, settle_s: float = OPEN_LOOP_SETTLE_S, lead_s: float = LEAD_S,
-                perturbations=(), on_command=None) -> PlantReach:
+                lag_s=None, perturbations=(), on_command=None) -> PlantReach:
     """Reach (B, F, 3) targets in ``plant`` (see the module docstring).
 
     Args:
@@ -264,6 +289,8 @@ def reach_plant(plant, controller, target: torch.Tensor, *, settings: ReachSetti
         settle_s: seconds an open-loop movement holds its last command before its error is read.
         lead_s: the closed loop's look-ahead, seconds (:data:`LEAD_S`; 0: the fingertip as sensed). Off under a
             delay or noise, whose efference-copy estimate already leads the fingertip.
+        lag_s: the servos' time constant, seconds (scalar or (F,); :func:`measure_lag`), for the efference copy
+            under a delay or noise: it then predicts the fingertip as the servos deliver the commands.
         perturbations: :class:`~cortex_ik.perturb.Clamp` (a command locked: its finger's step is re-planned over
             the free commands through the controller's forward model), ``Delay``, ``Noise``, ``Rotate``,
             ``TargetJump``; others are refused.
@@ -299,7 +326,7 @@ def reach_plant(plant, controller, target: torch.Tensor, *, settings: ReachSetti
     else:
         locked = None
     theta, x = plant.sense()
-    vision, rotation = _vision(perturbations, controller, x, dt)
+    vision, rotation = _vision(perturbations, controller, x, dt, lag_s=lag_s)
     # Delayed or noisy vision is filtered through the efference copy, whose forward model moves with the command
     # at once: that estimate already runs ahead of the lagging fingertip, and its velocity would only add noise.
     lead = float(lead_s) if vision is None else 0.0

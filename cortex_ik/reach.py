@@ -201,8 +201,12 @@ def _rate_fn(plant, controller, settings: ReachSettings):
     return lambda q, command, lower, upper: (controller(q) @ command[..., None])[..., 0]
 
 
-def _vision(perturbations, controller, x0: torch.Tensor, dt: float):
-    """The sensing pipeline of the perturbations (None: vision reports the true fingertip), and a rotation."""
+def _vision(perturbations, controller, x0: torch.Tensor, dt: float, *, lag_s=None):
+    """The sensing pipeline of the perturbations (None: vision reports the true fingertip), and a rotation.
+
+    ``lag_s``: a plant's servo time constant (scalar or (F,) per finger, seconds; command plants): the efference copy
+    then predicts the fingertip through a first-order lag of the commands, as the servos deliver them.
+    """
     from cortex_ik.controllers import forward_model
     from cortex_ik.perturb import Delay, Noise, Rotate, Vision
 
@@ -219,8 +223,19 @@ def _vision(perturbations, controller, x0: torch.Tensor, dt: float):
     noise_m = math.sqrt(sum(p.mm**2 for p in noises)) / 1000.0
     generator = torch.Generator().manual_seed(noises[0].seed) if noises else None
 
-    def efference(q, dq):
-        return (forward_model(controller, q) @ dq[..., None])[..., 0]
+    if lag_s is None:
+        def efference(q, dq):
+            return (forward_model(controller, q) @ dq[..., None])[..., 0]
+    else:
+        alpha = 1.0 - torch.exp(-dt / torch.as_tensor(lag_s, dtype=x0.dtype, device=x0.device).clamp_min(1e-6))
+        alpha = alpha.reshape(*alpha.shape, 1) if alpha.ndim else alpha  # (F, 1): per finger
+        pending = {"du": None}  # commanded change the servos have not delivered yet
+
+        def efference(q, dq):
+            du = dq if pending["du"] is None else pending["du"] + dq
+            delivered = alpha * du
+            pending["du"] = du - delivered
+            return (forward_model(controller, q) @ delivered[..., None])[..., 0]
 
     trust = any(not p.efference for p in delays + noises)  # the plain loop: each sample as it comes
     vision = Vision(x0, delay_steps=delay_steps, noise_m=noise_m, generator=generator,

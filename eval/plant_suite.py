@@ -8,7 +8,9 @@ For a checkpoint of ``train/babble.py --mjcf`` or ``--plant`` (the plant is re-c
   closed loop, 3 s (:func:`cortex_ik.plant_reach.reach_plant`).
 * **perturbations** — the evaluation's 18 targets per finger (:class:`cortex_ik.training.PlantEvaluator`) with
   vision delayed 50 and 100 ms, Gaussian vision noise 0.5 mm, the seen displacement rotated 20°, and the second
-  command of the first finger locked at its start (for the Shadow hand rh_A_FFJ3).
+  command of the first finger locked at its start (for the Shadow hand rh_A_FFJ3). Under delay or noise the
+  efference copy runs the commands through each finger's servo lag, measured from a step response
+  (:func:`cortex_ik.plant_reach.measure_lag`), as eval/reach.py does.
 
 Each is measured for the learned map, the learned forward model inverted (``forward``, if the run babbled one) and,
 where the URDF (``--urdf``, default robots/shadow_hand.urdf) has the
@@ -55,7 +57,7 @@ def run(path: Path, out: Path, *, urdf: Path, n_hidden: int, seed: int) -> dict:
     from cortex_ik import perturb as P
     from cortex_ik.checkpoint import load_checkpoint, plant_and_net, plant_forward_net, plant_kind
     from cortex_ik.controllers import DirectController, ForwardModelController
-    from cortex_ik.plant_reach import reach_plant, urdf_controller
+    from cortex_ik.plant_reach import measure_lag, reach_plant, urdf_controller
     from cortex_ik.training import PlantEvaluator
 
     ckpt = load_checkpoint(path)
@@ -84,6 +86,8 @@ def run(path: Path, out: Path, *, urdf: Path, n_hidden: int, seed: int) -> dict:
         res["hidden"][name] = {"all": _stats(r.error_mm),
                                **{tip: _stats(r.error_mm[:, f]) for f, tip in enumerate(plant.tips)}}
     ev = PlantEvaluator(plant)
+    lag = measure_lag(plant)  # the servos' lag from a step response, for the efference copy under delay or noise
+    res["servo_lag_s"] = lag.tolist()
     first = plant.finger_command_names[0]
     locked = first[1] if len(first) > 1 else first[0]
     cases = {"none": [], "delay 50 ms": [P.Delay(50)], "delay 100 ms": [P.Delay(100)],
@@ -92,7 +96,9 @@ def run(path: Path, out: Path, *, urdf: Path, n_hidden: int, seed: int) -> dict:
     for case, perts in cases.items():
         res["perturbations"][case] = {}
         for name, make in controllers.items():
-            r = reach_plant(ev.plant, make(ev.plant), ev.targets, start_state=ev.start_state, perturbations=perts)
+            sensing = any(isinstance(x, (P.Delay, P.Noise)) for x in perts)
+            r = reach_plant(ev.plant, make(ev.plant), ev.targets, start_state=ev.start_state, perturbations=perts,
+                            lag_s=lag if sensing else None)
             row = _stats(r.error_mm)
             row["peak_speed_mps"] = float(r.peak_speed.mean())
             res["perturbations"][case][name] = row

@@ -32,8 +32,11 @@ m/s). ``--controller forward`` (the default there when the run babbled a forward
 inverts the forward model babbled alongside the network, ``direct`` is the DIRECT network G, ``mujoco`` uses the
 simulator's own site Jacobian, ``pinv``/``dls`` the URDF's (``--urdf``, default robots/shadow_hand.urdf), each
 mapped onto the actuators. ``--clamp`` locks an actuator (or the joint servo of a named joint); ``--tool`` is not
-supported there. ``--trace DIR`` (MuJoCo) writes ``meta.json``, ``initial_state.csv`` and ``commands.csv``
-(DESIGN.md): replaying those commands from that state with MuJoCo alone gives the reported fingertips.
+supported there. Under ``--delay`` or ``--noise`` the efference copy runs the commands through each finger's servo
+lag, measured from sensing (a step response, :func:`cortex_ik.plant_reach.measure_lag`), and the default controller
+is ``direct`` (the forward model's larger gains are less stable with delayed vision). ``--trace DIR`` (MuJoCo)
+writes ``meta.json``, ``initial_state.csv`` and ``commands.csv`` (DESIGN.md): replaying those commands from that
+state with MuJoCo alone gives the reported fingertips.
 
 Perturbations, all on the same checkpoint (no re-learning; :mod:`cortex_ik.perturb`): ``--clamp JOINT[=DEG]``
 (repeatable; the joint locked at its start angle or at DEG), ``--tool [TIP:]DX,DY,DZ`` (a rigid tool on the tip
@@ -302,7 +305,7 @@ def plant_main(args, ckpt: dict, targets: torch.Tensor) -> int:
     trace = _Trace(plant) if args.trace is not None else None
     with torch.no_grad():
         result = reach_plant(plant, controller, frames, start_state=state, perturbations=perturbations,
-                             on_command=None if trace is None else trace.record)
+                             lag_s=vision_lag(args, plant), on_command=None if trace is None else trace.record)
     if trace is not None:
         trace.write(args.trace, result)
     atomic_write_bytes(args.out, plant_csv(targets, plant, fingers, result).encode())
@@ -323,8 +326,8 @@ def plant_controller(args, ckpt: dict, plant, net):
     fnet = plant_forward_net(ckpt, plant)
     if fnet is not None:
         fnet.eval().requires_grad_(False)
-    if args.controller is None:  # the most accurate learned controller the run has (docs/physics.md)
-        args.controller = "forward" if fnet is not None else "direct"
+    if args.controller is None:  # the most accurate learned controller for the options given (docs/physics.md)
+        args.controller = "forward" if fnet is not None and not (args.delay or args.noise) else "direct"
     if args.controller == "direct":
         return DirectController(net, forward_net=fnet)  # its efference copy uses the forward model, if babbled
     if args.controller == "forward":
@@ -335,6 +338,14 @@ def plant_controller(args, ckpt: dict, plant, net):
         return simulator_controller(plant)
     urdf = args.urdf or Path(__file__).resolve().parent.parent / "robots" / "shadow_hand.urdf"
     return urdf_controller(plant, urdf, args.controller)
+
+
+def vision_lag(args, plant):
+    """Under ``--delay`` or ``--noise``, each finger's servo lag measured from sensing (:func:`measure_lag`), so that
+    the efference copy predicts the fingertip as the servos deliver the commands; otherwise None."""
+    from cortex_ik.plant_reach import measure_lag
+
+    return measure_lag(plant) if (args.delay or args.noise) else None
 
 
 def plant_perturbations(args, plant) -> list:

@@ -38,7 +38,7 @@ from cortex_ik.controllers import DirectController, DLSController, PinvControlle
 from cortex_ik.tracking import SHAPES, check_path, interpolate, shape_path, track  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from reach import add_perturbation_arguments, plant_controller, plant_perturbations  # noqa: E402  (reach.py's)
+from reach import add_perturbation_arguments, plant_controller, plant_perturbations, vision_lag  # noqa: E402
 
 PROG = "track.py"
 
@@ -157,7 +157,8 @@ def plant_track(args, ckpt: dict) -> int:
     settings = ReachSettings(max_duration=float(times[-1]))
     with torch.no_grad():
         result = reach_plant(plant, controller, path.target(_Start(x0, plant)), settings=settings,
-                             start_state=state, perturbations=[path, *plant_perturbations(args, plant)])
+                             start_state=state, perturbations=[path, *plant_perturbations(args, plant)],
+                             lag_s=vision_lag(args, plant))
     c = interpolate(result.t, plant.unpack_commands(result.commands[:, 0]), times)
     x = interpolate(result.t, result.x[:, 0, f], times)
     write_samples(args.out, times, points, plant.command_names, c, x, f"{controller.name}, {plant.kind} plant")

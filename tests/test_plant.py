@@ -425,3 +425,30 @@ def test_reach_plant_refuses_targets_of_the_wrong_shape():
     plant = Plant(KinematicPlant(hand, 2), "urdf")
     with pytest.raises(ValueError, match=r"target: expected shape \(2, 1, 3\), got \(2, 2, 3\)"):
         reach_plant(plant, urdf_controller(plant, SHADOW_HAND), np.zeros((2, 2, 3)))
+
+
+def test_the_servo_lag_measured_from_sensing_is_the_user_plants_time_constant():
+    from cortex_ik.plant_reach import measure_lag
+
+    plant = make_plant("user", USER_PLANT, 2)
+    lag = measure_lag(plant)  # a first-order servo of τ = 40 ms behind a rate limit
+    assert lag.shape == (1,) and 0.025 <= float(lag[0]) <= 0.07
+
+
+def test_a_lag_aware_efference_copy_reaches_under_delayed_vision():
+    from cortex_ik import perturb as P
+    from cortex_ik.plant_reach import measure_lag
+
+    trainer = Trainer(BabbleConfig(plant="user", model=str(USER_PLANT), movements=1500, eval_points=1))
+    trainer.run()
+    ev = trainer.evaluator
+    ctrl = DirectController(trainer.net, forward_net=trainer.forward_net)
+    lag = measure_lag(ev.plant)
+    errors = {}
+    for name, lag_s in (("plain", None), ("lag-aware", lag)):
+        r = reach_plant(ev.plant, ctrl, ev.targets, start_state=ev.start_state, perturbations=[P.Delay(60)],
+                        lag_s=lag_s)
+        assert bool(torch.isfinite(r.error_mm).all())
+        errors[name] = float(r.error_mm.median())
+    assert errors["lag-aware"] < 0.1  # mm
+    assert errors["lag-aware"] <= errors["plain"] * 1.05
