@@ -35,7 +35,39 @@ def frames(layer, n: int, kind: str, seed: int) -> torch.Tensor:
     return hand.fk(q * hand.joint_mask)
 
 
-def check(path: Path, n: int, seed: int, **options) -> dict:
+def stream(layer, n: int, seed: int, *, compile_layer: bool = False) -> dict:
+    """Frame by frame (B = 1), each solve warm-started from the last answer, along a smooth path: the fingertips of
+    postures interpolated between 8 random near-start postures (the way retargeting runs)."""
+    hand = layer.hand
+    gen = torch.Generator().manual_seed(seed + 1)
+    start = layer._padded(layer.q0)
+    keys = hand.clamp(start + (2 * torch.rand(8, *start.shape, generator=gen, dtype=start.dtype) - 1) * 0.3)
+    s = torch.linspace(0, 7, n, dtype=start.dtype)
+    i = s.floor().long().clamp(max=6)
+    w = (s - i)[:, None, None]
+    target = hand.fk((keys[i] * (1 - w) + keys[i + 1] * w) * hand.joint_mask)  # (n, F, 3)
+    solve = torch.compile(layer, fullgraph=True, dynamic=False) if compile_layer else layer
+    q = layer.q0.clone()
+    errs = []
+    with torch.no_grad():
+        frames = [target[k:k + 1].clone() for k in range(n)]  # (1, F, 3) each, as a stream delivers them
+        for k in range(3):  # warm up (and compile)
+            solve(frames[k], q0=q)
+        t = time.perf_counter()
+        for k in range(n):
+            q = solve(frames[k], q0=q)[0]
+        seconds = time.perf_counter() - t
+        q = layer.q0.clone()
+        for k in range(n):
+            q = solve(frames[k], q0=q)[0]
+            errs.append((hand.fk(layer._padded(q)) - target[k]).norm(dim=-1) * 1000.0)
+    err = torch.cat(errs)
+    within = {f"within_{str(tol).replace('.', '_')}_mm": float((err <= tol).double().mean()) for tol in (0.01, 0.1)}
+    return {**within, "median_mm": float(err.median()), "max_mm": float(err.max()), "frames_per_s": n / seconds,
+            "frames": n}
+
+
+def check(path: Path, n: int, seed: int, *, compile_layer: bool = False, **options) -> dict:
     from cortex_ik import DirectIK
 
     layer = DirectIK.from_checkpoint(path, **options)
@@ -56,6 +88,7 @@ def check(path: Path, n: int, seed: int, **options) -> dict:
         out[kind] = {"within_0_01_mm": float((err <= 0.01).double().mean()),
                      "within_0_1_mm": float((err <= 0.1).double().mean()), "median_mm": float(err.median()),
                      "max_mm": float(err.max()), "frames_per_s": n / best, "frames": n}
+    out["stream"] = stream(layer, min(n, 500), seed, compile_layer=compile_layer)
     return out
 
 
@@ -65,6 +98,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--frames", type=int, default=4096)
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--json", type=Path, default=None)
+    p.add_argument("--compile", action="store_true", help="stream through torch.compile(layer, fullgraph=True)")
     p.add_argument("--solve-steps", type=int, default=None, help="override the default (to compare)")
     p.add_argument("--polish-steps", type=int, default=None, help="override the default (to compare)")
     args = p.parse_args(argv)
@@ -73,11 +107,11 @@ def main(argv: list[str] | None = None) -> int:
     torch.set_num_threads(1)
     options = {k: v for k, v in (("solve_steps", args.solve_steps), ("polish_steps", args.polish_steps))
                if v is not None}
-    rows = [check(c, args.frames, args.seed, **options) for c in args.checkpoint]
+    rows = [check(c, args.frames, args.seed, compile_layer=args.compile, **options) for c in args.checkpoint]
     print(f"{'checkpoint':<34} {'set':<9} {'≤0.01 mm':>9} {'≤0.1 mm':>8} {'median mm':>10} {'max mm':>9} "
           f"{'frames/s':>9}")
     for row in rows:
-        for kind in ("near", "anywhere"):
+        for kind in ("near", "anywhere", "stream"):
             r = row[kind]
             print(f"{row['checkpoint'][-34:]:<34} {kind:<9} {100 * r['within_0_01_mm']:>8.2f}% "
                   f"{100 * r['within_0_1_mm']:>7.2f}% {r['median_mm']:>10.2e} {r['max_mm']:>9.3g} "
