@@ -201,3 +201,17 @@ def test_triangle_vertices_and_side_deviation(finger):
     assert dev["max_deviation_pct"] == pytest.approx(5.0, rel=1e-6)
     with pytest.raises(ValueError, match="side_mm"):
         tri.triangle_vertices(finger, q0, side_mm=10.0)
+
+
+def test_layer_check_measures_the_defaults_on_a_checkpoint(run_dir, tmp_path, capsys):
+    check = load_eval("layer_check")
+    out = tmp_path / "layer.json"
+    assert check.main(["--checkpoint", str(run_dir / "checkpoint.pt"), "--frames", "32", "--json", str(out)]) == 0
+    rows = json.loads(out.read_text())
+    assert rows[0]["solve_steps"] == 3 and rows[0]["polish_steps"] == 3  # the layer's defaults
+    for kind in ("near", "anywhere", "stream"):
+        r = rows[0][kind]
+        assert 0.0 <= r["within_0_01_mm"] <= r["within_0_1_mm"] <= 1.0 and r["frames_per_s"] > 0
+    assert rows[0]["near"]["within_0_01_mm"] > 0.9  # the hybrid lands even a small model's near targets
+    assert "stream" in capsys.readouterr().out
+    assert check.run_cli(check.main, "layer_check.py", ["--checkpoint", str(tmp_path / "none.pt")]) == 2
