@@ -20,6 +20,8 @@ __all__ = [
     "add_io_arguments",
     "checkpoint_path",
     "load_run",
+    "start_of",
+    "mcp_column",
     "save_figure",
     "write_text",
     "write_json",
@@ -64,6 +66,23 @@ def load_run(path: str | Path):
     finger, net = finger_and_net(ckpt)
     net.eval().requires_grad_(False)
     return ckpt, finger, net
+
+def start_of(ckpt: dict, finger):
+    """(n,) the one finger's start posture recorded in the checkpoint (``--start``), rad; the paper's q0 if none."""
+    import torch
+
+    from cortex_ik import protocol
+
+    start = ckpt.get("start_rad")
+    if isinstance(start, torch.Tensor) and start.shape == (finger.n_joints,):
+        return start.to(dtype=finger.lower.dtype)
+    return protocol.start_posture(dtype=finger.lower.dtype)
+
+
+def mcp_column(finger) -> int:
+    """The column of the finger's MCP flexion joint, by name (``…J3``, as the Shadow fingers name it); else 1."""
+    return next((i for i, name in enumerate(finger.joint_names) if name.upper().endswith("J3")), 1)
+
 
 def save_figure(fig, path: str | Path, *, dpi: int = 120) -> Path:
     """Save a matplotlib figure as PNG atomically and close it (:func:`cortex_ik.plotting.save_figure`)."""

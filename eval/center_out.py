@@ -16,7 +16,16 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import torch  # noqa: E402
 
-from _common import ArgumentParser, add_io_arguments, checkpoint_path, load_run, run_cli, save_figure, write_json  # noqa: E402
+from _common import (  # noqa: E402
+    ArgumentParser,
+    add_io_arguments,
+    checkpoint_path,
+    load_run,
+    run_cli,
+    save_figure,
+    start_of,
+    write_json,
+)
 from cortex_ik import protocol  # noqa: E402
 from cortex_ik.figures import center_out_3d, learning_curves  # noqa: E402
 from cortex_ik.plotting import stick_points  # noqa: E402
@@ -61,9 +70,9 @@ def learning_data(history: list[dict], total_movements: int, planes: list[str]) 
 
 
 @torch.no_grad()
-def evaluate(ckpt: dict, finger, net) -> dict:
+def evaluate(ckpt: dict, finger, net, *, q0=None) -> dict:
     """The final centre-out reaches and the learning data of a loaded run (see :func:`learning_data`)."""
-    q0 = protocol.start_posture(dtype=finger.lower.dtype)
+    q0 = protocol.start_posture(dtype=finger.lower.dtype) if q0 is None else q0
     targets = protocol.targets(finger.fk(q0))
     planes = protocol.target_planes()
     result = reach(finger, DirectController(net), targets, q0)
@@ -88,7 +97,7 @@ def run(path: str | Path, out: str | Path) -> dict:
     """
     out = Path(out)
     ckpt, finger, net = load_run(path)
-    data = evaluate(ckpt, finger, net)
+    data = evaluate(ckpt, finger, net, q0=start_of(ckpt, finger))
     res = data["result"]
     figs = {
         "fig2a": save_figure(

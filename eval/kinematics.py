@@ -24,7 +24,16 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import numpy as np  # noqa: E402
 import torch  # noqa: E402
 
-from _common import ArgumentParser, add_io_arguments, checkpoint_path, load_run, run_cli, save_figure, write_json  # noqa: E402
+from _common import (  # noqa: E402
+    ArgumentParser,
+    add_io_arguments,
+    checkpoint_path,
+    load_run,
+    run_cli,
+    save_figure,
+    start_of,
+    write_json,
+)
 from cortex_ik import metrics, protocol  # noqa: E402
 from cortex_ik.figures import kinematics_figure  # noqa: E402
 from cortex_ik.reach import DirectController, reach  # noqa: E402
@@ -62,9 +71,9 @@ def _check_target(target: int, n: int) -> int:
 
 
 @torch.no_grad()
-def evaluate(finger, net) -> dict:
+def evaluate(finger, net, *, q0=None) -> dict:
     """Closed-loop reaches of the 18 centre-out targets with the learned map, and :func:`claims` on them."""
-    q0 = protocol.start_posture(dtype=finger.lower.dtype)
+    q0 = protocol.start_posture(dtype=finger.lower.dtype) if q0 is None else q0
     targets = protocol.targets(finger.fk(q0))
     result = reach(finger, DirectController(net), targets, q0)
     t = result.t.cpu().numpy()
@@ -76,8 +85,8 @@ def run(path: str | Path, out: str | Path, *, target: int = DEFAULT_TARGET) -> d
     """Evaluate the checkpoint at ``path``; write ``fig3_kinematics.png`` and ``kinematics.json`` into ``out``."""
     _check_target(target, 18)
     out = Path(out)
-    _, finger, net = load_run(path)
-    data = evaluate(finger, net)
+    ckpt, finger, net = load_run(path)
+    data = evaluate(finger, net, q0=start_of(ckpt, finger))
     b = target - 1
     res, c = data["result"], data["claims"]
     fit = {k: c["per_movement"][k][b] for k in ("r2", "t0_s", "tau_s")}

@@ -25,7 +25,17 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import torch  # noqa: E402
 
-from _common import ArgumentParser, add_io_arguments, checkpoint_path, load_run, run_cli, save_figure, write_json  # noqa: E402
+from _common import (  # noqa: E402
+    ArgumentParser,
+    add_io_arguments,
+    checkpoint_path,
+    load_run,
+    mcp_column,
+    run_cli,
+    save_figure,
+    start_of,
+    write_json,
+)
 from cortex_ik import protocol  # noqa: E402
 from cortex_ik.figures import singularity_figure  # noqa: E402
 from cortex_ik.reach import DLS_DAMPING_M, DirectController, DLSController, PinvController, reach  # noqa: E402
@@ -106,10 +116,10 @@ def movement_measures(result, best_x, dt: float) -> dict:
 
 
 @torch.no_grad()
-def evaluate(finger, net, *, dt: float = 0.005, damping: float = DLS_DAMPING_M) -> dict:
+def evaluate(finger, net, *, dt: float = 0.005, damping: float = DLS_DAMPING_M, q0=None) -> dict:
     """Reach the Fig. 4A targets with each controller; the measures and the goal verdict."""
     dtype = finger.lower.dtype
-    q0 = protocol.start_posture(dtype=dtype)
+    q0 = protocol.start_posture(dtype=dtype) if q0 is None else q0.to(dtype)
     targets = protocol.singular_targets(dtype=dtype)
     best_x, best_q = best_reachable(finger, targets)
     controllers = {"direct": DirectController(net), "pinv": PinvController(finger),
@@ -134,7 +144,8 @@ def evaluate(finger, net, *, dt: float = 0.005, damping: float = DLS_DAMPING_M) 
     }
     # why a map stalls: each controller's FFJ3 (MCP) row at the learned map's final posture, 2 mm target
     qf = results["direct"].final_q[2:3]
-    rows = {name: c(qf)[0, 1] for name, c in controllers.items()}  # (3,) rad/m per (x, y, z) error
+    mcp = mcp_column(finger)
+    rows = {name: c(qf)[0, mcp] for name, c in controllers.items()}  # (3,) rad/m per (x, y, z) error
     stall = {"posture_rad": qf[0], "direct_ffj3_per_y": float(rows["direct"][1]),
              "direct_ffj3_per_z": float(rows["direct"][2]), "pinv_ffj3_per_y": float(rows["pinv"][1]),
              "pinv_ffj3_per_z": float(rows["pinv"][2]), "dls_ffj3_per_y": float(rows["dls"][1]),
@@ -146,8 +157,8 @@ def evaluate(finger, net, *, dt: float = 0.005, damping: float = DLS_DAMPING_M) 
 def run(path: str | Path, out: str | Path) -> dict:
     """Evaluate the checkpoint at ``path``; write ``fig4a_singularity.png`` and ``singularity.json`` into ``out``."""
     out = Path(out)
-    _, finger, net = load_run(path)
-    data = evaluate(finger, net)
+    ckpt, finger, net = load_run(path)
+    data = evaluate(finger, net, q0=start_of(ckpt, finger))
     fig = singularity_figure(data["results"], TARGET_LABELS, data["best_x"], data["dt"],
                              title="Fig. 4A: reaching into the singular region (same GO-gated loop for all three)")
     numbers = {k: data[k] for k in ("targets", "best_x", "best_q", "measures", "goal", "dt", "damping_m", "stall")}

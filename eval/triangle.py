@@ -25,7 +25,17 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import torch  # noqa: E402
 
-from _common import ArgumentParser, add_io_arguments, checkpoint_path, load_run, run_cli, save_figure, write_json  # noqa: E402
+from _common import (  # noqa: E402
+    ArgumentParser,
+    add_io_arguments,
+    checkpoint_path,
+    load_run,
+    mcp_column,
+    run_cli,
+    save_figure,
+    start_of,
+    write_json,
+)
 from cortex_ik import metrics, protocol  # noqa: E402
 from cortex_ik.figures import triangle_figure  # noqa: E402
 from cortex_ik.plotting import stick_points  # noqa: E402
@@ -53,7 +63,7 @@ def triangle_vertices(finger, q0, *, side_mm: float = DEFAULT_SIDE_MM) -> torch.
         raise ValueError(f"side_mm: every side must be >= {MIN_SIDE_MM} mm; {side_mm} mm gives sides "
                          f"{side_mm:.1f}, {other:.1f}, {other:.1f} mm")
     p0 = finger.fk(q0)
-    flex = finger.jacobian(q0)[:, 1].clone()  # tip velocity per rad of FFJ3 (MCP) flexion
+    flex = finger.jacobian(q0)[:, mcp_column(finger)].clone()  # tip velocity per rad of FFJ3 (MCP) flexion
     flex[0] = 0.0  # flexion stays in the middle plane
     flex = flex / flex.norm()
     ex = torch.zeros_like(p0)
@@ -84,9 +94,9 @@ def side_deviation(x, a, b) -> dict:
 
 
 @torch.no_grad()
-def evaluate(finger, net, *, side_mm: float = DEFAULT_SIDE_MM) -> dict:
+def evaluate(finger, net, *, side_mm: float = DEFAULT_SIDE_MM, q0=None) -> dict:
     """Drive the loop with the learned map; per-vertex errors and per-side deviations."""
-    q0 = protocol.start_posture(dtype=finger.lower.dtype)
+    q0 = protocol.start_posture(dtype=finger.lower.dtype) if q0 is None else q0
     verts = triangle_vertices(finger, q0, side_mm=side_mm)
     ctrl = DirectController(net)
     q, paths, errors, sides = q0, [], [], []
@@ -110,8 +120,8 @@ def evaluate(finger, net, *, side_mm: float = DEFAULT_SIDE_MM) -> dict:
 def run(path: str | Path, out: str | Path, *, side_mm: float = DEFAULT_SIDE_MM) -> dict:
     """Evaluate the checkpoint at ``path``; write ``fig4b_triangle.png`` and ``triangle.json`` into ``out``."""
     out = Path(out)
-    _, finger, net = load_run(path)
-    data = evaluate(finger, net, side_mm=side_mm)
+    ckpt, finger, net = load_run(path)
+    data = evaluate(finger, net, side_mm=side_mm, q0=start_of(ckpt, finger))
     fig = triangle_figure(data["x"], data["vertices"], front_x=data["front_x"],
                           title="Fig. 4B: triangular loop with the learned map (V0 = p0 → V1 flexion → V2 in the "
                                 "front plane → V0)")

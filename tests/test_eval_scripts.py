@@ -215,3 +215,21 @@ def test_layer_check_measures_the_defaults_on_a_checkpoint(run_dir, tmp_path, ca
     assert rows[0]["near"]["within_0_01_mm"] > 0.9  # the hybrid lands even a small model's near targets
     assert "stream" in capsys.readouterr().out
     assert check.run_cli(check.main, "layer_check.py", ["--checkpoint", str(tmp_path / "none.pt")]) == 2
+
+
+def test_the_paper_scripts_start_where_the_checkpoint_started(tmp_path):
+    import math
+
+    trainer = Trainer(BabbleConfig(movements=300, eval_points=1, probe_size=16, n_basis=16,
+                                   start={"rh_FFJ3": 25.0, "rh_FFJ2": 40.0}))
+    trainer.run()
+    save_checkpoint(tmp_path / "checkpoint.pt", trainer)
+    common = load_eval("_common")
+    ckpt, finger, _ = common.load_run(tmp_path / "checkpoint.pt")
+    start = common.start_of(ckpt, finger)
+    assert math.degrees(float(start[1])) == pytest.approx(25.0) and math.degrees(float(start[2])) == pytest.approx(40.0)
+    assert common.mcp_column(finger) == finger.joint_names.index("rh_FFJ3")
+    data = load_eval("center_out").evaluate(ckpt, finger, trainer.net.finger(0), q0=start)
+    torch.testing.assert_close(data["result"].x[0, 0], finger.fk(start))  # the reaches leave from that posture
+    tri = load_eval("triangle")
+    torch.testing.assert_close(tri.triangle_vertices(finger, start)[0], finger.fk(start))
