@@ -445,7 +445,7 @@ class PlantBabbler:
         du = (2.0 * u - 1.0) * self.step_size * self.plant.command_mask
         outside = (c + du > hi) | (c + du < lo)
         du = torch.where(outside, -du, du)
-        c_next = torch.maximum(torch.minimum(c + du, hi), lo)
+        c_next = self.plant.clamp(c + du)
         du = c_next - c
         self.plant.apply(c_next, self.hold_s)
         theta_next, x_next = self.plant.sense()

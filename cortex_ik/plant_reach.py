@@ -122,31 +122,30 @@ def urdf_controller(plant, urdf, kind: str = "pinv") -> MappedJacobianController
     from cortex_ik.controllers import DLS_DAMPING_M
     from cortex_ik.hand import Hand
 
+    if kind not in ("pinv", "dls"):
+        raise ValueError(f"controller: expected 'pinv' or 'dls' for a URDF baseline, got {kind!r}")
     hand = Hand(urdf, list(plant.tips), dtype=plant.dtype, device=plant.device)
     missing = [n for n in plant.proprio_names if n not in hand.joint_names]
     if missing:
         raise ValueError(f"urdf: {Path(urdf).name} has no joint {missing[0]!r} of this plant; the URDF baselines "
                          "need the plant's joints by name")
     command_map = plant.command_map()
-    urdf_index = torch.tensor([hand.joint_names.index(n) for n in plant.proprio_names])  # (P,) URDF joint of each
+    urdf_index = torch.tensor([hand.joint_names.index(n) for n in plant.proprio_names], device=plant.device)  # (P,)
+    slot_in_finger = hand._slots.to(plant.device)[urdf_index] % hand.width  # (P,) each joint's column in its finger
+    own = [torch.nonzero(torch.as_tensor(plant.proprio_finger == f, device=plant.device)).reshape(-1)
+           for f in range(plant.n_fingers)]  # per finger, its sensed joints (indices into P)
 
     def jacobian(theta: torch.Tensor) -> torch.Tensor:
         flat = plant.unpack_proprio(theta)  # (B, P)
         q_urdf = flat.new_zeros(flat.shape[0], hand.n_joints)
         q_urdf[:, urdf_index] = flat
         jac = hand._jacobian(hand.clamp(hand.unpack(q_urdf)))  # (B, F, 3, W_urdf)
-        cols = jac.reshape(*jac.shape[:-1], -1)  # per finger its own URDF slots
         flat_jac = flat.new_zeros(*jac.shape[:-1], len(plant.proprio_names))  # (B, F, 3, P)
-        slots = hand._slots.to(flat.device)[urdf_index.to(flat.device)]  # (P,) padded URDF slot of each
-        for f in range(plant.n_fingers):
-            mine = torch.nonzero(torch.as_tensor(plant.proprio_finger == f)).reshape(-1).to(flat.device)
-            w = hand.width
-            flat_jac[:, f, :, mine] = cols[:, f, :, (slots[mine] - f * w)]
+        for f, mine in enumerate(own):
+            flat_jac[:, f, :, mine] = jac[:, f, :, slot_in_finger[mine]]
         return plant.pack_jacobian(flat_jac)
 
     damping = DLS_DAMPING_M if kind == "dls" else 0.0
-    if kind not in ("pinv", "dls"):
-        raise ValueError(f"controller: expected 'pinv' or 'dls' for a URDF baseline, got {kind!r}")
     return MappedJacobianController(jacobian, command_map, name=f"urdf-{kind}", damping=damping)
 
 

@@ -262,9 +262,9 @@ class PlantEvaluator:
 
     def _posture_targets(self) -> torch.Tensor:
         gen = torch.Generator().manual_seed(protocol.POSTURE_SEED)
-        lo, hi, start = self.plant.command_lower, self.plant.command_upper, self.plant.start
+        start = self.plant.start
         u = torch.rand(18, *start.shape, generator=gen, dtype=torch.float64).to(start)
-        c = torch.maximum(torch.minimum(start + (2.0 * u - 1.0) * protocol.POSTURE_SPREAD_RAD, hi), lo)
+        c = self.plant.clamp(start + (2.0 * u - 1.0) * protocol.POSTURE_SPREAD_RAD)
         self.plant.set_state(self.start_state)
         self.plant.apply(c * self.plant.command_mask, 1.5)
         return self.plant.sense()[1]
