@@ -1,8 +1,9 @@
-"""The paper's figures from our own runs (Gentili et al. 2011, Fig. 2–4), matplotlib, headless.
+"""Every figure of the library, matplotlib, headless.
 
-Each function takes plain arrays (numpy or torch; positions in metres, times in seconds, angles in rad) and
-returns a matplotlib Figure; the evaluation scripts in ``eval/`` compute the numbers and save the figures.
-Plotted units: millimetres, degrees, mm/s, m/s².
+The paper's figures from our own runs (Gentili et al. 2011, Fig. 2–4) take plain arrays (numpy or torch;
+positions in metres, times in seconds, angles in rad); the evaluation scripts in ``eval/`` compute the numbers and
+save the figures. Fig. 2A (:func:`center_out_3d`) is also the figure of a one-finger run of ``train/babble.py``;
+:func:`hand_figure` is that of a hand's run. Plotted units: millimetres, degrees, mm/s, m/s².
 """
 
 from __future__ import annotations
@@ -13,18 +14,28 @@ matplotlib.use("Agg")
 import matplotlib.pyplot as plt  # noqa: E402
 import numpy as np  # noqa: E402
 
-from cortex_ik.plotting import PLANE_COLOURS  # noqa: E402
-
 __all__ = [
+    "PLANE_COLOURS",
+    "FINGER_COLOURS",
     "JOINT_LABELS",
     "CONTROLLER_COLOURS",
+    "stick_points",
+    "save_figure",
+    "equal_aspect",
     "center_out_3d",
+    "hand_figure",
     "learning_curves",
     "kinematics_figure",
     "singularity_figure",
     "triangle_figure",
 ]
 
+#: Colour per protocol plane.
+PLANE_COLOURS = {"back": "tab:blue", "middle": "tab:green", "front": "tab:red", "all": "tab:purple",
+                 "posture": "tab:purple"}
+#: Colours of a hand's fingers, in tip order.
+FINGER_COLOURS = ("tab:red", "tab:orange", "tab:green", "tab:blue", "tab:purple", "tab:brown", "tab:pink",
+                  "tab:olive", "tab:cyan", "tab:gray")
 #: Joint order everywhere: FFJ4, FFJ3, FFJ2, FFJ1.
 JOINT_LABELS = ("FFJ4 (ab/ad)", "FFJ3 (MCP)", "FFJ2 (PIP)", "FFJ1 (DIP)")
 #: Colour per controller in the comparison figures.
@@ -38,8 +49,38 @@ def _np(a) -> np.ndarray:
     return np.asarray(a, dtype=np.float64)
 
 
-def _equal_3d(ax, pts: np.ndarray) -> None:
-    """Equal data aspect on a 3-D axis around (N, 3) points."""
+def stick_points(finger, q):
+    """(L, 3) numpy positions of every frame origin from the root to the tip at posture ``q`` (n,)."""
+    return finger.frame_points(q).detach().cpu().numpy()
+
+
+def save_figure(fig, path, *, dpi: int = 120, close: bool = True):
+    """Write ``fig`` as a PNG atomically (rendered in memory, then :func:`~cortex_ik.checkpoint.atomic_write_bytes`).
+
+    Returns:
+        The path written.
+    """
+    import io
+    from pathlib import Path
+
+    from cortex_ik.checkpoint import atomic_write_bytes
+
+    buf = io.BytesIO()
+    fig.savefig(buf, dpi=dpi, format="png")
+    atomic_write_bytes(path, buf.getvalue())
+    if close:
+        plt.close(fig)
+    return Path(path)
+
+
+def equal_aspect(ax, pts) -> None:
+    """The same scale on x, y and z of a 3-D axes (millimetres look like millimetres), in a cube around ``pts``.
+
+    Args:
+        ax: a 3-D matplotlib axes.
+        pts: (N, 3) the points the cube must hold (with a 5 % margin), in the axes' units.
+    """
+    pts = _np(pts)
     lo, hi = pts.min(0), pts.max(0)
     centre, half = (lo + hi) / 2, (hi - lo).max() / 2 * 1.05
     for setter, c in zip((ax.set_xlim, ax.set_ylim, ax.set_zlim), centre, strict=True):
@@ -49,7 +90,7 @@ def _equal_3d(ax, pts: np.ndarray) -> None:
 
 def _finish_3d(ax, pts: np.ndarray) -> None:
     """Equal mm scale around ``pts`` (N, 3), the common view, and axis labels."""
-    _equal_3d(ax, pts)
+    equal_aspect(ax, pts)
     ax.view_init(elev=18, azim=-35)
     ax.set_xlabel("x (mm)")
     ax.set_ylabel("y (mm)")
@@ -63,18 +104,19 @@ def center_out_3d(x, target, planes, *, stick=None, title: str = "Centre-out rea
         x: (T, B, 3) fingertip positions, metres.
         target: (B, 3) targets, metres.
         planes: B plane labels ("back", "middle", "front").
-        stick: optional (L, 3) frame origins of the start posture, metres (:func:`cortex_ik.plotting.stick_points`).
+        stick: optional (L, 3) frame origins of the start posture, metres (:func:`stick_points`).
         title: figure title.
 
     Returns:
-        The Figure (palm frame, mm).
+        The Figure (palm frame, mm): the finger with every path, and the paths and targets alone (zoom).
     """
     x, tgt = _np(x) * 1e3, _np(target) * 1e3
     fig = plt.figure(figsize=(13, 6.2))
     panels = [(fig.add_subplot(1, 2, 1, projection="3d"), True), (fig.add_subplot(1, 2, 2, projection="3d"), False)]
     for ax, whole in panels:
         _center_out_axes(ax, x, tgt, planes, stick if whole else None)
-        ax.set_title("finger at q0 and the 18 paths" if whole else "paths and targets (zoom)", fontsize=10)
+        ax.set_title(f"finger at q0 and the {len(planes)} paths" if whole else "paths and targets (zoom)",
+                     fontsize=10)
     panels[1][0].legend(loc="upper left", fontsize=8)
     fig.suptitle(title)
     fig.tight_layout()
@@ -108,6 +150,51 @@ def _center_out_axes(ax, x, tgt, planes, stick) -> None:
         ax.plot(s[:, 0], s[:, 1], s[:, 2], "-o", color="0.35", ms=3, lw=2.5, label="start posture q0")
         pts.append(s)
     _finish_3d(ax, np.concatenate(pts))
+
+
+def hand_figure(hand, result, *, title: str = "Every finger's centre-out reaches"):
+    """The hand at its start posture with every finger's fingertip paths and targets, in 3-D.
+
+    Args:
+        hand: the :class:`~cortex_ik.hand.Hand`.
+        result: a :class:`~cortex_ik.reach.ReachResult` of the hand (every finger reaching its own targets).
+        title: figure title.
+
+    Returns:
+        The matplotlib Figure: a whole-hand view and a view along the palm normal, mm, base frame.
+    """
+    x = result.x.detach().cpu().numpy() * 1000.0  # (T, B, F, 3)
+    tgt = result.target.detach().cpu().numpy() * 1000.0  # (B, F, 3)
+    fingers = getattr(hand, "fingers", None)  # None: a command plant, known only by its sensed fingertips
+    q0 = result.q[0, 0] if fingers is not None else None  # (F, W)
+    fig = plt.figure(figsize=(12.5, 6.0))
+    views = ((18, -60, "whole hand"), (0, -90, "along the base frame's y axis (the Shadow palm side)"))
+    for k, (elev, azim, name) in enumerate(views):
+        ax = fig.add_subplot(1, 2, k + 1, projection="3d")
+        pts = []
+        for f, tip in enumerate(hand.tips):
+            colour = FINGER_COLOURS[f % len(FINGER_COLOURS)]
+            if fingers is not None:
+                finger = fingers[f]
+                stick = stick_points(finger, q0[f, : finger.n_joints]) * 1000.0
+                ax.plot(stick[:, 0], stick[:, 1], stick[:, 2], "-o", color="0.35", ms=2.5, lw=2.0)
+                pts.append(stick)
+            for b in range(x.shape[1]):
+                ax.plot(x[:, b, f, 0], x[:, b, f, 1], x[:, b, f, 2], color=colour, lw=1.0,
+                        label=tip if b == 0 else None)
+            ax.scatter(tgt[:, f, 0], tgt[:, f, 1], tgt[:, f, 2], color=colour, s=10, edgecolors="k", linewidths=0.3)
+            pts += [x[:, :, f].reshape(-1, 3), tgt[:, f]]
+        equal_aspect(ax, np.concatenate(pts))
+        ax.view_init(elev=elev, azim=azim)
+        ax.set_xlabel("x (mm)")
+        ax.set_ylabel("y (mm)")
+        ax.set_zlabel("z (mm)")
+        ax.set_title(name, fontsize=10)
+        if k == 0:
+            ax.legend(loc="upper left", fontsize=8)
+    fig.suptitle(title)
+    fig.tight_layout()
+    return fig
 
 
 def _band(ax, m, mean, sd, colour, label, floor):

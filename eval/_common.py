@@ -85,8 +85,8 @@ def mcp_column(finger) -> int:
 
 
 def save_figure(fig, path: str | Path, *, dpi: int = 120) -> Path:
-    """Save a matplotlib figure as PNG atomically and close it (:func:`cortex_ik.plotting.save_figure`)."""
-    from cortex_ik.plotting import save_figure as _save
+    """Save a matplotlib figure as PNG atomically and close it (:func:`cortex_ik.figures.save_figure`)."""
+    from cortex_ik.figures import save_figure as _save
 
     return _save(fig, path, dpi=dpi)
 

@@ -27,8 +27,7 @@ from _common import (  # noqa: E402
     write_json,
 )
 from cortex_ik import protocol  # noqa: E402
-from cortex_ik.figures import center_out_3d, learning_curves  # noqa: E402
-from cortex_ik.plotting import stick_points  # noqa: E402
+from cortex_ik.figures import center_out_3d, learning_curves, stick_points  # noqa: E402
 from cortex_ik.reach import DirectController, reach  # noqa: E402
 from cortex_ik.training import PAPER_PHASES_MM, phase_summary  # noqa: E402
 

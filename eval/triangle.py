@@ -37,8 +37,7 @@ from _common import (  # noqa: E402
     write_json,
 )
 from cortex_ik import metrics, protocol  # noqa: E402
-from cortex_ik.figures import triangle_figure  # noqa: E402
-from cortex_ik.plotting import stick_points  # noqa: E402
+from cortex_ik.figures import stick_points, triangle_figure  # noqa: E402
 from cortex_ik.reach import DirectController, reach  # noqa: E402
 
 #: Offset of the front plane from the middle plane, metres (DESIGN.md: front plane at x = 0.043).
@@ -75,6 +74,9 @@ def triangle_vertices(finger, q0, *, side_mm: float = DEFAULT_SIDE_MM) -> torch.
 
 def side_deviation(x, a, b) -> dict:
     """Deviation of a path from the straight side a → b.
+
+    Not :func:`cortex_ik.metrics.path_curvature`, which measures from the path's own first-to-last chord: this
+    measures from the commanded side, so a reach that starts or settles off its vertices counts as well.
 
     Args:
         x: (T, 3) path, metres. a, b: (3,) the side's end points, metres.

@@ -111,7 +111,7 @@ def figure(layer: DirectIK, results: dict):
     matplotlib.use("Agg")
     import matplotlib.pyplot as plt
 
-    from cortex_ik.plotting import FINGER_COLOURS
+    from cortex_ik.figures import FINGER_COLOURS
 
     hand = layer.hand
     fig = plt.figure(figsize=(15, 4.2 * len(results)))
@@ -179,7 +179,7 @@ def main(argv=None) -> int:
             lines.append(",".join(cells))
     args.out.mkdir(parents=True, exist_ok=True)
     atomic_write_bytes(args.out / "retarget.csv", ("\n".join(lines) + "\n").encode())
-    from cortex_ik.plotting import save_figure
+    from cortex_ik.figures import save_figure
 
     save_figure(figure(layer, results), args.out / "retarget.png")
     print(f"wrote {args.out / 'retarget.csv'} and {args.out / 'retarget.png'}")

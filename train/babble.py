@@ -179,8 +179,8 @@ def main(argv: list[str] | None = None) -> int:
 
     from tqdm import tqdm
 
+    from cortex_ik.figures import center_out_3d, hand_figure, save_figure, stick_points
     from cortex_ik.logging import RunLogger
-    from cortex_ik.plotting import center_out_figure, hand_figure, save_figure
     from cortex_ik.reach import DirectController, reach
 
     out.mkdir(parents=True, exist_ok=True)
@@ -241,7 +241,9 @@ def main(argv: list[str] | None = None) -> int:
                                              f"{trainer.movements} babbling movements (sensed fingertips)")
         tag, name = "figures/hand", "hand.png"
     elif hand.n_fingers == 1:
-        fig = center_out_figure(final, ev.planes[0], finger=hand.fingers[0], title=title, finger_index=0)
+        finger = hand.fingers[0]
+        stick = stick_points(finger, final.q[0, 0, 0, : finger.n_joints])
+        fig = center_out_3d(final.x[..., 0, :], final.target[..., 0, :], ev.planes[0], stick=stick, title=title)
         tag, name = "figures/center_out", "center_out.png"
     else:
         fig = hand_figure(hand, final, title=f"Every finger's reaches after {trainer.movements} babbling movements")
