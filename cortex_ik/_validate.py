@@ -95,11 +95,25 @@ def check_positive(name: str, value: float, *, allow_zero: bool = False) -> None
         raise ValueError(f"{name}: expected a finite {need} number, got {value!r}")
 
 
-def check_int(name: str, value, *, minimum: int = 1) -> None:
-    """Require an ``int`` (not ``bool``) of at least ``minimum``."""
+def check_interval(name: str, value: float, low: float, high: float, *, open_low: bool = False,
+                   open_high: bool = False) -> None:
+    """Require a real scalar (not ``bool``) in the interval [low, high], open at the ends asked for.
+
+    The message writes the interval as in mathematics, e.g. ``forgetting: expected a value in (0, 1], got 0.0``.
+    """
+    ok = (_is_real_number(value) and (value > low if open_low else value >= low)
+          and (value < high if open_high else value <= high))
+    if not ok:
+        interval = f"{'(' if open_low else '['}{low:g}, {high:g}{')' if open_high else ']'}"
+        raise ValueError(f"{name}: expected a value in {interval}, got {value!r}")
+
+
+def check_int(name: str, value, *, minimum: int = 1) -> int:
+    """Require an ``int`` (not ``bool``) of at least ``minimum`` (0 for a count that may be empty); returns it."""
     if not isinstance(value, int) or isinstance(value, bool) or value < minimum:
         need = "a positive integer" if minimum == 1 else f"an integer >= {minimum}"
         raise ValueError(f"{name}: expected {need}, got {value!r}")
+    return value
 
 
 def _csv_rows(path: Path, name: str) -> list[list[str]]:

@@ -21,7 +21,14 @@ import math
 
 import torch
 
-from cortex_ik._validate import as_float_tensor, check_finite, check_int, check_last_dim, check_positive
+from cortex_ik._validate import (
+    as_float_tensor,
+    check_finite,
+    check_int,
+    check_interval,
+    check_last_dim,
+    check_positive,
+)
 from cortex_ik.direct import DirectNet
 
 __all__ = [
@@ -206,8 +213,7 @@ class LeastSquaresLearner:
         if not isinstance(net, DirectNet):
             raise ValueError(f"net: expected a DirectNet, got {type(net).__name__}")
         check_positive("ridge", ridge)
-        if not (isinstance(forgetting, (int, float)) and not isinstance(forgetting, bool) and 0.0 < forgetting <= 1.0):
-            raise ValueError(f"forgetting: expected a value in (0, 1], got {forgetting!r}")
+        check_interval("forgetting", forgetting, 0.0, 1.0, open_low=True)
         check_positive("adapt_lr", adapt_lr, allow_zero=True)
         self.net, self.ridge, self.forgetting, self.adapt_lr = net, float(ridge), float(forgetting), float(adapt_lr)
         n_out = 1 if net.shared_context else net.n_outputs

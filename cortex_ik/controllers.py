@@ -44,27 +44,35 @@ DLS_DAMPING_M = 0.005
 LEARNED_DAMPING_M = DLS_DAMPING_M
 
 
+def _damped_solve(jac: torch.Tensor, rhs: torch.Tensor, damping: float) -> torch.Tensor:
+    """(JJᵀ + λ²I)⁻¹ rhs, (..., 3, k), for a (..., 3, n) J and a (..., 3, k) right-hand side: the one damped
+    least-squares solve that :func:`damped_step` and :func:`damped_inverse` (and so every caller) share."""
+    eye = torch.eye(jac.shape[-2], dtype=jac.dtype, device=jac.device)
+    return torch.linalg.solve(jac @ jac.transpose(-1, -2) + damping**2 * eye, rhs)  # JJᵀ + λ²I: (..., 3, 3)
+
+
 def damped_step(jac: torch.Tensor, err: torch.Tensor, damping: float) -> torch.Tensor:
-    """The damped least-squares step Jᵀ(JJᵀ + λ²I)⁻¹ e.
+    """The damped least-squares step Jᵀ(JJᵀ + λ²I)⁻¹ e; λ = 0 gives its limit, the pseudoinverse step J⁺ e.
 
     Args:
-        jac: (..., 3, n) Jacobian or forward model, m/rad.
+        jac: (..., 3, n) Jacobian or forward model, m/rad, of any rank (masked columns included).
         err: (..., 3) spatial error or command.
-        damping: λ, metres (> 0, or 0 for an invertible JJᵀ).
+        damping: λ, metres (≥ 0).
 
     Returns:
         (..., n) joint step.
     """
-    eye = torch.eye(jac.shape[-2], dtype=jac.dtype, device=jac.device)
-    jjt = jac @ jac.transpose(-1, -2) + damping**2 * eye  # (..., 3, 3)
-    return (jac.transpose(-1, -2) @ torch.linalg.solve(jjt, err[..., None]))[..., 0]
+    if damping == 0.0:
+        return (torch.linalg.pinv(jac) @ err[..., None])[..., 0]
+    return (jac.transpose(-1, -2) @ _damped_solve(jac, err[..., None], damping))[..., 0]
 
 
 def damped_inverse(jac: torch.Tensor, damping: float) -> torch.Tensor:
     """The damped least-squares inverse Jᵀ(JJᵀ + λ²I)⁻¹, (..., n, 3), of a (..., 3, n) Jacobian or forward model
-    (λ in metres; the matrix form of :func:`damped_step`)."""
-    eye = torch.eye(jac.shape[-2], dtype=jac.dtype, device=jac.device)
-    return torch.linalg.solve(jac @ jac.transpose(-1, -2) + damping**2 * eye, jac).transpose(-1, -2)
+    (λ ≥ 0 in metres, 0 giving the pseudoinverse J⁺; the matrix form of :func:`damped_step`)."""
+    if damping == 0.0:
+        return torch.linalg.pinv(jac)
+    return _damped_solve(jac, jac, damping).transpose(-1, -2)  # (JJᵀ + λ²I) is symmetric
 
 
 def learned_forward_model(gain: torch.Tensor) -> torch.Tensor:

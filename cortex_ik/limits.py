@@ -39,8 +39,9 @@ get exactly dθ₀, so away from the limits a wrapped controller is the plain co
 
 Everything is batched with masks: no per-item Python loop; in eager mode one host sync per step skips the
 planning when no joint is blocked (under torch.compile the masks alone decide). The ``"project"`` plans and the
-damped re-plans are smooth in θ, u and the network's parameters (the blocked set itself is piecewise constant);
-the pseudoinverse re-plan uses ``torch.linalg.pinv`` as :class:`~cortex_ik.controllers.PinvController` does.
+damped re-plans are smooth in θ, u and the network's parameters (the blocked set itself is piecewise constant).
+The re-plans are :func:`~cortex_ik.controllers.damped_step` and :func:`~cortex_ik.controllers.damped_inverse`,
+whose λ = 0 is ``torch.linalg.pinv`` as in :class:`~cortex_ik.controllers.PinvController`.
 Shapes follow the plant: (B, n) for a finger, (B, F, W) for a hand.
 """
 
@@ -49,7 +50,7 @@ from __future__ import annotations
 import torch
 
 from cortex_ik._validate import check_int, check_positive
-from cortex_ik.controllers import LEARNED_DAMPING_M, forward_model, replan_damping
+from cortex_ik.controllers import LEARNED_DAMPING_M, damped_inverse, damped_step, forward_model, replan_damping
 
 __all__ = ["LimitAware", "METHODS", "LEARNED_DAMPING_M", "PROJECTION_DAMPING_M", "LIMIT_TOL_RAD"]
 
@@ -135,11 +136,7 @@ class LimitAware:
     def _replan(self, model, free, command) -> torch.Tensor:
         """dθ = S Aᵀ(A S Aᵀ + λ²I)⁻¹ u (λ = 0: (A S)⁺ u), (..., n)."""
         masked = model * free[..., None, :].to(model.dtype)  # (..., 3, n) A·S
-        if self.damping == 0.0:
-            return (torch.linalg.pinv(masked) @ command[..., None])[..., 0]
-        eye = torch.eye(3, dtype=model.dtype, device=model.device)
-        a = masked @ masked.transpose(-1, -2) + self.damping**2 * eye  # (..., 3, 3)
-        return (masked.transpose(-1, -2) @ torch.linalg.solve(a, command[..., None]))[..., 0]
+        return damped_step(masked, command, self.damping)
 
     def _without_locked(self, q: torch.Tensor, gain: torch.Tensor, locked: torch.Tensor) -> torch.Tensor:
         """G for the joints that are not locked: S Aᵀ(A S Aᵀ + λ²I)⁻¹ where an item has a locked joint, else G.
@@ -152,12 +149,7 @@ class LimitAware:
             return gain
         model = self.forward_model(q, gain)  # (..., 3, n)
         masked = model * (~locked)[..., None, :].to(model.dtype)  # (..., 3, n) A·S
-        eye = torch.eye(3, dtype=model.dtype, device=model.device)
-        if self.damping == 0.0:
-            replanned = torch.linalg.pinv(masked)  # (..., n, 3)
-        else:
-            a = masked @ masked.transpose(-1, -2) + self.damping**2 * eye
-            replanned = torch.linalg.solve(a, masked).transpose(-1, -2)  # Aᵀ(AAᵀ + λ²)⁻¹, symmetric a
+        replanned = damped_inverse(masked, self.damping)  # (..., n, 3)
         return torch.where(locked.any(-1)[..., None, None], replanned, gain)
 
     def rate(self, q: torch.Tensor, command: torch.Tensor, gain: torch.Tensor | None = None, *,

@@ -105,10 +105,7 @@ class BabbleConfig:
         if self.learner not in LEARNERS:
             raise ValueError(f"learner: expected one of {', '.join(LEARNERS)}, got {self.learner!r}")
         for name in ("ridge", "width", "step_rad") + (("lr",) if self.lr is not None else ()):
-            value = getattr(self, name)
-            if not (isinstance(value, (int, float)) and not isinstance(value, bool) and math.isfinite(value)
-                    and value > 0):
-                raise ValueError(f"{name}: expected a finite positive number, got {value!r}")
+            check_positive(name, getattr(self, name))
         if not isinstance(self.dtype, str) or self.dtype not in _DTYPES:
             raise ValueError(f"dtype: expected one of {', '.join(_DTYPES)}, got {self.dtype!r}")
         try:

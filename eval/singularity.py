@@ -37,6 +37,7 @@ from _common import (  # noqa: E402
     write_json,
 )
 from cortex_ik import protocol  # noqa: E402
+from cortex_ik.controllers import damped_step  # noqa: E402
 from cortex_ik.figures import singularity_figure  # noqa: E402
 from cortex_ik.reach import DLS_DAMPING_M, DirectController, DLSController, PinvController, reach  # noqa: E402
 
@@ -67,14 +68,12 @@ def best_reachable(finger, target, *, iterations: int = 100, damping: float = 1e
     starts = [protocol.default_start(finger),
               finger.clamp(torch.zeros(n, dtype=finger.lower.dtype)), 0.5 * (finger.lower + finger.upper)]
     best_q, best_d = None, None
-    eye = torch.eye(3, dtype=finger.lower.dtype)
     for s in starts:
         q = s.expand(b, n).clone()
         for _ in range(iterations):
             jac = finger.jacobian(q)  # (B, 3, n)
             err = target - finger.fk(q)  # (B, 3)
-            a = jac @ jac.transpose(-1, -2) + damping**2 * eye
-            q = finger.clamp(q + (jac.transpose(-1, -2) @ torch.linalg.solve(a, err[..., None]))[..., 0])
+            q = finger.clamp(q + damped_step(jac, err, damping))
         d = (target - finger.fk(q)).norm(dim=-1)
         if best_d is None:
             best_q, best_d = q, d

@@ -6,6 +6,7 @@ import pytest
 import torch
 
 from cortex_ik import protocol
+from cortex_ik.controllers import damped_inverse, damped_step
 from cortex_ik.limits import METHODS, LimitAware
 from cortex_ik.reach import DirectController, DLSController, PinvController, go_signal
 
@@ -146,3 +147,28 @@ def test_singular_region_stall_is_gone_and_baselines_stay(finger64):
         assert (peak_aware[list(BEYOND)] <= 1.05 * peak_plain[list(BEYOND)]).all(), (name, peak_aware, peak_plain)
         if name == "learned":  # the plain loop stalls millimetres short: the behaviour this module fixes
             assert ((x_plain - best).norm(dim=-1)[list(BEYOND)] * 1e3 > 2.0).all()
+
+
+@pytest.mark.parametrize("dtype", [torch.float32, torch.float64])
+@pytest.mark.parametrize("batch", [(), (5,), (2, 3)])
+def test_the_damped_solve_is_the_svd_closed_form_and_tends_to_the_pseudoinverse(batch, dtype):
+    # J of rank 2 (a copied column and a masked one, as the re-plans over the free joints see it): the
+    # plain solve of JJᵀ would fail here, while Jᵀ(JJᵀ + λ²I)⁻¹ = V diag(s / (s² + λ²)) Uᵀ and, at λ = 0, J⁺.
+    g = torch.Generator().manual_seed(4)
+    jac = 0.05 * torch.randn(*batch, 3, 4, generator=g, dtype=dtype).double()  # exact in either dtype
+    jac[..., 2], jac[..., 3] = jac[..., 1], 0.0
+    err = torch.randn(*batch, 3, generator=g, dtype=dtype).double()
+    u, s, vh = torch.linalg.svd(jac, full_matrices=False)
+    tol = {torch.float32: 1e-3, torch.float64: 1e-10}[dtype]  # JJᵀ + λ²I has a condition number up to ~10⁴
+    for damping in (0.01, 0.002):
+        expected = vh.transpose(-1, -2) @ torch.diag_embed(s / (s**2 + damping**2)) @ u.transpose(-1, -2)
+        inverse = damped_inverse(jac.to(dtype), damping)  # (..., 4, 3)
+        assert inverse.dtype == dtype
+        torch.testing.assert_close(inverse.double(), expected, rtol=tol, atol=tol)
+        torch.testing.assert_close(damped_step(jac.to(dtype), err.to(dtype), damping).double(),
+                                   (expected @ err[..., None])[..., 0], rtol=tol, atol=tol)
+    torch.testing.assert_close(damped_inverse(jac, 0.0), torch.linalg.pinv(jac))
+    step = damped_step(jac, err, 0.0)  # the least-squares step of least norm
+    torch.testing.assert_close(step, (torch.linalg.pinv(jac) @ err[..., None])[..., 0])
+    torch.testing.assert_close(step[..., 1], step[..., 2])
+    assert torch.equal(step[..., 3], torch.zeros_like(step[..., 3]))
