@@ -39,15 +39,17 @@ from __future__ import annotations
 import copy
 from pathlib import Path
 
+import numpy as np
 import torch
 from torch import nn
 
-from cortex_ik._validate import as_float_tensor, check_finite, check_positive
+from cortex_ik._fused import FUSED_MAX_BATCH, FusedSolve, fused_key
+from cortex_ik._validate import as_float_tensor, check_finite, check_int, check_positive
 from cortex_ik.controllers import damped_step
 from cortex_ik.direct import DirectNet
 from cortex_ik.reach import ReachSettings, check_targets, rollout
 
-__all__ = ["DirectIK", "MODES", "GRADIENTS"]
+__all__ = ["DirectIK", "MODES", "GRADIENTS", "SOLVE_TOL_M"]
 
 #: Accepted ``mode`` values.
 MODES = ("solve", "movement")
@@ -55,10 +57,9 @@ MODES = ("solve", "movement")
 GRADIENTS = ("unrolled", "implicit")
 
 
-def _check_count(name: str, value, *, minimum: int = 0) -> int:
-    if isinstance(value, bool) or not isinstance(value, int) or value < minimum:
-        raise ValueError(f"{name}: expected an int >= {minimum}, got {value!r}")
-    return value
+#: Default ``tol`` of :class:`DirectIK`, metres: a solve without autograd stops once every fingertip is this close.
+#: A thousandth of the 0.01 mm the benchmarks count as solved, and Gauss–Newton's next step would square it anyway.
+SOLVE_TOL_M = 1e-8
 
 
 class DirectIK(nn.Module):
@@ -75,6 +76,13 @@ class DirectIK(nn.Module):
         polish_steps: exact Gauss–Newton (pseudoinverse) steps after them, solve mode (0 = pure DIRECT).
         step_size: α of the solve-mode DIRECT steps.
         damping: λ, metres, of the polishing steps Jᵀ(JJᵀ + λ²I)⁻¹ (tiny: it only guards exact singularity).
+        tol: solve mode without autograd (``torch.no_grad``/``inference_mode``): stop as soon as every fingertip of
+            the batch is within ``tol`` metres of its target (one host sync per step; 0 = run every step). With
+            autograd every step runs, so the differentiated function is fixed; the two answers differ only below
+            ``tol`` at the tip.
+        fused: solve mode without autograd, on the CPU, for batches of at most
+            :data:`~cortex_ik._fused.FUSED_MAX_BATCH` frames: run the same iteration on NumPy arrays
+            (:mod:`cortex_ik._fused`, equal to rounding, several times faster per frame when streaming at B = 1).
         settings: movement mode's loop parameters (:class:`cortex_ik.reach.ReachSettings`, default its defaults);
             its fields may also be given one by one (``dt=``, ``max_duration=``, ``limit_aware=``...).
             ``limit_aware`` plans around joints blocked at a limit as :func:`cortex_ik.reach.reach` does; solve
@@ -105,6 +113,8 @@ class DirectIK(nn.Module):
         polish_steps: int = 3,
         step_size: float = 1.0,
         damping: float = 1e-6,
+        tol: float = SOLVE_TOL_M,
+        fused: bool = True,
         settings: ReachSettings | None = None,
         early_exit: bool = True,
         exit_check_every: int = 10,
@@ -126,12 +136,16 @@ class DirectIK(nn.Module):
         if gradient not in GRADIENTS:
             raise ValueError(f"gradient: expected one of {', '.join(GRADIENTS)}, got {gradient!r}")
         self.gradient = gradient
-        self.solve_steps = _check_count("solve_steps", solve_steps)
-        self.polish_steps = _check_count("polish_steps", polish_steps)
-        self.exit_check_every = _check_count("exit_check_every", exit_check_every, minimum=1)
+        check_int("solve_steps", solve_steps, minimum=0)
+        check_int("polish_steps", polish_steps, minimum=0)
+        check_int("exit_check_every", exit_check_every, minimum=1)
+        self.solve_steps, self.polish_steps, self.exit_check_every = solve_steps, polish_steps, exit_check_every
         check_positive("step_size", step_size)
         check_positive("damping", damping)
-        self.step_size, self.damping = float(step_size), float(damping)
+        check_positive("tol", tol, allow_zero=True)
+        self.step_size, self.damping, self.tol = float(step_size), float(damping), float(tol)
+        self.fused = bool(fused)
+        self._fused_cache: tuple | None = None
         self.settings = (settings or ReachSettings()).with_options(**options)
         self.early_exit = bool(early_exit)
         dtype = dtype or finger.lower.dtype
@@ -238,27 +252,112 @@ class DirectIK(nn.Module):
         target, q, _ = check_targets(self.plant, target, self._padded(q0), dtype=dtype, device=device)
         return target, q, squeeze
 
-    def _polish(self, q: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    @staticmethod
+    def _untaped() -> bool:
+        """Whether this call records no autograd graph and is not being compiled (early exit and fusing allowed)."""
+        return not torch.is_grad_enabled() and not torch.compiler.is_compiling()
+
+    @staticmethod
+    def _done(err: torch.Tensor, tol: float) -> torch.Tensor | None:
+        """(B, *C) which fingertips are within ``tol`` (None when ``tol`` is 0: no early exit)."""
+        return (err * err).sum(-1) <= tol * tol if tol else None
+
+    def _polish(self, q: torch.Tensor, target: torch.Tensor, tol: float = 0.0) -> tuple[torch.Tensor, bool]:
         """One exact Gauss–Newton step q + Jᵀ(JJᵀ + λ²I)⁻¹ (x_T − FK(q)), clamped, over the joints that can move.
 
         A joint on a limit that the step would push further out is left out and the step solved again without it
-        (an active set), so a solution next to a limit is not lost to the clamp.
+        (an active set), so a solution next to a limit is not lost to the clamp. With ``tol`` > 0 a finger whose tip
+        is already within ``tol`` does not move; returns the posture and whether every finger was.
         """
         x, jac = self.plant._fk_and_jacobian(q)  # (B, *C, 3), (B, *C, 3, n)
         err = target - x
+        done = self._done(err, tol)
+        if done is not None and bool(done.all()):
+            return q, True
         dq = damped_step(jac, err, self.damping)
         lower, upper = self.plant.lower, self.plant.upper
         blocked = ((q <= lower) & (dq < 0)) | ((q >= upper) & (dq > 0))  # (B, *C, n)
         dq = damped_step(jac * (~blocked)[..., None, :].to(jac.dtype), err, self.damping)
-        return self.plant.clamp(q + dq)
+        if done is not None:
+            dq = dq.masked_fill(done[..., None], 0.0)
+        return self.plant.clamp(q + dq), False
 
-    def _solve(self, q: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    def _solve(self, q: torch.Tensor, target: torch.Tensor, tol: float = 0.0) -> torch.Tensor:
+        """``solve_steps`` DIRECT steps, then ``polish_steps`` Gauss–Newton steps. With ``tol`` > 0 (the caller's
+        ``tol`` when it records no graph) each finger stops once its tip is within ``tol`` (its later steps are
+        skipped), and the loop once every finger has: a finger's answer does not depend on the rest of the
+        batch."""
+        if self._untaped() and self._fusable(q):
+            return self._solve_fused(q, target, tol)
         for _ in range(self.solve_steps):
             err = target - self.plant._fk(q)  # (B, *C, 3)
-            q = self.plant.clamp(q + self.step_size * (self.net(q) @ err[..., None])[..., 0])
+            done = self._done(err, tol)
+            if done is not None and bool(done.all()):
+                return q
+            dq = self.step_size * (self.net(q) @ err[..., None])[..., 0]
+            if done is not None:
+                dq = dq.masked_fill(done[..., None], 0.0)
+            q = self.plant.clamp(q + dq)
         for _ in range(self.polish_steps):
-            q = self._polish(q, target)
+            q, finished = self._polish(q, target, tol)
+            if finished:
+                break
         return q
+
+    def _fusable(self, q: torch.Tensor) -> bool:
+        """Whether this call takes the fused NumPy solve (:mod:`cortex_ik._fused`)."""
+        return (self.fused and q.device.type == "cpu" and q.shape[0] <= FUSED_MAX_BATCH
+                and getattr(self.plant, "fast", True) and self.net.shared_context
+                and self.net.n_outputs == self.plant.width and q.dtype in (torch.float32, torch.float64))
+
+    def _engine(self) -> FusedSolve:
+        key = (fused_key(self.plant, self.net), self.step_size, self.damping)
+        if self._fused_cache is None or self._fused_cache[0] != key:
+            self._fused_cache = (key, FusedSolve(self.plant, self.net, step_size=self.step_size,
+                                                 damping=self.damping))
+        return self._fused_cache[1]
+
+    def _fused_forward(self, target, q0) -> torch.Tensor | None:
+        """:meth:`forward` of a small, well-formed CPU batch without autograd, checked and solved in NumPy.
+
+        None when anything is unusual (a wrong shape or dtype, a non-finite value, a large batch, a GPU tensor):
+        the general path then runs, and raises its own errors.
+        """
+        dtype = self.q0.dtype
+        if not (isinstance(target, torch.Tensor) and target.dtype == dtype and target.device.type == "cpu"
+                and self.q0.device.type == "cpu"):
+            return None
+        if q0 is None:
+            q0 = self.q0
+        elif not (isinstance(q0, torch.Tensor) and q0.dtype == dtype and q0.device.type == "cpu"):
+            return None
+        item = tuple(self.plant.chain_shape)
+        single = target.ndim == len(item) + 1
+        if tuple(target.shape[-1 - len(item):]) != (*item, 3) or not (single or target.ndim == len(item) + 2):
+            return None
+        n_b = 1 if single else target.shape[0]
+        n = self.n_joints
+        if n_b > FUSED_MAX_BATCH or q0.shape[-1:] != (n,) or q0.ndim > 2 or (q0.ndim == 2 and q0.shape[0] not in
+                                                                              (1, n_b)):
+            return None
+        engine = self._engine()
+        if not self._fusable(q0.new_empty(n_b, 0)):
+            return None
+        t_np = target.detach().numpy().reshape(n_b, engine.n_fingers, 3)
+        q_np = q0.detach().numpy().reshape(-1, n)
+        if not (np.isfinite(t_np).all() and np.isfinite(q_np).all()):
+            return None
+        out = engine.solve_flat(q_np, t_np, self.solve_steps, self.polish_steps, self.tol)
+        out = torch.from_numpy(out)
+        return out[0] if single else out
+
+    def _solve_fused(self, q: torch.Tensor, target: torch.Tensor, tol: float) -> torch.Tensor:
+        engine = self._engine()
+        shape = q.shape
+        q_np = q.detach().numpy().reshape(shape[0], engine.n_fingers, -1)
+        t_np = target.detach().numpy().reshape(shape[0], engine.n_fingers, 3)
+        out = engine.solve(q_np, t_np, self.solve_steps, self.polish_steps, tol)
+        return torch.from_numpy(np.ascontiguousarray(out, dtype=q_np.dtype)).reshape(shape)
 
     def _movement(self, q: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
         every = self.exit_check_every if self.early_exit else 0
@@ -292,8 +391,17 @@ class DirectIK(nn.Module):
             ValueError: wrong shape, non-finite values, or an unknown mode.
         """
         mode = self.mode if mode is None else self._check_mode(mode)
+        if mode == "solve" and self.gradient == "unrolled" and self.fused and self._untaped():
+            q = self._fused_forward(target, q0)
+            if q is not None:
+                return q
         target, q, single = self._inputs(target, q0)
-        run = self._solve if mode == "solve" else self._movement
+        if mode == "solve":
+            tol = self.tol if self._untaped() else 0.0  # decided before the implicit mode's untaped inner loop
+            def run(q, target):
+                return self._solve(q, target, tol)
+        else:
+            run = self._movement
         if self.gradient == "implicit":
             with torch.no_grad():
                 q = run(q, target)

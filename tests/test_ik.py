@@ -193,7 +193,7 @@ def test_unrolled_gradient_matches_finite_differences_where_implicit_does_not(mo
     eye = torch.eye(3, dtype=torch.float64)
     results = {}
     for gradient in ("unrolled", "implicit"):
-        layer = DirectIK(finger, net, gradient=gradient)
+        layer = DirectIK(finger, net, gradient=gradient, tol=0.0)  # no early exit: FD of the differentiated function
         _, grad = dq_dx(layer, targets)
         with torch.no_grad():
             fd = torch.stack([(layer(targets + 1e-7 * e) - layer(targets - 1e-7 * e)) / 2e-7 for e in eye], -1)

@@ -1,0 +1,206 @@
+"""The solve of :class:`cortex_ik.ik.DirectIK` for small batches on the CPU, fused into a few NumPy operations.
+
+Streaming runs the layer one frame at a time (B = 1, warm-started from the last answer). At that size the cost is
+per-operation overhead, not arithmetic: the torch solve issues about 90 kernels a step (FK, the network's factored
+form, the damped solves of the polish), each a few microseconds of dispatch on tensors of 5 × 3 × 3 numbers.
+This module runs the *same* iteration — the same formulas, the same order, the same clamps and active set — on
+NumPy arrays, where an operation on arrays this small costs about a microsecond, with fewer operations:
+
+* the chain's rotations with the fixed offset folded in, R_j exp(q K_j) = R_j + sin q (R_j K_j) + (1 − cos q)
+  (R_j K_j²), so the tip needs one product per joint;
+* the Jacobian's cross products written out;
+* the active set's second damped solve only when some joint is blocked (the torch form always runs it, masking
+  nothing when nothing is blocked — the same numbers);
+* the convergence test after a polish step reads the tip alone, not the tip and the Jacobian.
+
+The answer equals the torch solve's to rounding (tested to 1e-12 rad). :class:`FusedSolve` is built once per set of
+parameters and rebuilt when the network's or the plant's tensors change (their version counters), so training the
+network between calls is safe. It runs only without autograd (``torch.no_grad``/``inference_mode``): the torch
+solve is the differentiable one.
+"""
+
+from __future__ import annotations
+
+import numpy as np
+import torch
+
+__all__ = ["FusedSolve", "FUSED_MAX_BATCH", "fused_key"]
+
+#: Batches up to this many frames take the fused solve (larger ones are arithmetic-bound: torch's batched kernels win).
+FUSED_MAX_BATCH = 16
+
+
+def _np(t: torch.Tensor) -> np.ndarray:
+    return t.detach().cpu().numpy().copy()
+
+
+def fused_key(plant, net) -> tuple:
+    """What a :class:`FusedSolve` was built from: every tensor it copied, by storage and version counter."""
+    geo = plant.geometry
+    tensors = [net.mu, net.raw_sigma, net.w, net.z, plant.lower, plant.upper, geo.rot, geo.pos, geo.axis]
+    if geo.mimic_map_t is not None:
+        tensors += [geo.mimic_map_t, geo.mimic_offset]
+    return tuple((t.data_ptr(), t._version, t.dtype) for t in tensors)
+
+
+class FusedSolve:
+    """The DIRECT + Gauss–Newton solve of one plant and network on NumPy arrays (see the module docstring).
+
+    Args:
+        plant: a fast :class:`~cortex_ik.kinematics.Finger` or a :class:`~cortex_ik.hand.Hand` on the CPU.
+        net: its shared-context :class:`~cortex_ik.direct.DirectNet`, with one output row per joint slot.
+        step_size: α of the DIRECT steps. damping: λ of the polish, metres.
+
+    Postures are (B, F, W) padded arrays (F = 1 for a finger), targets (B, F, 3).
+    """
+
+    def __init__(self, plant, net, *, step_size: float, damping: float):
+        geo = plant.geometry
+        with torch.no_grad():
+            factors = [_np(f) for f in net._factors()]
+        inv2, mu_inv2, mu2, a, zs = factors  # (F, n, K), (F, n, K), (F, 1, K), (F, K, U·3), (F, K, n·U·3)
+        # log A = [θ², θ] @ quad + bias, and [G₀ | H] = φ @ [a | zs] in one product each
+        self.quad = np.concatenate((-0.5 * inv2, mu_inv2), axis=1)  # (F, 2n, K)
+        self.bias = -0.5 * mu2
+        self.blend = np.concatenate((a, zs), axis=-1)  # (F, K, U·3 + n·U·3)
+        self.n_joints, self.n_cols = inv2.shape[1], a.shape[-1]
+        n_f, n_path = geo.axis.shape[0], geo.axis.shape[1]
+        rot, pos = _np(geo.rot), _np(geo.pos)
+        skew, skew2 = _np(geo.skew), _np(geo.skew2)
+        self.n_fingers, self.n_path = n_f, n_path
+        self.lower = _np(plant.lower).reshape(n_f, -1)
+        self.upper = _np(plant.upper).reshape(n_f, -1)
+        self.width = self.lower.shape[-1]
+        self.rotates = bool(geo.rotates)
+        # tip: v ← (R_j + s RK_j + c RK2_j) v + t_j, from the tip back (the offset R_j folded into the rotation)
+        r = rot[:, :n_path] if self.rotates else np.broadcast_to(np.eye(3, dtype=rot.dtype), skew.shape)
+        self.r, self.rk, self.rk2 = r, r @ skew, r @ skew2
+        self.pos = pos  # (F, P, 3)
+        self.pos_col = pos[..., None]  # (F, P, 3, 1)
+        self.tip_col = pos[:, -1, :, None]  # (F, 3, 1)
+        self.skew = skew  # (F, P', 3, 3) K_j = [a_j]×, for the Jacobian's K_j v_{j+1}
+        self.eye = np.eye(3, dtype=rot.dtype)
+        if geo.mimic_map_t is not None:
+            self.mimic, self.mimic_offset = _np(geo.mimic_map_t), _np(geo.mimic_offset)[:, 0]  # (F, W, P'), (F, P')
+            self.mimic_t = self.mimic.swapaxes(-1, -2).copy()  # (F, P', W)
+        else:
+            self.mimic = None
+        mask = getattr(plant, "joint_mask", None)
+        self.slots = (np.flatnonzero(_np(mask).reshape(-1)) if mask is not None
+                      else np.arange(self.width))  # flat (F·W) slot of each actuated joint
+        self.alpha = float(step_size)
+        self.damping2 = float(damping) ** 2
+        self.n_rows = self.n_cols // 3
+
+    # ---------------------------------------------------------------------------------------- kinematics
+    def _angles(self, q: np.ndarray) -> np.ndarray:
+        if self.mimic is None:
+            return q
+        return (q[:, :, None, :] @ self.mimic)[:, :, 0] + self.mimic_offset  # (B, F, P')
+
+    def tip(self, q: np.ndarray) -> np.ndarray:
+        """(B, F, W) → (B, F, 3) fingertips."""
+        qp = self._angles(q)[..., None, None]
+        m = self.r + np.sin(qp) * self.rk + (1.0 - np.cos(qp)) * self.rk2  # (B, F, P', 3, 3)
+        v, pos = self.tip_col, self.pos_col
+        for j in range(self.n_path - 1, -1, -1):
+            v = m[:, :, j] @ v + pos[:, j]
+        return np.broadcast_to(v[..., 0], (q.shape[0], self.n_fingers, 3))
+
+    def tip_and_jacobian(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
+        """(B, F, W) → fingertips (B, F, 3) and Jacobians (B, F, 3, W).
+
+        With M_j = R_j exp(q_j K_j) and v_j = M_j v_{j+1} + t_j the tip in joint j's parent frame (v_0 the tip),
+        ∂p/∂q_j = M_0 ⋯ M_j K_j v_{j+1}: the backward pass of :meth:`tip`, the running products M_0 ⋯ M_j, and
+        two stacked products — the same Jacobian as ``ChainGeometry.tip_and_jacobian``, in fewer operations.
+        """
+        qp = self._angles(q)[..., None, None]
+        m = self.r + np.sin(qp) * self.rk + (1.0 - np.cos(qp)) * self.rk2  # (B, F, P', 3, 3)
+        n_b, n_f, n_path = q.shape[0], self.n_fingers, self.n_path
+        v, pos = np.broadcast_to(self.tip_col, (n_b, n_f, 3, 1)), self.pos_col
+        beyond = [v] * n_path  # beyond[j] = v_{j+1}
+        for j in range(n_path - 1, -1, -1):
+            beyond[j] = v
+            v = m[:, :, j] @ v + pos[:, j]
+        frame = m[:, :, 0]
+        frames = [frame]
+        for j in range(1, n_path):
+            frame = frame @ m[:, :, j]
+            frames.append(frame)
+        cols = np.stack(frames, axis=2) @ (self.skew @ np.stack(beyond, axis=2))  # (B, F, P', 3, 1)
+        jac = cols[..., 0].swapaxes(-1, -2)  # (B, F, 3, P')
+        if self.mimic is not None:
+            jac = jac @ self.mimic_t
+        return v[..., 0], jac
+
+    # --------------------------------------------------------------------------------------------- network
+    def gain(self, q: np.ndarray) -> np.ndarray:
+        """G(θ), (B, F, W) → (B, F, W, 3): the factored form of equation (3), as ``DirectNet._g_factored``."""
+        qf = q.swapaxes(0, 1)  # (F, B, n)
+        log_a = np.concatenate((qf * qf, qf), axis=-1) @ self.quad + self.bias  # (F, B, K)
+        phi = np.exp(log_a - log_a.max(-1, keepdims=True))
+        out = (phi @ self.blend) / phi.sum(-1, keepdims=True)  # (F, B, U·3 + n·U·3)
+        u3 = self.n_cols
+        g = out[..., :u3] + (qf[..., None, :] @ out[..., u3:].reshape(self.n_fingers, -1, self.n_joints, u3))[..., 0, :]
+        return g.swapaxes(0, 1).reshape(q.shape[0], self.n_fingers, self.n_rows, 3)
+
+    # ----------------------------------------------------------------------------------------------- solve
+    def _clamp(self, q: np.ndarray) -> np.ndarray:
+        return np.maximum(np.minimum(q, self.upper), self.lower)
+
+    def _damped(self, jac: np.ndarray, err: np.ndarray) -> np.ndarray:
+        jt = jac.swapaxes(-1, -2)
+        jjt = jac @ jt + self.damping2 * self.eye
+        return (jt @ np.linalg.solve(jjt, err[..., None]))[..., 0]
+
+    def solve_flat(self, q: np.ndarray, target: np.ndarray, solve_steps: int, polish_steps: int,
+                   tol: float) -> np.ndarray:
+        """:meth:`solve` from and to flat (B, n) or (1, n) actuated angles (joint-name order): padded, clamped to the
+        limits, solved, packed. Returns a new (B, n) array."""
+        n_b = target.shape[0]
+        padded = np.zeros((n_b, self.n_fingers * self.width), dtype=q.dtype)
+        padded[:, self.slots] = q
+        q = self._clamp(padded.reshape(n_b, self.n_fingers, self.width))
+        out = self.solve(q, target, solve_steps, polish_steps, tol)
+        return np.ascontiguousarray(out.reshape(n_b, -1)[:, self.slots])
+
+    def solve(self, q: np.ndarray, target: np.ndarray, solve_steps: int, polish_steps: int,
+              tol: float) -> np.ndarray:
+        """:meth:`DirectIK._solve`: ``solve_steps`` DIRECT steps, then ``polish_steps`` Gauss–Newton steps; a finger
+        whose tip is within ``tol`` metres takes no further step, and the loop ends once every finger's is
+        (``tol`` = 0: every step runs)."""
+        tol2 = tol * tol
+        done = None  # (B, F): fingertips within tol, which take no further step
+        for _ in range(solve_steps):
+            err = target - self.tip(q)
+            if tol2:
+                done = (err * err).sum(-1) <= tol2
+                if done.all():
+                    return q
+            dq = self.alpha * (self.gain(q) @ err[..., None])[..., 0]
+            if tol2:
+                dq[done] = 0.0
+            q = self._clamp(q + dq)
+        checked = False  # whether `done` is already that of the current q (tested after the last step)
+        for k in range(polish_steps):
+            x, jac = self.tip_and_jacobian(q)
+            err = target - x
+            if tol2 and not checked:
+                done = (err * err).sum(-1) <= tol2
+                if done.all():
+                    return q
+            dq = self._damped(jac, err)
+            blocked = ((q <= self.lower) & (dq < 0)) | ((q >= self.upper) & (dq > 0))
+            if blocked.any():
+                dq = self._damped(jac * ~blocked[..., None, :], err)
+            if tol2:
+                dq[done] = 0.0
+            q = self._clamp(q + dq)
+            checked = False
+            if tol2 and k + 1 < polish_steps:
+                err = target - self.tip(q)
+                done = (err * err).sum(-1) <= tol2
+                if done.all():
+                    return q
+                checked = True
+        return q

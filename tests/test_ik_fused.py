@@ -1,0 +1,183 @@
+"""DirectIK's untaped solve: the per-finger early exit (``tol``) and the fused NumPy solve for small CPU batches."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+import torch
+
+from cortex_ik import _fused
+from cortex_ik.babbling import Babbler, LeastSquaresLearner
+from cortex_ik.direct import DirectNet
+from cortex_ik.hand import Hand
+from cortex_ik.ik import DirectIK
+from cortex_ik.kinematics import Finger
+
+TOY = Path(__file__).parent / "data" / "toy_hand.urdf"
+
+
+def babble(plant, *, n_basis: int = 32, cycles: int = 30, seed: int = 0) -> DirectNet:
+    gen = torch.Generator().manual_seed(seed)
+    mask = getattr(plant, "joint_mask", None)
+    net = DirectNet(plant.lower, plant.upper, joint_mask=mask, n_basis=n_basis, generator=gen, dtype=torch.float64)
+    babbler = Babbler(plant, 100, generator=gen)
+    learner = LeastSquaresLearner(net, ridge=1e-4)
+    for _ in range(cycles):
+        learner.step(*babbler.cycle())
+    return net
+
+
+@pytest.fixture(scope="module")
+def finger_layer():
+    finger = Finger(dtype=torch.float64)
+    return DirectIK(finger, babble(finger))
+
+
+@pytest.fixture(scope="module")
+def shadow_layer():
+    hand = Hand(dtype=torch.float64)
+    return DirectIK(hand, babble(hand, cycles=20))
+
+
+@pytest.fixture(scope="module")
+def toy_layer():
+    """Two fingers of different joint counts, a mimic joint and base joints: padding and mimic columns."""
+    hand = Hand(TOY, ["a_tip", "b_tip"], dtype=torch.float64)
+    return DirectIK(hand, babble(hand))
+
+
+def frames(layer: DirectIK, n: int, seed: int, radius: float = 0.3) -> torch.Tensor:
+    """(n, *C, 3) reachable targets: the tips of postures within ±radius of the layer's start."""
+    plant = layer.plant
+    gen = torch.Generator().manual_seed(seed)
+    start = layer._padded(layer.q0)
+    q = plant.clamp(start + (2 * torch.rand(n, *start.shape, generator=gen, dtype=start.dtype) - 1) * radius)
+    return plant.fk(q * plant.joint_mask) if hasattr(plant, "joint_mask") else plant.fk(q)
+
+
+def tip_error(layer: DirectIK, q: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
+    return (layer.plant.fk(layer._padded(q)) - target).norm(dim=-1)
+
+
+def solve(layer: DirectIK, target, q0=None, **options):
+    """The layer's answer with the given attributes set for the call (then restored)."""
+    saved = {k: getattr(layer, k) for k in options}
+    try:
+        for k, v in options.items():
+            setattr(layer, k, v)
+        with torch.no_grad():
+            return layer(target, q0)
+    finally:
+        for k, v in saved.items():
+            setattr(layer, k, v)
+
+
+@pytest.mark.parametrize("name", ["finger_layer", "shadow_layer", "toy_layer"])
+@pytest.mark.parametrize("tol", [0.0, 1e-8])
+def test_fused_solve_equals_the_torch_solve(name, tol, request):
+    layer = request.getfixturevalue(name)
+    target = frames(layer, 12, seed=1)
+    starts = layer.q0 + 0.05 * torch.randn(12, layer.n_joints, generator=torch.Generator().manual_seed(2),
+                                           dtype=torch.float64)
+    fused = solve(layer, target, starts, fused=True, tol=tol)
+    plain = solve(layer, target, starts, fused=False, tol=tol)
+    assert fused.shape == plain.shape == (12, layer.n_joints)
+    torch.testing.assert_close(fused, plain, rtol=0, atol=1e-12)
+    # one frame at a time, unbatched: the same answers
+    one = torch.stack([solve(layer, t, s, fused=True, tol=tol) for t, s in zip(target, starts, strict=True)])
+    torch.testing.assert_close(one, plain, rtol=0, atol=1e-12)
+
+
+def test_fused_solve_is_taken_for_small_cpu_batches_only(shadow_layer, monkeypatch):
+    calls = []
+    original = _fused.FusedSolve.solve
+
+    def spy(self, *args):
+        calls.append(args[0].shape[0])
+        return original(self, *args)
+
+    monkeypatch.setattr(_fused.FusedSolve, "solve", spy)
+    small, large = frames(shadow_layer, 3, seed=3), frames(shadow_layer, _fused.FUSED_MAX_BATCH + 1, seed=3)
+    solve(shadow_layer, small)
+    solve(shadow_layer, large)
+    assert calls == [3]
+    shadow_layer(small)  # with autograd: the torch solve, whose graph reaches the network
+    assert calls == [3]
+    solve(shadow_layer, small, fused=False)
+    assert calls == [3]
+
+
+def test_untaped_solve_stops_per_finger_within_tol_and_matches_the_taped_answer(shadow_layer):
+    target = frames(shadow_layer, 64, seed=4)
+    taped = shadow_layer(target).detach()  # every step runs
+    for fused in (True, False):
+        untaped = solve(shadow_layer, target, fused=fused)
+        err = tip_error(shadow_layer, untaped, target)
+        full = tip_error(shadow_layer, taped, target)
+        converged = full <= 1e-9  # where the full run converged, the early exit stopped within tol
+        assert bool(converged.float().mean() > 0.9)
+        assert float(err[converged].max()) <= shadow_layer.tol
+        # the exit only skips steps that move a tip by less than tol
+        assert float((untaped - taped).abs().max()) < 1e-5
+    # tol = 0 runs every step: the untaped answer is the taped one
+    torch.testing.assert_close(solve(shadow_layer, target, tol=0.0), taped, rtol=0, atol=1e-12)
+
+
+def test_a_finger_that_has_converged_does_not_move(shadow_layer):
+    start = shadow_layer.q0
+    here = shadow_layer.plant.fk(shadow_layer._padded(start))  # (F, 3): the start's own fingertips
+    target = here + 4e-9  # within tol of the start, yet a step would still move these fingers
+    target[0] = frames(shadow_layer, 1, seed=5)[0, 0]  # only the first finger has somewhere to go
+    for fused in (True, False):
+        q = solve(shadow_layer, target, start, fused=fused)
+        moved = (shadow_layer._padded(q) - shadow_layer._padded(start)).abs().amax(-1)  # (F,)
+        assert float(moved[0]) > 1e-3
+        assert float(moved[1:].max()) == 0.0
+
+
+def test_the_fused_solve_follows_changed_parameters(finger_layer):
+    target = frames(finger_layer, 4, seed=6)
+    before = solve(finger_layer, target)
+    net = finger_layer.net
+    saved = net.w.detach().clone()
+    try:
+        with torch.no_grad():
+            net.w.mul_(0.5)  # an in-place change, as an optimiser step makes
+        after = solve(finger_layer, target, polish_steps=0)
+        torch.testing.assert_close(after, solve(finger_layer, target, polish_steps=0, fused=False),
+                                   rtol=0, atol=1e-12)
+        assert float((after - before).abs().max()) > 1e-6  # the cached engine was rebuilt
+        with torch.no_grad():
+            net.w.copy_(saved)
+        torch.testing.assert_close(solve(finger_layer, target), before, rtol=0, atol=0)
+    finally:
+        with torch.no_grad():
+            net.w.copy_(saved)
+
+
+def test_float32_layer_fuses_in_float32(finger_layer):
+    layer32 = DirectIK(finger_layer.plant, finger_layer.net, dtype=torch.float32)
+    target = frames(finger_layer, 5, seed=7).float()
+    fused = solve(layer32, target)
+    assert fused.dtype == torch.float32
+    torch.testing.assert_close(fused, solve(layer32, target, fused=False), rtol=0, atol=1e-5)
+
+
+@pytest.mark.parametrize("target, q0, fragment", [
+    (torch.zeros(2, 4, 3, dtype=torch.float64), None, "target: expected shape"),
+    (torch.full((1, 5, 3), float("nan"), dtype=torch.float64), None, "target"),
+    (torch.zeros(1, 5, 3, dtype=torch.float64), torch.zeros(7, dtype=torch.float64), "q0: expected shape"),
+    (torch.zeros(1, 5, 3, dtype=torch.float64), torch.full((22,), float("inf"), dtype=torch.float64), "q0"),
+])
+def test_bad_input_to_the_untaped_solve_is_the_same_one_line_error(shadow_layer, target, q0, fragment):
+    for grad in (False, True):
+        with torch.set_grad_enabled(grad), pytest.raises(ValueError, match=fragment) as info:
+            shadow_layer(target, q0)
+        assert "\n" not in str(info.value)
+
+
+@pytest.mark.parametrize("tol", [-1e-8, float("nan"), "1e-8", True])
+def test_tol_must_be_a_non_negative_number(finger_layer, tol):
+    with pytest.raises(ValueError, match="tol: expected a finite non-negative number"):
+        DirectIK(finger_layer.plant, finger_layer.net, tol=tol)
