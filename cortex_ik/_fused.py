@@ -24,8 +24,10 @@ from __future__ import annotations
 import numpy as np
 import torch
 
-__all__ = ["FusedSolve", "FUSED_MAX_BATCH", "fused_key"]
+__all__ = ["FusedSolve", "FUSED_MAX_BATCH"]
 
+#: κ, 1/m, of the convergence guess e' ≈ κ e² after a Gauss–Newton step (fingers of a few centimetres: about 30).
+_CURVATURE = 30.0
 #: Batches up to this many frames take the fused solve (larger ones are arithmetic-bound: torch's batched kernels win).
 FUSED_MAX_BATCH = 16
 
@@ -34,13 +36,31 @@ def _np(t: torch.Tensor) -> np.ndarray:
     return t.detach().cpu().numpy().copy()
 
 
-def fused_key(plant, net) -> tuple:
-    """What a :class:`FusedSolve` was built from: every tensor it copied, by storage and version counter."""
-    geo = plant.geometry
-    tensors = [net.mu, net.raw_sigma, net.w, net.z, plant.lower, plant.upper, geo.rot, geo.pos, geo.axis]
-    if geo.mimic_map_t is not None:
-        tensors += [geo.mimic_map_t, geo.mimic_offset]
-    return tuple((t.data_ptr(), t._version, t.dtype) for t in tensors)
+def _holder(module, name: str) -> dict:
+    """The dict of ``module`` (parameters or buffers) that holds tensor ``name``."""
+    for store in (module._parameters, module._buffers):
+        if name in store:
+            return store
+    raise AttributeError(f"{type(module).__name__} holds no tensor {name!r}")
+
+
+class _Watch:
+    """Tells whether tensors copied from modules are still those modules' tensors, unchanged.
+
+    Each is checked by identity in its module's own dict and by version counter (bumped by every in-place write:
+    an optimiser step, ``load_state_dict``, ``Tool``/``Growth`` editing the link offsets); moving a module
+    (``.to``) replaces its tensors. Cheaper than reading them back through ``nn.Module.__getattr__``.
+    """
+
+    def __init__(self, pairs):
+        self.entries = [(_holder(m, name), name, getattr(m, name)) for m, name in pairs]
+        self.versions = [t._version for _, _, t in self.entries]
+
+    def current(self) -> bool:
+        for (store, name, tensor), version in zip(self.entries, self.versions, strict=True):
+            if store.get(name) is not tensor or tensor._version != version:
+                return False
+        return True
 
 
 class FusedSolve:
@@ -56,6 +76,12 @@ class FusedSolve:
 
     def __init__(self, plant, net, *, step_size: float, damping: float):
         geo = plant.geometry
+        # the network's parameters, the joint limits and the link offsets (which Tool and Growth edit in place;
+        # the other geometry buffers change only by moving, and then the offsets move too)
+        self._watch = _Watch([(net, "mu"), (net, "raw_sigma"), (net, "w"), (net, "z"), (plant, "lower"),
+                              (plant, "upper"), (geo, "pos")])
+        self.plant, self.net, self.geometry = plant, net, geo
+        self.step_size, self.damping = float(step_size), float(damping)
         with torch.no_grad():
             factors = [_np(f) for f in net._factors()]
         inv2, mu_inv2, mu2, a, zs = factors  # (F, n, K), (F, n, K), (F, 1, K), (F, K, U·3), (F, K, n·U·3)
@@ -72,13 +98,17 @@ class FusedSolve:
         self.upper = _np(plant.upper).reshape(n_f, -1)
         self.width = self.lower.shape[-1]
         self.rotates = bool(geo.rotates)
+        # Joint-major copies, (P', 1, F, ...): joint j's slice of every array is one contiguous (B, F, ...) block.
         # tip: v ← (R_j + s RK_j + c RK2_j) v + t_j, from the tip back (the offset R_j folded into the rotation)
         r = rot[:, :n_path] if self.rotates else np.broadcast_to(np.eye(3, dtype=rot.dtype), skew.shape)
-        self.r, self.rk, self.rk2 = r, r @ skew, r @ skew2
-        self.pos = pos  # (F, P, 3)
-        self.pos_col = pos[..., None]  # (F, P, 3, 1)
-        self.tip_col = pos[:, -1, :, None]  # (F, 3, 1)
-        self.skew = skew  # (F, P', 3, 3) K_j = [a_j]×, for the Jacobian's K_j v_{j+1}
+
+        def joint_major(a: np.ndarray) -> np.ndarray:
+            return np.ascontiguousarray(np.moveaxis(a, 1, 0)[:, None])
+
+        self.r, self.rk, self.rk2 = joint_major(r), joint_major(r @ skew), joint_major(r @ skew2)  # (P', 1, F, 3, 3)
+        self.pos_col = joint_major(pos[..., None])  # (P, 1, F, 3, 1), the tip's offset last
+        self.tip_col = self.pos_col[-1]  # (1, F, 3, 1)
+        self.skew = joint_major(skew)  # K_j = [a_j]×, for the Jacobian's K_j v_{j+1}
         self.eye = np.eye(3, dtype=rot.dtype)
         if geo.mimic_map_t is not None:
             self.mimic, self.mimic_offset = _np(geo.mimic_map_t), _np(geo.mimic_offset)[:, 0]  # (F, W, P'), (F, P')
@@ -86,26 +116,34 @@ class FusedSolve:
         else:
             self.mimic = None
         mask = getattr(plant, "joint_mask", None)
+        self.item = (*plant.chain_shape, 3)  # one frame's target shape
+        self.n_actuated = len(plant.joint_names)
         self.slots = (np.flatnonzero(_np(mask).reshape(-1)) if mask is not None
                       else np.arange(self.width))  # flat (F·W) slot of each actuated joint
         self.alpha = float(step_size)
         self.damping2 = float(damping) ** 2
         self.n_rows = self.n_cols // 3
 
+    def serves(self, plant, net, step_size: float, damping: float) -> bool:
+        """Whether this solve is still that of ``plant`` and ``net`` as they are now (nothing moved or changed)."""
+        return (plant is self.plant and net is self.net and plant.geometry is self.geometry
+                and step_size == self.step_size and damping == self.damping and self._watch.current())
+
     # ---------------------------------------------------------------------------------------- kinematics
-    def _angles(self, q: np.ndarray) -> np.ndarray:
-        if self.mimic is None:
-            return q
-        return (q[:, :, None, :] @ self.mimic)[:, :, 0] + self.mimic_offset  # (B, F, P')
+    def _rotations(self, q: np.ndarray) -> np.ndarray:
+        """(B, F, W) → (P', B, F, 3, 3) every path joint's M_j = R_j exp(q_j K_j), joint-major."""
+        if self.mimic is not None:
+            q = (q[:, :, None, :] @ self.mimic)[:, :, 0] + self.mimic_offset  # (B, F, P') path angles
+        qp = q.transpose(2, 0, 1)[..., None, None]  # (P', B, F, 1, 1)
+        return self.r + np.sin(qp) * self.rk + (1.0 - np.cos(qp)) * self.rk2
 
     def tip(self, q: np.ndarray) -> np.ndarray:
         """(B, F, W) → (B, F, 3) fingertips."""
-        qp = self._angles(q)[..., None, None]
-        m = self.r + np.sin(qp) * self.rk + (1.0 - np.cos(qp)) * self.rk2  # (B, F, P', 3, 3)
+        m = self._rotations(q)
         v, pos = self.tip_col, self.pos_col
         for j in range(self.n_path - 1, -1, -1):
-            v = m[:, :, j] @ v + pos[:, j]
-        return np.broadcast_to(v[..., 0], (q.shape[0], self.n_fingers, 3))
+            v = m[j] @ v + pos[j]
+        return v[..., 0]  # (B, F, 3): m carries the batch axis
 
     def tip_and_jacobian(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(B, F, W) → fingertips (B, F, 3) and Jacobians (B, F, 3, W).
@@ -114,21 +152,18 @@ class FusedSolve:
         ∂p/∂q_j = M_0 ⋯ M_j K_j v_{j+1}: the backward pass of :meth:`tip`, the running products M_0 ⋯ M_j, and
         two stacked products — the same Jacobian as ``ChainGeometry.tip_and_jacobian``, in fewer operations.
         """
-        qp = self._angles(q)[..., None, None]
-        m = self.r + np.sin(qp) * self.rk + (1.0 - np.cos(qp)) * self.rk2  # (B, F, P', 3, 3)
-        n_b, n_f, n_path = q.shape[0], self.n_fingers, self.n_path
-        v, pos = np.broadcast_to(self.tip_col, (n_b, n_f, 3, 1)), self.pos_col
-        beyond = [v] * n_path  # beyond[j] = v_{j+1}
+        m = self._rotations(q)  # (P', B, F, 3, 3)
+        n_path = self.n_path
+        beyond = np.empty((*m.shape[:-1], 1), dtype=m.dtype)  # beyond[j] = v_{j+1}
+        frames = np.empty(m.shape, dtype=m.dtype)  # frames[j] = M_0 ⋯ M_j
+        v, pos = self.tip_col, self.pos_col
         for j in range(n_path - 1, -1, -1):
             beyond[j] = v
-            v = m[:, :, j] @ v + pos[:, j]
-        frame = m[:, :, 0]
-        frames = [frame]
+            v = m[j] @ v + pos[j]
+        frame = frames[0] = m[0]
         for j in range(1, n_path):
-            frame = frame @ m[:, :, j]
-            frames.append(frame)
-        cols = np.stack(frames, axis=2) @ (self.skew @ np.stack(beyond, axis=2))  # (B, F, P', 3, 1)
-        jac = cols[..., 0].swapaxes(-1, -2)  # (B, F, 3, P')
+            frame = frames[j] = frame @ m[j]
+        jac = (frames @ (self.skew @ beyond))[..., 0].transpose(1, 2, 3, 0)  # (B, F, 3, P')
         if self.mimic is not None:
             jac = jac @ self.mimic_t
         return v[..., 0], jac
@@ -154,50 +189,70 @@ class FusedSolve:
         return (jt @ np.linalg.solve(jjt, err[..., None]))[..., 0]
 
     def solve_flat(self, q: np.ndarray, target: np.ndarray, solve_steps: int, polish_steps: int,
-                   tol: float) -> np.ndarray:
+                   tol: float, handoff: float = 0.0) -> np.ndarray:
         """:meth:`solve` from and to flat (B, n) or (1, n) actuated angles (joint-name order): padded, clamped to the
         limits, solved, packed. Returns a new (B, n) array."""
         n_b = target.shape[0]
         padded = np.zeros((n_b, self.n_fingers * self.width), dtype=q.dtype)
         padded[:, self.slots] = q
         q = self._clamp(padded.reshape(n_b, self.n_fingers, self.width))
-        out = self.solve(q, target, solve_steps, polish_steps, tol)
+        out = self.solve(q, target, solve_steps, polish_steps, tol, handoff)
         return np.ascontiguousarray(out.reshape(n_b, -1)[:, self.slots])
 
     def solve(self, q: np.ndarray, target: np.ndarray, solve_steps: int, polish_steps: int,
-              tol: float) -> np.ndarray:
+              tol: float, handoff: float = 0.0) -> np.ndarray:
         """:meth:`DirectIK._solve`: ``solve_steps`` DIRECT steps, then ``polish_steps`` Gauss–Newton steps; a finger
         whose tip is within ``tol`` metres takes no further step, and the loop ends once every finger's is
-        (``tol`` = 0: every step runs)."""
+        (``tol`` = 0: every step runs); with two or more polish steps to come, one within ``handoff`` takes no
+        DIRECT step."""
         tol2 = tol * tol
+        reach2 = max(handoff * handoff if polish_steps >= 2 else 0.0, tol2)  # DIRECT steps only beyond this
         done = None  # (B, F): fingertips within tol, which take no further step
-        for _ in range(solve_steps):
-            err = target - self.tip(q)
-            if tol2:
-                done = (err * err).sum(-1) <= tol2
-                if done.all():
-                    return q
+        jac = None  # the Jacobian at the current q, where already formed
+        for step in range(solve_steps):
+            if step == 0 and reach2 and polish_steps:  # a warm start hands off at once: form J for the polish
+                x, jac = self.tip_and_jacobian(q)
+            else:
+                x = self.tip(q)
+            err = target - x
+            e2 = (err * err).sum(-1)
+            if tol2 and (e2 <= tol2).all():
+                return q
+            if reach2:
+                close = e2 <= reach2
+                if close.all():
+                    break
             dq = self.alpha * (self.gain(q) @ err[..., None])[..., 0]
-            if tol2:
-                dq[done] = 0.0
-            q = self._clamp(q + dq)
+            if reach2:
+                dq[close] = 0.0
+            q, jac = self._clamp(q + dq), None
         checked = False  # whether `done` is already that of the current q (tested after the last step)
         for k in range(polish_steps):
-            x, jac = self.tip_and_jacobian(q)
+            if jac is None:
+                x, jac = self.tip_and_jacobian(q)
             err = target - x
+            e2 = (err * err).sum(-1)
             if tol2 and not checked:
-                done = (err * err).sum(-1) <= tol2
+                done = e2 <= tol2
                 if done.all():
                     return q
+            e2_max = e2.max()
             dq = self._damped(jac, err)
-            blocked = ((q <= self.lower) & (dq < 0)) | ((q >= self.upper) & (dq > 0))
-            if blocked.any():
-                dq = self._damped(jac * ~blocked[..., None, :], err)
             if tol2:
                 dq[done] = 0.0
-            q = self._clamp(q + dq)
-            checked = False
-            if tol2 and k + 1 < polish_steps:
+            moved = q + dq
+            if ((moved < self.lower) | (moved > self.upper)).any():  # else nothing is blocked, nothing clamps
+                blocked = ((q <= self.lower) & (dq < 0)) | ((q >= self.upper) & (dq > 0))
+                if blocked.any():
+                    dq = self._damped(jac * ~blocked[..., None, :], err)
+                    if tol2:
+                        dq[done] = 0.0
+                moved = self._clamp(q + dq)
+            q, jac, checked = moved, None, False
+            # Test the new tip now (cheap: no Jacobian) only where Gauss–Newton's quadratic convergence says it has
+            # probably converged, e' ≈ κ e²; otherwise the next step's tip and Jacobian test it. Either way the same
+            # fingers stop at the same posture: this only picks which pass measures the tip.
+            if tol2 and k + 1 < polish_steps and _CURVATURE * float(e2_max) <= tol:
                 err = target - self.tip(q)
                 done = (err * err).sum(-1) <= tol2
                 if done.all():

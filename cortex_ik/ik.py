@@ -37,19 +37,20 @@ Gradients (``gradient=``):
 from __future__ import annotations
 
 import copy
+import math
 from pathlib import Path
 
 import numpy as np
 import torch
 from torch import nn
 
-from cortex_ik._fused import FUSED_MAX_BATCH, FusedSolve, fused_key
+from cortex_ik._fused import FUSED_MAX_BATCH, FusedSolve
 from cortex_ik._validate import as_float_tensor, check_finite, check_int, check_positive
 from cortex_ik.controllers import damped_step
 from cortex_ik.direct import DirectNet
 from cortex_ik.reach import ReachSettings, check_targets, rollout
 
-__all__ = ["DirectIK", "MODES", "GRADIENTS", "SOLVE_TOL_M"]
+__all__ = ["DirectIK", "MODES", "GRADIENTS", "SOLVE_TOL_M", "HANDOFF_M"]
 
 #: Accepted ``mode`` values.
 MODES = ("solve", "movement")
@@ -60,6 +61,9 @@ GRADIENTS = ("unrolled", "implicit")
 #: Default ``tol`` of :class:`DirectIK`, metres: a solve without autograd stops once every fingertip is this close.
 #: A thousandth of the 0.01 mm the benchmarks count as solved, and Gauss–Newton's next step would square it anyway.
 SOLVE_TOL_M = 1e-8
+#: Default ``handoff`` of :class:`DirectIK`, metres: with polish steps to come, a finger this close to its target takes
+#: no DIRECT step. From 1 mm one Gauss–Newton step leaves about 0.01 mm and the next about 1e-9 m.
+HANDOFF_M = 1e-3
 
 
 class DirectIK(nn.Module):
@@ -80,6 +84,10 @@ class DirectIK(nn.Module):
             the batch is within ``tol`` metres of its target (one host sync per step; 0 = run every step). With
             autograd every step runs, so the differentiated function is fixed; the two answers differ only below
             ``tol`` at the tip.
+        handoff: solve mode with ``polish_steps`` ≥ 2: a finger whose tip is within ``handoff`` metres of its target
+            takes no (further) DIRECT step and goes straight to the Gauss–Newton steps, two of which converge from
+            there (a warm-started stream's frames start that close). 0 = every DIRECT step runs. With fewer polish
+            steps, and in the pure DIRECT solve (``polish_steps=0``), every DIRECT step runs.
         fused: solve mode without autograd, on the CPU, for batches of at most
             :data:`~cortex_ik._fused.FUSED_MAX_BATCH` frames: run the same iteration on NumPy arrays
             (:mod:`cortex_ik._fused`, equal to rounding, several times faster per frame when streaming at B = 1).
@@ -114,6 +122,7 @@ class DirectIK(nn.Module):
         step_size: float = 1.0,
         damping: float = 1e-6,
         tol: float = SOLVE_TOL_M,
+        handoff: float = HANDOFF_M,
         fused: bool = True,
         settings: ReachSettings | None = None,
         early_exit: bool = True,
@@ -143,7 +152,9 @@ class DirectIK(nn.Module):
         check_positive("step_size", step_size)
         check_positive("damping", damping)
         check_positive("tol", tol, allow_zero=True)
-        self.step_size, self.damping, self.tol = float(step_size), float(damping), float(tol)
+        check_positive("handoff", handoff, allow_zero=True)
+        self.step_size, self.damping, self.tol, self.handoff = float(step_size), float(damping), float(tol), \
+            float(handoff)
         self.fused = bool(fused)
         self._fused_cache: tuple | None = None
         self.settings = (settings or ReachSettings()).with_options(**options)
@@ -283,20 +294,30 @@ class DirectIK(nn.Module):
         return self.plant.clamp(q + dq), False
 
     def _solve(self, q: torch.Tensor, target: torch.Tensor, tol: float = 0.0) -> torch.Tensor:
-        """``solve_steps`` DIRECT steps, then ``polish_steps`` Gauss–Newton steps. With ``tol`` > 0 (the caller's
-        ``tol`` when it records no graph) each finger stops once its tip is within ``tol`` (its later steps are
-        skipped), and the loop once every finger has: a finger's answer does not depend on the rest of the
-        batch."""
+        """``solve_steps`` DIRECT steps, then ``polish_steps`` Gauss–Newton steps.
+
+        With two or more polish steps to come, a finger within ``handoff`` of its target takes no (further) DIRECT
+        step: the exact steps converge from there. With ``tol`` > 0 (the caller's ``tol`` when it records no graph)
+        each finger stops once its tip is within ``tol`` (its later steps are skipped), and the loop once every
+        finger has: a finger's answer does not depend on the rest of the batch.
+        """
         if self._untaped() and self._fusable(q):
             return self._solve_fused(q, target, tol)
+        handoff = self.handoff if self.polish_steps >= 2 else 0.0  # one exact step from 1 mm leaves ~0.01 mm
+        reach = max(handoff, tol)  # DIRECT steps only for fingertips farther than this
+        untaped = self._untaped()
         for _ in range(self.solve_steps):
             err = target - self.plant._fk(q)  # (B, *C, 3)
-            done = self._done(err, tol)
-            if done is not None and bool(done.all()):
+            e2 = (err * err).sum(-1)
+            if tol and bool((e2 <= tol * tol).all()):
                 return q
+            if reach:
+                close = e2 <= reach * reach  # (B, *C): these fingers take no DIRECT step
+                if untaped and bool(close.all()):
+                    break
             dq = self.step_size * (self.net(q) @ err[..., None])[..., 0]
-            if done is not None:
-                dq = dq.masked_fill(done[..., None], 0.0)
+            if reach:
+                dq = dq.masked_fill(close[..., None], 0.0)
             q = self.plant.clamp(q + dq)
         for _ in range(self.polish_steps):
             q, finished = self._polish(q, target, tol)
@@ -305,17 +326,29 @@ class DirectIK(nn.Module):
         return q
 
     def _fusable(self, q: torch.Tensor) -> bool:
-        """Whether this call takes the fused NumPy solve (:mod:`cortex_ik._fused`)."""
-        return (self.fused and q.device.type == "cpu" and q.shape[0] <= FUSED_MAX_BATCH
-                and getattr(self.plant, "fast", True) and self.net.shared_context
-                and self.net.n_outputs == self.plant.width and q.dtype in (torch.float32, torch.float64))
+        """Whether a (B, *C, W) batch takes the fused NumPy solve (:mod:`cortex_ik._fused`)."""
+        return q.device.type == "cpu" and q.shape[0] <= FUSED_MAX_BATCH and self._engine() is not None
 
-    def _engine(self) -> FusedSolve:
-        key = (fused_key(self.plant, self.net), self.step_size, self.damping)
-        if self._fused_cache is None or self._fused_cache[0] != key:
-            self._fused_cache = (key, FusedSolve(self.plant, self.net, step_size=self.step_size,
-                                                 damping=self.damping))
-        return self._fused_cache[1]
+    def _engine(self) -> FusedSolve | None:
+        """The fused solve of the current parameters (None where it does not apply: a GPU, a per-pair network...),
+        rebuilt when a tensor it copied has changed."""
+        if not self.fused:
+            return None
+        cache = self._fused_cache
+        if cache is not None and (cache[1] is None and cache[0] == self._fused_id() or
+                                  cache[1] is not None and cache[1].serves(self.plant, self.net, self.step_size,
+                                                                           self.damping)):
+            return cache[1]
+        plant, net = self.plant, self.net
+        ok = (plant.lower.device.type == "cpu" and getattr(plant, "fast", True) and net.shared_context
+              and net.n_outputs == plant.width and plant.lower.dtype in (torch.float32, torch.float64))
+        engine = FusedSolve(plant, net, step_size=self.step_size, damping=self.damping) if ok else None
+        self._fused_cache = (self._fused_id(), engine)
+        return engine
+
+    def _fused_id(self) -> tuple:
+        """What decides whether the fused solve applies at all (for a cached refusal)."""
+        return (id(self.plant), id(self.net), self.plant.lower.device, self.plant.lower.dtype, self.net.w.device)
 
     def _fused_forward(self, target, q0) -> torch.Tensor | None:
         """:meth:`forward` of a small, well-formed CPU batch without autograd, checked and solved in NumPy.
@@ -323,32 +356,33 @@ class DirectIK(nn.Module):
         None when anything is unusual (a wrong shape or dtype, a non-finite value, a large batch, a GPU tensor):
         the general path then runs, and raises its own errors.
         """
-        dtype = self.q0.dtype
-        if not (isinstance(target, torch.Tensor) and target.dtype == dtype and target.device.type == "cpu"
-                and self.q0.device.type == "cpu"):
+        start = self.q0
+        dtype = start.dtype
+        if type(target) is not torch.Tensor or target.dtype != dtype or target.device.type != "cpu":
             return None
         if q0 is None:
-            q0 = self.q0
-        elif not (isinstance(q0, torch.Tensor) and q0.dtype == dtype and q0.device.type == "cpu"):
-            return None
-        item = tuple(self.plant.chain_shape)
-        single = target.ndim == len(item) + 1
-        if tuple(target.shape[-1 - len(item):]) != (*item, 3) or not (single or target.ndim == len(item) + 2):
-            return None
-        n_b = 1 if single else target.shape[0]
-        n = self.n_joints
-        if n_b > FUSED_MAX_BATCH or q0.shape[-1:] != (n,) or q0.ndim > 2 or (q0.ndim == 2 and q0.shape[0] not in
-                                                                              (1, n_b)):
+            q0 = start
+        elif type(q0) is not torch.Tensor or q0.dtype != dtype or q0.device.type != "cpu":
             return None
         engine = self._engine()
-        if not self._fusable(q0.new_empty(n_b, 0)):
+        if engine is None:
             return None
-        t_np = target.detach().numpy().reshape(n_b, engine.n_fingers, 3)
-        q_np = q0.detach().numpy().reshape(-1, n)
-        if not (np.isfinite(t_np).all() and np.isfinite(q_np).all()):
+        shape, item = target.shape, engine.item
+        single = len(shape) == len(item)
+        if shape[len(shape) - len(item):] != item or not (single or len(shape) == len(item) + 1):
             return None
-        out = engine.solve_flat(q_np, t_np, self.solve_steps, self.polish_steps, self.tol)
-        out = torch.from_numpy(out)
+        n_b, n = 1 if single else shape[0], engine.n_actuated
+        if n_b > FUSED_MAX_BATCH or q0.shape[-1] != n or q0.ndim > 2 or (q0.ndim == 2 and q0.shape[0] not in
+                                                                         (1, n_b)):
+            return None
+        if target.requires_grad or q0.requires_grad:
+            return None
+        t_np = target.numpy().reshape(n_b, engine.n_fingers, 3)
+        q_np = q0.numpy().reshape(-1, n)
+        if not math.isfinite(float(t_np.sum()) + float(q_np.sum())):  # a NaN or inf anywhere (or a 1e308 sum)
+            return None
+        out = torch.from_numpy(engine.solve_flat(q_np, t_np, self.solve_steps, self.polish_steps, self.tol,
+                                                 self.handoff))
         return out[0] if single else out
 
     def _solve_fused(self, q: torch.Tensor, target: torch.Tensor, tol: float) -> torch.Tensor:
@@ -356,7 +390,7 @@ class DirectIK(nn.Module):
         shape = q.shape
         q_np = q.detach().numpy().reshape(shape[0], engine.n_fingers, -1)
         t_np = target.detach().numpy().reshape(shape[0], engine.n_fingers, 3)
-        out = engine.solve(q_np, t_np, self.solve_steps, self.polish_steps, tol)
+        out = engine.solve(q_np, t_np, self.solve_steps, self.polish_steps, tol, self.handoff)
         return torch.from_numpy(np.ascontiguousarray(out, dtype=q_np.dtype)).reshape(shape)
 
     def _movement(self, q: torch.Tensor, target: torch.Tensor) -> torch.Tensor:

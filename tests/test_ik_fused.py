@@ -181,3 +181,56 @@ def test_bad_input_to_the_untaped_solve_is_the_same_one_line_error(shadow_layer,
 def test_tol_must_be_a_non_negative_number(finger_layer, tol):
     with pytest.raises(ValueError, match="tol: expected a finite non-negative number"):
         DirectIK(finger_layer.plant, finger_layer.net, tol=tol)
+
+
+@pytest.mark.parametrize("fused", [True, False])
+def test_a_warm_start_within_handoff_skips_the_network_and_still_converges(shadow_layer, fused, monkeypatch):
+    """A stream's frame (the last answer a fraction of a millimetre away) goes straight to the exact steps."""
+    calls = []
+    net = shadow_layer.net
+    original_net = type(net).forward
+
+    def counting_net(self, q):
+        calls.append("net")
+        return original_net(self, q)
+
+    original_gain = _fused.FusedSolve.gain
+
+    def counting_gain(self, q):
+        calls.append("gain")
+        return original_gain(self, q)
+
+    monkeypatch.setattr(type(net), "forward", counting_net)
+    monkeypatch.setattr(_fused.FusedSolve, "gain", counting_gain)
+    start = shadow_layer.q0
+    near = shadow_layer.plant.fk(shadow_layer._padded(start + 0.004))[None]  # tips a fraction of a mm off
+    gap = (near[0] - shadow_layer.plant.fk(shadow_layer._padded(start))).norm(dim=-1)
+    assert float(gap.max()) < shadow_layer.handoff and float(gap.min()) > 1e-5
+    q = solve(shadow_layer, near, start, fused=fused)
+    assert calls == []
+    assert float(tip_error(shadow_layer, q, near).max()) <= shadow_layer.tol
+    # with one polish step, or handoff = 0, the DIRECT steps run
+    solve(shadow_layer, near, start, fused=fused, polish_steps=1)
+    assert len(calls) == shadow_layer.solve_steps
+    calls.clear()
+    solve(shadow_layer, near, start, fused=fused, handoff=0.0)
+    assert len(calls) == shadow_layer.solve_steps
+
+
+def test_a_stream_of_frames_stays_within_tol(shadow_layer):
+    """Frame by frame along a smooth path, each solve warm-started from the last: every fingertip within tol."""
+    plant = shadow_layer.plant
+    start = shadow_layer._padded(shadow_layer.q0)
+    gen = torch.Generator().manual_seed(8)
+    keys = plant.clamp(start + (2 * torch.rand(3, *start.shape, generator=gen, dtype=start.dtype) - 1) * 0.3)
+    s = torch.linspace(0, 2, 120, dtype=start.dtype)
+    i = s.floor().long().clamp(max=1)
+    w = (s - i)[:, None, None]
+    path = plant.fk((keys[i] * (1 - w) + keys[i + 1] * w) * plant.joint_mask)  # (120, F, 3)
+    q = shadow_layer.q0
+    worst = 0.0
+    with torch.no_grad():
+        for frame in path:
+            q = shadow_layer(frame, q0=q)
+            worst = max(worst, float(tip_error(shadow_layer, q, frame).max()))
+    assert worst <= shadow_layer.tol
