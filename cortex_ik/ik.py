@@ -66,6 +66,30 @@ SOLVE_TOL_M = 1e-8
 HANDOFF_M = 1e-3
 
 
+def _gather(out: torch.Tensor, rows: torch.Tensor | None, q: torch.Tensor) -> torch.Tensor:
+    """Every frame's posture: ``out`` with the moving frames ``rows`` replaced by ``q`` (``q`` itself if all move)."""
+    return q if rows is None else out.index_copy(0, rows, q)
+
+
+def _shrink(left: torch.Tensor, out: torch.Tensor, rows: torch.Tensor | None, q: torch.Tensor, *tensors):
+    """Set aside the frames none of whose fingers has a step ``left`` ((b, *C) bool, one host sync).
+
+    Returns None when no frame has one, the same arguments when most still do (a gather costs more than the
+    steps it saves), else (out, rows, q, *tensors) with the finished frames written into ``out`` and dropped
+    from ``rows``, ``q`` and each of ``tensors`` (whose first axis is the frames').
+    """
+    moving = left.reshape(left.shape[0], -1).any(1)  # (b,)
+    n_moving = int(moving.sum())
+    if n_moving == 0:
+        return None
+    if n_moving > 0.75 * moving.shape[0]:
+        return (out, rows, q, *tensors)
+    out = _gather(out, rows, q)
+    keep = moving.nonzero()[:, 0]
+    rows = keep if rows is None else rows[keep]
+    return (out, rows, q[keep], *(x[keep] for x in tensors))
+
+
 class DirectIK(nn.Module):
     """Fingertip targets → joint angles through the learned DIRECT map (see the module docstring).
 
@@ -273,25 +297,21 @@ class DirectIK(nn.Module):
         """(B, *C) which fingertips are within ``tol`` (None when ``tol`` is 0: no early exit)."""
         return (err * err).sum(-1) <= tol * tol if tol else None
 
-    def _polish(self, q: torch.Tensor, target: torch.Tensor, tol: float = 0.0) -> tuple[torch.Tensor, bool]:
+    def _polish(self, q: torch.Tensor, jac: torch.Tensor, err: torch.Tensor,
+                done: torch.Tensor | None) -> torch.Tensor:
         """One exact Gauss–Newton step q + Jᵀ(JJᵀ + λ²I)⁻¹ (x_T − FK(q)), clamped, over the joints that can move.
 
         A joint on a limit that the step would push further out is left out and the step solved again without it
-        (an active set), so a solution next to a limit is not lost to the clamp. With ``tol`` > 0 a finger whose tip
-        is already within ``tol`` does not move; returns the posture and whether every finger was.
+        (an active set), so a solution next to a limit is not lost to the clamp. Fingers marked ``done`` do not
+        move.
         """
-        x, jac = self.plant._fk_and_jacobian(q)  # (B, *C, 3), (B, *C, 3, n)
-        err = target - x
-        done = self._done(err, tol)
-        if done is not None and bool(done.all()):
-            return q, True
         dq = damped_step(jac, err, self.damping)
         lower, upper = self.plant.lower, self.plant.upper
         blocked = ((q <= lower) & (dq < 0)) | ((q >= upper) & (dq > 0))  # (B, *C, n)
         dq = damped_step(jac * (~blocked)[..., None, :].to(jac.dtype), err, self.damping)
         if done is not None:
             dq = dq.masked_fill(done[..., None], 0.0)
-        return self.plant.clamp(q + dq), False
+        return self.plant.clamp(q + dq)
 
     def _solve(self, q: torch.Tensor, target: torch.Tensor, tol: float = 0.0) -> torch.Tensor:
         """``solve_steps`` DIRECT steps, then ``polish_steps`` Gauss–Newton steps.
@@ -299,31 +319,44 @@ class DirectIK(nn.Module):
         With two or more polish steps to come, a finger within ``handoff`` of its target takes no (further) DIRECT
         step: the exact steps converge from there. With ``tol`` > 0 (the caller's ``tol`` when it records no graph)
         each finger stops once its tip is within ``tol`` (its later steps are skipped), and the loop once every
-        finger has: a finger's answer does not depend on the rest of the batch.
+        finger has: a finger's answer does not depend on the rest of the batch. Without autograd, the frames none
+        of whose fingers has a step left are set aside (:func:`_shrink`), so the steps run on the rest only.
         """
         if self._untaped() and self._fusable(q):
             return self._solve_fused(q, target, tol)
         handoff = self.handoff if self.polish_steps >= 2 else 0.0  # one exact step from 1 mm leaves ~0.01 mm
         reach = max(handoff, tol)  # DIRECT steps only for fingertips farther than this
         untaped = self._untaped()
+        out, rows, t = q, None, target  # out: every frame's posture; q, t: those of the frames `rows` still moving
         for _ in range(self.solve_steps):
-            err = target - self.plant._fk(q)  # (B, *C, 3)
-            e2 = (err * err).sum(-1)
-            if tol and bool((e2 <= tol * tol).all()):
-                return q
+            err = t - self.plant._fk(q)  # (b, *C, 3)
+            close = None
             if reach:
-                close = e2 <= reach * reach  # (B, *C): these fingers take no DIRECT step
-                if untaped and bool(close.all()):
-                    break
+                close = (err * err).sum(-1) <= reach * reach  # (b, *C): these fingers take no DIRECT step
+                if untaped:
+                    shrunk = _shrink(~close, out, rows, q, t, err, close)
+                    if shrunk is None:
+                        break
+                    out, rows, q, t, err, close = shrunk
             dq = self.step_size * (self.net(q) @ err[..., None])[..., 0]
-            if reach:
+            if close is not None:
                 dq = dq.masked_fill(close[..., None], 0.0)
             q = self.plant.clamp(q + dq)
+        q = _gather(out, rows, q)
+        out, rows, t = q, None, target
         for _ in range(self.polish_steps):
-            q, finished = self._polish(q, target, tol)
-            if finished:
-                break
-        return q
+            x, jac = self.plant._fk_and_jacobian(q)  # (b, *C, 3), (b, *C, 3, n)
+            err = t - x
+            done = None
+            if tol:
+                done = (err * err).sum(-1) <= tol * tol
+                if untaped:
+                    shrunk = _shrink(~done, out, rows, q, t, err, done, jac)
+                    if shrunk is None:
+                        break
+                    out, rows, q, t, err, done, jac = shrunk
+            q = self._polish(q, jac, err, done)
+        return _gather(out, rows, q)
 
     def _fusable(self, q: torch.Tensor) -> bool:
         """Whether a (B, *C, W) batch takes the fused NumPy solve (:mod:`cortex_ik._fused`)."""

@@ -234,3 +234,30 @@ def test_a_stream_of_frames_stays_within_tol(shadow_layer):
             q = shadow_layer(frame, q0=q)
             worst = max(worst, float(tip_error(shadow_layer, q, frame).max()))
     assert worst <= shadow_layer.tol
+
+
+def test_finished_frames_are_set_aside_without_changing_any_answer(shadow_layer, monkeypatch):
+    """A large batch (the torch solve) in which most frames finish early: the rest iterate alone, same answers."""
+    import cortex_ik.ik as ik
+
+    shrunk = []
+    original = ik._shrink
+
+    def spy(left, out, rows, q, *tensors):
+        result = original(left, out, rows, q, *tensors)
+        if result is not None and result[2].shape[0] < q.shape[0]:
+            shrunk.append(result[2].shape[0])
+        return result
+
+    monkeypatch.setattr(ik, "_shrink", spy)
+    n = 2 * _fused.FUSED_MAX_BATCH + 8
+    start = shadow_layer.q0
+    target = shadow_layer.plant.fk(shadow_layer._padded(start)).expand(n, -1, -1).clone()  # solved at the start
+    far = frames(shadow_layer, n, seed=9)
+    target[::5] = far[::5]  # every fifth frame has somewhere to go
+    target[1::5, 0] = far[1::5, 0] + 0.0005  # and one finger of some others, just within handoff
+    together = solve(shadow_layer, target)
+    assert shrunk, "no frame was set aside"
+    one_by_one = torch.stack([solve(shadow_layer, t) for t in target])  # B = 1: the fused solve
+    torch.testing.assert_close(together, one_by_one, rtol=0, atol=1e-12)
+    torch.testing.assert_close(together[2::5], start.expand(len(target[2::5]), -1), rtol=0, atol=0)
