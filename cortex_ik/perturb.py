@@ -1,23 +1,30 @@
 """Perturbations of the reaching loop: small objects that :func:`cortex_ik.reach.rollout` composes.
 
-Each kind answers one question of the loop, as mink's tasks and limits do for its solver:
+Each perturbation answers the loop's questions through hooks of :class:`Perturbation`, every one a no-op unless a
+subclass overrides it, as mink's tasks and limits answer its solver; the loop calls the hooks and never asks
+what a perturbation is, so a new one is just a class:
 
 * **plant changes** — :meth:`Perturbation.modify_plant`: :class:`Tool` (a rigid tool fixed to a tip link: its end is
   what vision sees and what must reach the target) and :class:`Growth` (every phalanx longer or shorter). The
   network is not re-learned: the controller keeps the map it learned on the bare finger.
-* **joint locks and kicks** — :meth:`Perturbation.start` and :meth:`Perturbation.event`, on the loop's
-  :class:`LoopState`: :class:`Clamp` (a joint locked at its start angle or a given one for the whole reach),
-  :class:`Jam` (locked where it is at a given time), :class:`Push` (a joint displaced at a given time).
-* **imperfect vision** — read by the loop's :class:`Vision`: :class:`Delay` (the fingertip as it was some
-  milliseconds ago), :class:`Noise` (Gaussian, per axis and per control step), :class:`Rotate` (the sensed
-  displacement turned about the base's x axis, as through a prism).
-* **target schedules** — :meth:`Perturbation.target`: :class:`TargetJump` (a double step).
+* **joint locks and kicks** — :meth:`Perturbation.bounds` (the per-item joint bounds in force) and
+  :meth:`Perturbation.event`, on the loop's :class:`LoopState`: :class:`Clamp` (a joint locked at its start angle
+  or a given one for the whole reach), :class:`Jam` (locked where it is at a given time), :class:`Push` (a joint
+  displaced at a given time).
+* **imperfect vision** — :meth:`Perturbation.sensing` (how late and how noisy vision reports the fingertip, which
+  the loop's :class:`Vision` realises and its filter knows), :meth:`Perturbation.observe` (a distortion of each
+  sample that the controller does not know) and :meth:`Perturbation.difference` (the seen difference vector):
+  :class:`Delay` (the fingertip as it was some milliseconds ago), :class:`Noise` (Gaussian, per axis and per
+  control step), :class:`Rotate` (the sensed displacement turned about the base's x axis, as through a prism).
+* **target schedules** — :meth:`Perturbation.target`: :class:`TargetJump` (a double step) and
+  :class:`TargetSchedule` (a target per control step: a path fed forward, :func:`cortex_ik.tracking.track`).
 
 With delayed or noisy vision the controller does not trust each sample: an efference copy of every joint
 command, mapped through the controller's own forward model (G⁺ for the learned map, J for the baselines,
 :func:`cortex_ik.controllers.forward_model`), carries the last seen fingertip forward to now (a Smith predictor),
-and a fixed-gain filter fuses that prediction with the new sample (:class:`Vision`). Without a sensing
-perturbation the loop reads the true fingertip, bit for bit the unperturbed loop.
+and a fixed-gain filter fuses that prediction with the new sample (:class:`Vision`). Without a
+:meth:`Perturbation.sensing` answer the loop reads the fingertip as it is (through any :meth:`Perturbation.observe`),
+bit for bit the unperturbed loop.
 
 Joints are named as the URDF names them; for a hand, tools attach to a named tip (``Tool(offset, tip="rh_fftip")``).
 Bad arguments raise ``ValueError`` naming them.
@@ -31,11 +38,12 @@ from dataclasses import dataclass, field
 
 import torch
 
-from cortex_ik._validate import check_positive, suggest
+from cortex_ik._validate import as_float_tensor, check_finite, check_int, check_interval, check_positive, suggest
 
 __all__ = [
     "Perturbation",
     "LoopState",
+    "Sensing",
     "Clamp",
     "Jam",
     "Push",
@@ -45,6 +53,7 @@ __all__ = [
     "Noise",
     "Rotate",
     "TargetJump",
+    "TargetSchedule",
     "Vision",
     "apply_plant_changes",
     "joint_slot",
@@ -62,8 +71,11 @@ class LoopState:
 
     Attributes:
         q: (B, *C, n) joint angles, rad. x: (B, *C, 3) true fingertips, metres.
-        lower, upper: (B, *C, n) the joint bounds of each item (the plant's limits, narrowed by locks).
+        lower, upper: (B, *C, n) the joint bounds in force for each item: the plant's limits, narrowed by the
+            :meth:`Perturbation.bounds` hooks from the step they first constrain the joints on.
         target: (B, *C, 3) the current target, metres.
+        plant: the plant the loop moves. dt: the loop's step, s.
+        changed: set by a hook that moved ``q`` (a kick): the loop then recomputes ``x``.
     """
 
     q: torch.Tensor
@@ -78,10 +90,36 @@ class LoopState:
     changed: bool = field(default=False)  # a kick moved q: the loop recomputes x
 
 
-class Perturbation:
-    """A change to the reaching loop; every hook is a no-op unless a subclass overrides it."""
+@dataclass(frozen=True)
+class Sensing:
+    """How a perturbation degrades vision, as the loop's :class:`Vision` realises it and its filter knows it.
 
-    #: What the perturbation acts on: "plant", "joint", "sensing" or "target".
+    The loop sums the latencies, adds the noise variances, seeds the noise with the first seed given, and trusts
+    each sample as it comes (no efference copy) if any perturbation asks it to.
+    """
+
+    latency_s: float = 0.0  # vision reports the fingertip this long ago, s
+    noise_mm: float = 0.0  # standard deviation of the per-axis Gaussian noise on each sample, mm
+    seed: int | None = None  # seeds that noise
+    efference: bool = True  # False: the controller trusts each sample as it comes (the plain feedback loop)
+
+
+class Perturbation:
+    """A change to the reaching loop; every hook is a no-op unless a subclass overrides it.
+
+    :func:`cortex_ik.reach.rollout` calls the hooks, in the order of the perturbation list, at these points:
+
+    * :meth:`modify_plant` once, before the loop (:func:`apply_plant_changes`), and :meth:`sensing` once at its start;
+    * :meth:`start` once before the first step (where per-reach state is reset: one object serves many reaches);
+    * at every step: :meth:`bounds`, then :meth:`event`, then :meth:`target`; the plan then acts on what vision
+      reports, distorted by :meth:`observe`, as the difference vector :meth:`difference` makes of it.
+
+    A hook sees the loop through its :class:`LoopState`. Only :meth:`start` and :meth:`event` write to it (a new
+    ``state.q``, then ``state.changed``); the others return new tensors and leave the ones they are given alone.
+    """
+
+    #: What the perturbation acts on: "plant", "joint", "sensing" or "target" (a label for reports; the loop reads
+    #: the hooks, never the label).
     kind = "plant"
 
     def modify_plant(self, plant):
@@ -89,14 +127,44 @@ class Perturbation:
         return plant
 
     def start(self, state: LoopState) -> None:
-        """Called once before the first step."""
+        """Called once before the first step; may move ``state.q`` (then set ``state.changed``)."""
+
+    def bounds(self, state: LoopState) -> tuple[torch.Tensor, torch.Tensor] | None:
+        """The joint bounds this perturbation allows at this step: (lower, upper), each (B, *C, n) rad, or None.
+
+        None (the default): it does not constrain the joints. The loop intersects every answer with the others and
+        with the plant's limits (``state.lower``/``state.upper`` hold the bounds in force so far); while no
+        perturbation answers, the loop bounds every item by the plant's limits alone.
+        """
+        return None
 
     def event(self, state: LoopState) -> None:
-        """Called at every step before the plan."""
+        """Called at every step before the plan; a kick writes a new ``state.q`` and sets ``state.changed``."""
 
     def target(self, state: LoopState) -> torch.Tensor | None:
-        """The target at this step (None: unchanged)."""
+        """The target at this step, (B, *C, 3) metres (None: unchanged)."""
         return None
+
+    def sensing(self) -> Sensing | None:
+        """How this perturbation delays or blurs vision (None, the default: it does not).
+
+        Any answer makes the loop see through its :class:`Vision` (the efference-copy filter) instead of reading
+        the fingertip as it is.
+        """
+        return None
+
+    def observe(self, state: LoopState, x: torch.Tensor) -> torch.Tensor:
+        """What vision reports of a fingertip sample ``x`` (B, *C, 3), metres (default: ``x`` itself).
+
+        A distortion the controller does not know of (a bias, a scale); it acts on each sample as it reaches the
+        controller, after the delay and before the noise of :meth:`sensing`.
+        """
+        return x
+
+    def difference(self, state: LoopState, error: torch.Tensor) -> torch.Tensor:
+        """The spatial difference vector the controller acts on, given the seen one ``error`` (B, *C, 3) = target −
+        seen fingertip, metres (default: ``error`` itself)."""
+        return error
 
     def describe(self) -> str:
         return type(self).__name__.lower()
@@ -130,6 +198,20 @@ def _check_time(name: str, value: float) -> float:
     return float(value)
 
 
+def _check_real(name: str, value: float) -> float:
+    """A finite real number (not ``bool``), as a float."""
+    check_interval(name, value, -math.inf, math.inf, open_low=True, open_high=True)
+    return float(value)
+
+
+def _locked(state: LoopState, slot: tuple) -> tuple[torch.Tensor, torch.Tensor]:
+    """The bounds in force with the joint at ``slot`` locked where it is now: (lower, upper), (B, *C, n)."""
+    lower, upper = state.lower.clone(), state.upper.clone()
+    lower[slot] = state.q[slot]
+    upper[slot] = state.q[slot]
+    return lower, upper
+
+
 class Clamp(Perturbation):
     """A joint locked for the whole reach: at its start angle, or at ``deg`` (the start posture then has it there).
 
@@ -142,9 +224,8 @@ class Clamp(Perturbation):
     def __init__(self, joint: str, deg: float | None = None):
         if not isinstance(joint, str) or not joint:
             raise ValueError(f"clamp: expected a joint name, got {joint!r}")
-        if deg is not None and not (isinstance(deg, (int, float)) and not isinstance(deg, bool) and math.isfinite(deg)):
-            raise ValueError(f"clamp: expected a finite angle in degrees for {joint!r}, got {deg!r}")
-        self.joint, self.deg = joint, None if deg is None else float(deg)
+        self.joint, self.deg = joint, None if deg is None else _check_real("clamp", deg)
+        self._bounds = None
 
     def check(self, plant) -> tuple[int, ...]:
         slot = joint_slot(plant, self.joint)
@@ -159,8 +240,10 @@ class Clamp(Perturbation):
         if self.deg is not None:
             state.q[slot] = math.radians(self.deg)
             state.changed = True
-        state.lower[slot] = state.q[slot]
-        state.upper[slot] = state.q[slot]
+        self._bounds = _locked(state, slot)
+
+    def bounds(self, state: LoopState) -> tuple[torch.Tensor, torch.Tensor]:
+        return self._bounds
 
     def describe(self) -> str:
         return f"{self.joint} clamped" + ("" if self.deg is None else f" at {self.deg:g}°")
@@ -173,14 +256,16 @@ class Jam(Perturbation):
 
     def __init__(self, joint: str, at_s: float = 0.2):
         self.joint, self.at_s = joint, _check_time("at_s", at_s)
+        self._slot = self._bounds = None
 
     def start(self, state: LoopState) -> None:
         self._slot = (...,) + joint_slot(state.plant, self.joint)
+        self._bounds = None
 
-    def event(self, state: LoopState) -> None:
-        if state.t <= self.at_s < state.t + state.dt:
-            state.lower[self._slot] = state.q[self._slot]
-            state.upper[self._slot] = state.q[self._slot]
+    def bounds(self, state: LoopState) -> tuple[torch.Tensor, torch.Tensor] | None:
+        if self._bounds is None and state.t <= self.at_s < state.t + state.dt:
+            self._bounds = _locked(state, self._slot)
+        return self._bounds
 
     def describe(self) -> str:
         return f"{self.joint} jams at {self.at_s * 1000:g} ms"
@@ -192,9 +277,8 @@ class Push(Perturbation):
     kind = "joint"
 
     def __init__(self, joint: str, rad: float = 0.15, at_s: float = 0.2):
-        if not (isinstance(rad, (int, float)) and math.isfinite(rad)):
-            raise ValueError(f"push: expected a finite displacement in rad, got {rad!r}")
-        self.joint, self.rad, self.at_s = joint, float(rad), _check_time("at_s", at_s)
+        self.joint, self.rad, self.at_s = joint, _check_real("push", rad), _check_time("at_s", at_s)
+        self._slot = None
 
     def start(self, state: LoopState) -> None:
         self._slot = (...,) + joint_slot(state.plant, self.joint)
@@ -293,6 +377,9 @@ class Delay(Perturbation):
         self.ms = _check_time("delay", ms)
         self.efference = bool(efference)
 
+    def sensing(self) -> Sensing:
+        return Sensing(latency_s=self.ms / 1000.0, efference=self.efference)
+
     def describe(self) -> str:
         return f"delay {self.ms:g} ms"
 
@@ -307,9 +394,11 @@ class Noise(Perturbation):
 
     def __init__(self, mm: float, seed: int = 0, *, efference: bool = True):
         check_positive("noise", mm, allow_zero=True)
-        if isinstance(seed, bool) or not isinstance(seed, int) or seed < 0:
-            raise ValueError(f"seed: expected an integer >= 0, got {seed!r}")
+        check_int("seed", seed, minimum=0)
         self.mm, self.seed, self.efference = float(mm), int(seed), bool(efference)
+
+    def sensing(self) -> Sensing:
+        return Sensing(noise_mm=self.mm, seed=self.seed, efference=self.efference)
 
     def describe(self) -> str:
         return f"noise {self.mm:g} mm"
@@ -321,14 +410,20 @@ class Rotate(Perturbation):
     kind = "sensing"
 
     def __init__(self, deg: float):
-        if not (isinstance(deg, (int, float)) and not isinstance(deg, bool) and math.isfinite(deg)):
-            raise ValueError(f"rotate: expected a finite angle in degrees, got {deg!r}")
-        self.deg = float(deg)
+        self.deg = _check_real("rotate", deg)
+        self._matrix = None
 
     def matrix(self, dtype, device) -> torch.Tensor:
+        """R (3, 3), the rotation about x by ``deg``."""
         a = math.radians(self.deg)
         c, s = math.cos(a), math.sin(a)
         return torch.tensor([[1.0, 0.0, 0.0], [0.0, c, -s], [0.0, s, c]], dtype=dtype, device=device)
+
+    def difference(self, state: LoopState, error: torch.Tensor) -> torch.Tensor:
+        m = self._matrix
+        if m is None or m.dtype != error.dtype or m.device != error.device:
+            m = self._matrix = self.matrix(error.dtype, error.device)  # built once, not at every step
+        return error @ m.T  # (B, *C, 3): R · error
 
     def describe(self) -> str:
         return f"rotation {self.deg:g}°"
@@ -354,6 +449,33 @@ class TargetJump(Perturbation):
         return f"target jump at {self.at_s * 1000:g} ms"
 
 
+class TargetSchedule(Perturbation):
+    """A target for every step of the loop: ``targets`` (K, B, *C, 3) or (K, *C, 3), metres.
+
+    Step k aims at ``targets[k]`` (the last one from step K on). :func:`cortex_ik.tracking.track` feeds a path
+    forward this way: each step aims at where the path will be at the step's end.
+
+    Raises:
+        ValueError: no targets, a last axis other than 3, or a non-finite target.
+    """
+
+    kind = "target"
+
+    def __init__(self, targets):
+        targets = as_float_tensor("targets", targets)
+        if targets.ndim < 2 or targets.shape[-1] != 3 or targets.shape[0] == 0:
+            raise ValueError(f"targets: expected a schedule of shape (K, ..., 3), K >= 1, got {tuple(targets.shape)}")
+        check_finite("targets", targets)
+        self.targets = targets
+
+    def target(self, state: LoopState) -> torch.Tensor:
+        new = self.targets[min(state.k, self.targets.shape[0] - 1)]
+        return new.to(state.target).expand_as(state.target)
+
+    def describe(self) -> str:
+        return f"target schedule of {self.targets.shape[0]} steps"
+
+
 def apply_plant_changes(plant, perturbations) -> object:
     """The plant with every plant change applied (a copy; the caller's plant is never modified)."""
     for p in perturbations:
@@ -372,15 +494,18 @@ class Vision:
             efference copy, the estimate is each (delayed, noisy) sample itself.
         gain: the fusion gain K in (0, 1]; None: 1 without noise (a pure Smith predictor), else the steady-state
             Kalman gain of a random walk with :data:`PROCESS_NOISE_MM` per step observed through that noise.
+        observe: x (B, *C, 3) → the sample vision reports of it, a distortion the filter does not know (the
+            perturbations' :meth:`Perturbation.observe` hooks), applied after the delay and before the noise;
+            None: none.
 
     Each step: the delayed sample y, carried to now by the efference displacements of the last D steps,
     z = y + Σ A(θ_i) Δθ_i, is fused with the prediction p = x̂ + A(θ) Δθ: x̂ ← p + K (z − p).
     """
 
     def __init__(self, x0: torch.Tensor, *, delay_steps: int, noise_m: float, generator: torch.Generator | None,
-                 forward_model, gain: float | None = None):
+                 forward_model, gain: float | None = None, observe=None):
         self.delay_steps, self.noise_m, self.generator = int(delay_steps), float(noise_m), generator
-        self.forward_model = forward_model
+        self.forward_model, self.observe = forward_model, observe
         if gain is None:
             if noise_m > 0:
                 q_var, r_var = (PROCESS_NOISE_MM * 1e-3) ** 2, noise_m**2
@@ -393,8 +518,8 @@ class Vision:
         self.estimate = self._sample()
 
     def _sample(self) -> torch.Tensor:
-        """The oldest kept true fingertip (D steps ago), with the sample noise."""
-        seen = self.history[0]
+        """The oldest kept true fingertip (D steps ago), as vision reports it, with the sample noise."""
+        seen = self.history[0] if self.observe is None else self.observe(self.history[0])
         if self.noise_m > 0:
             noise = torch.randn(seen.shape, generator=self.generator, dtype=seen.dtype, device="cpu")
             seen = seen + self.noise_m * noise.to(seen.device)

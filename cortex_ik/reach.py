@@ -60,7 +60,9 @@ GO_RISE = 0.2
 
 
 def go_signal(t: torch.Tensor | float, *, g0: float = GO_GAIN, beta: float = GO_RISE):
-    """VITE's GO signal g(t) = g0·t²/(β + t²), in 1/s; t in seconds."""
+    """VITE's GO signal g(t) = g0·t²/(β + t²), in 1/s; t in seconds. β = 0 is a step, g = g0 from t = 0 on."""
+    if beta == 0:
+        return torch.full_like(t, g0) if isinstance(t, torch.Tensor) else g0
     return g0 * t * t / (beta + t * t)
 
 
@@ -73,15 +75,16 @@ class ReachSettings:
     min_duration: float = 0.3  # a closed-loop movement cannot settle before this, s (the GO signal starts at 0)
     open_loop_duration: float = 1.5  # the exact duration of an open-loop movement, s
     g0: float = GO_GAIN  # GO signal gain, 1/s
-    beta: float = GO_RISE  # GO signal rise constant, s²
+    beta: float = GO_RISE  # GO signal rise constant, s² (0: a step, on from the start, as tracking uses)
     settle_speed: float = 1e-5  # a finger has settled once its fingertip moves slower than this, m/s
     tol_mm: float = REACHED_TOL_MM  # the reached tolerance on the final error, mm
     limit_aware: bool = True  # plan around joints blocked at a limit (cortex_ik.limits.LimitAware)
 
     def __post_init__(self):
-        for name in ("dt", "max_duration", "open_loop_duration", "g0", "beta", "settle_speed", "tol_mm"):
+        for name in ("dt", "max_duration", "open_loop_duration", "g0", "settle_speed", "tol_mm"):
             check_positive(name, getattr(self, name))
-        check_positive("min_duration", self.min_duration, allow_zero=True)
+        for name in ("min_duration", "beta"):
+            check_positive(name, getattr(self, name), allow_zero=True)
         if not isinstance(self.limit_aware, bool):
             raise ValueError(f"limit_aware: expected True or False, got {self.limit_aware!r}")
 
@@ -201,27 +204,25 @@ def _rate_fn(plant, controller, settings: ReachSettings):
     return lambda q, command, lower, upper: (controller(q) @ command[..., None])[..., 0]
 
 
-def _vision(perturbations, controller, x0: torch.Tensor, dt: float, *, lag_s=None):
-    """The sensing pipeline of the perturbations (None: vision reports the true fingertip), and a rotation.
+def _sensing(perturbations, controller, x0: torch.Tensor, dt: float, *, lag_s=None, state=None):
+    """The :class:`~cortex_ik.perturb.Vision` the perturbations' :meth:`~cortex_ik.perturb.Perturbation.sensing`
+    hooks ask for, or None (vision reports the true fingertip, through the ``observe`` hooks only).
 
     ``lag_s``: a plant's servo time constant (scalar or (F,) per finger, seconds; command plants): the efference copy
     then predicts the fingertip through a first-order lag of the commands, as the servos deliver them.
+    ``state``: the loop's :class:`~cortex_ik.perturb.LoopState`, passed to the ``observe`` hooks.
     """
     from cortex_ik.controllers import forward_model
-    from cortex_ik.perturb import Delay, Noise, Rotate, Vision
+    from cortex_ik.perturb import Vision
 
-    delays = [p for p in perturbations if isinstance(p, Delay)]
-    noises = [p for p in perturbations if isinstance(p, Noise)]
-    rotations = [p for p in perturbations if isinstance(p, Rotate)]
-    rotation = None
-    for r in rotations:
-        m = r.matrix(x0.dtype, x0.device)
-        rotation = m if rotation is None else m @ rotation
-    if not delays and not noises:
-        return None, rotation
-    delay_steps = round(sum(p.ms for p in delays) / 1000.0 / dt)
-    noise_m = math.sqrt(sum(p.mm**2 for p in noises)) / 1000.0
-    generator = torch.Generator().manual_seed(noises[0].seed) if noises else None
+    asked = [getattr(p, "sensing", lambda: None)() for p in perturbations]
+    asked = [s for s in asked if s is not None]
+    if not asked:
+        return None
+    delay_steps = round(sum(s.latency_s for s in asked) / dt)
+    noise_m = math.sqrt(sum(s.noise_mm**2 for s in asked)) / 1000.0
+    seeds = [s.seed for s in asked if s.seed is not None]
+    generator = torch.Generator().manual_seed(seeds[0]) if seeds else None
 
     if lag_s is None:
         def efference(q, dq):
@@ -237,10 +238,51 @@ def _vision(perturbations, controller, x0: torch.Tensor, dt: float, *, lag_s=Non
             pending["du"] = du - delivered
             return (forward_model(controller, q) @ delivered[..., None])[..., 0]
 
-    trust = any(not p.efference for p in delays + noises)  # the plain loop: each sample as it comes
-    vision = Vision(x0, delay_steps=delay_steps, noise_m=noise_m, generator=generator,
-                    forward_model=None if trust else efference)
-    return vision, rotation
+    trust = any(not s.efference for s in asked)  # the plain loop: each sample as it comes
+    distorting = [p for p in perturbations if hasattr(p, "observe")]
+    return Vision(x0, delay_steps=delay_steps, noise_m=noise_m, generator=generator,
+                  forward_model=None if trust else efference,
+                  observe=(lambda x: _observe(distorting, state, x)) if distorting else None)
+
+
+def _observe(perturbations, state, x: torch.Tensor) -> torch.Tensor:
+    """What vision reports of the fingertip ``x`` (B, *C, 3): the perturbations' ``observe`` hooks in order."""
+    for p in perturbations:
+        x = p.observe(state, x)
+    return x
+
+
+def _difference(perturbations, state, error: torch.Tensor) -> torch.Tensor:
+    """The difference vector the controller acts on (B, *C, 3): the perturbations' ``difference`` hooks in order."""
+    for p in perturbations:
+        error = p.difference(state, error)
+    return error
+
+
+def _joint_bounds(perturbations, state):
+    """(lower, upper) (B, *C, n): the intersection of the perturbations' ``bounds`` at this step (kept in
+    ``state``), or (None, None) while none constrains the joints (the plant's limits then apply as they are)."""
+    lower = upper = None
+    for p in perturbations:
+        allowed = p.bounds(state)
+        if allowed is not None:
+            lower = allowed[0] if lower is None else torch.maximum(lower, allowed[0])
+            upper = allowed[1] if upper is None else torch.minimum(upper, allowed[1])
+    if lower is not None:
+        state.lower, state.upper = lower, upper
+    return lower, upper
+
+
+def _vision(perturbations, controller, x0: torch.Tensor, dt: float, *, lag_s=None):
+    """The plant loop's sensing (:func:`cortex_ik.plant_reach.reach_plant`): its :class:`~cortex_ik.perturb.Vision`
+    (or None), and its perturbations' ``difference`` hooks as one matrix R, the loop turning the error e into e Rᵀ
+    (None: the identity). The matrix is the hooks applied to the identity, exact for the linear ones that loop admits
+    (:class:`~cortex_ik.perturb.Rotate`).
+    """
+    vision = _sensing(perturbations, controller, x0, dt, lag_s=lag_s)
+    eye = torch.eye(3, dtype=x0.dtype, device=x0.device)
+    turned = _difference([p for p in perturbations if hasattr(p, "difference")], None, eye)  # (3, 3) Rᵀ
+    return vision, None if torch.equal(turned, eye) else turned.T
 
 
 def rollout(plant, controller, target: torch.Tensor, q: torch.Tensor, settings: ReachSettings, *,
@@ -257,7 +299,8 @@ def rollout(plant, controller, target: torch.Tensor, q: torch.Tensor, settings: 
         exit_check_every: look every this many steps whether every finger has settled (one host sync; skipped
             under torch.compile, which then runs every step; settled fingers are frozen, so the answer is the same).
         perturbations: :class:`cortex_ik.perturb.Perturbation` objects: joint locks and kicks, imperfect vision,
-            target schedules (none: the plain loop, bit for bit).
+            target schedules (none: the plain loop, bit for bit). The loop calls their hooks only (the order is in
+            :class:`~cortex_ik.perturb.Perturbation`), so any subclass takes part without a change here.
 
     Returns:
         ``(qs, xs, steps, peak, targets)``: the lists of postures and fingertips (only the last if not ``record``),
@@ -268,18 +311,18 @@ def rollout(plant, controller, target: torch.Tensor, q: torch.Tensor, settings: 
     dt = settings.dt
     rate_of = _rate_fn(plant, controller, settings)
     perturbations = list(perturbations)
-    state = None
-    lower = upper = None
+    state = vision = None
+    lower = upper = None  # per-item joint bounds, once a perturbation constrains the joints (else the plant's)
     if perturbations:
         state = LoopState(q=q.clone(), x=None, lower=plant.lower.expand(q.shape).clone(),
                           upper=plant.upper.expand(q.shape).clone(), target=target, plant=plant, dt=dt)
         for p in perturbations:
             p.start(state)
         q, state.changed = state.q, False
-        if any(p.kind == "joint" for p in perturbations):
-            lower, upper = state.lower, state.upper
     x = plant.fk(q)
-    vision, rotation = _vision(perturbations, controller, x, dt) if perturbations else (None, None)
+    if state is not None:
+        state.x = x
+        vision = _sensing(perturbations, controller, x, dt, state=state)
     n_steps = settings.n_steps(open_loop)
     if open_loop:
         times = torch.arange(n_steps, dtype=q.dtype, device=q.device) * dt
@@ -295,6 +338,7 @@ def rollout(plant, controller, target: torch.Tensor, q: torch.Tensor, settings: 
         t = k * dt
         if state is not None:
             state.k, state.t, state.q, state.x, state.target = k, t, q, x, target
+            lower, upper = _joint_bounds(perturbations, state)
             for p in perturbations:
                 p.event(state)
             if state.changed:  # a kick moved the finger
@@ -309,9 +353,11 @@ def rollout(plant, controller, target: torch.Tensor, q: torch.Tensor, settings: 
         if open_loop:
             command = direction * rate[k]  # (B, *C, 3), m/s along the planned line
         else:
-            error = target - (x if vision is None else vision.estimate)  # (B, *C, 3) the seen difference vector
-            if rotation is not None:
-                error = error @ rotation.T
+            if state is None:
+                error = target - x  # (B, *C, 3) the difference vector
+            else:
+                seen = _observe(perturbations, state, x) if vision is None else vision.estimate
+                error = _difference(perturbations, state, target - seen)  # (B, *C, 3) as the controller sees it
             command = go_signal(t, g0=settings.g0, beta=settings.beta) * error
         if k == 0:
             _check_controller_output(controller(q), q)

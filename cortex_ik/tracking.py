@@ -2,13 +2,19 @@
 
 A reach's GO-gated feedback, dθ = g(t) G (x_T − x) dt, lags a moving target by about its speed over g0 (0.6 mm on
 a 10 mm circle at 0.5 Hz). Tracking instead feeds the path forward: every control step aims at where the path
-will be at the end of the step,
+will be at the end of the step, with a GO signal that is on from the start at the gain that closes the whole seen
+error in one step (g = 1/dt),
 
     θ ← clamp(θ + G(θ) (x_d(t + dt) − x(θ)))                         (one DIRECT step toward the next sample)
 
 repeated ``iterations`` times per step (vision sampled that many times faster than the 5 ms control step), so the
-error left at each sample is about (I − J G)^iterations times the path's displacement over one step. Joint limits
-are handled as in reaching (:class:`cortex_ik.limits.LimitAware`).
+error left at each sample is about (I − J G)^iterations times the path's displacement over one step.
+
+It is the reaching loop itself (:func:`cortex_ik.reach.rollout`): the path is a
+:class:`~cortex_ik.perturb.TargetSchedule`, the loop's settings a step GO signal of gain 1/dt with no settling
+before the path's end. Joint limits are handled as in reaching (:class:`cortex_ik.limits.LimitAware`), a batch of
+paths is tracked at once, and every perturbation of :mod:`cortex_ik.perturb` applies (a clamp, a tool whose end
+follows the path, delayed, noisy or rotated vision...).
 
 Built-in paths (:func:`shape_path`): a circle, a figure eight and a triangle through the start fingertip, in a
 plane of the base frame (the y–z plane for the Shadow fingers: their flexion plane).
@@ -21,8 +27,7 @@ from dataclasses import dataclass
 
 import torch
 
-from cortex_ik._validate import as_float_tensor, check_finite, check_positive
-from cortex_ik.limits import LimitAware
+from cortex_ik._validate import NonFiniteError, as_float_tensor, check_finite, check_int, check_positive
 
 __all__ = ["TrackResult", "track", "shape_path", "SHAPES", "interpolate"]
 
@@ -32,11 +37,11 @@ SHAPES = ("circle", "eight", "triangle")
 
 @dataclass
 class TrackResult:
-    """A tracked path at the control steps.
+    """A tracked path at the control steps (``B,`` below: a batch axis, there only when a batch was tracked).
 
     Attributes:
-        t: (T,) times, s. q: (T, *C, n) joint angles, rad. x: (T, *C, 3) fingertips, metres.
-        target: (T, *C, 3) the path at those times, metres. error_mm: (T, *C) fingertip–path distance, mm.
+        t: (T,) times, s. q: (T, [B,] *C, n) joint angles, rad. x: (T, [B,] *C, 3) fingertips, metres.
+        target: (T, [B,] *C, 3) the path at those times, metres. error_mm: (T, [B,] *C) fingertip–path distance, mm.
     """
 
     t: torch.Tensor
@@ -46,7 +51,7 @@ class TrackResult:
     error_mm: torch.Tensor
 
     def rms_mm(self, after_s: float = 0.5) -> torch.Tensor:
-        """(*C,) RMS of the error over the samples after ``after_s`` seconds, mm."""
+        """([B,] *C) RMS of the error over the samples after ``after_s`` seconds, mm."""
         keep = self.t > after_s - 1e-12
         return self.error_mm[keep].pow(2).mean(0).sqrt()
 
@@ -129,46 +134,69 @@ def shape_path(shape: str, start: torch.Tensor, *, size_m: float = 0.010, freque
     return t, start + offset
 
 
-def track(plant, controller, times, points, q0, *, dt: float = 0.005, iterations: int = 1,
-          limit_aware: bool = True) -> TrackResult:
+def track(plant, controller, times, points, q0=None, *, dt: float = 0.005, iterations: int = 1,
+          limit_aware: bool = True, perturbations=()) -> TrackResult:
     """Follow a path from the start posture (see the module docstring).
 
     Args:
         plant: a Finger or Hand. controller: a G(θ) callable (e.g. :class:`cortex_ik.controllers.DirectController`).
-        times: (T,) path times, s, strictly increasing. points: (T, *C, 3) path, metres, base frame.
-        q0: (*C, n) start posture, rad.
+        times: (T,) path times, s, strictly increasing. points: (T, *C, 3) one path, or (T, B, *C, 3) a batch of
+            paths, metres, base frame.
+        q0: (*C, n) or (B, *C, n) start postures, rad (default :func:`cortex_ik.protocol.default_start`).
         dt: control step, s. iterations: DIRECT corrections per control step (≥ 1).
         limit_aware: plan around joints blocked at a limit.
+        perturbations: :mod:`cortex_ik.perturb` objects, as in :func:`cortex_ik.reach.reach` (with a tool, its end
+            follows the path and ``x`` is the tool end's); the controller is not re-learned.
 
     Returns:
-        :class:`TrackResult` at every control step from 0 to the path's last time.
+        :class:`TrackResult` at every control step from 0 to the path's last time; with a batch of paths (or of
+        start postures) its tensors have the batch axis after the time axis.
 
     Raises:
-        ValueError: a bad path, start posture or option.
+        ValueError: a bad path, start posture, option or perturbation, or a controller whose output drove the
+            finger to NaN/inf.
     """
+    from cortex_ik.perturb import TargetSchedule, apply_plant_changes
+    from cortex_ik.reach import ReachSettings, _controller_error, check_targets, rollout
+
     check_positive("dt", dt)
-    if isinstance(iterations, bool) or not isinstance(iterations, int) or iterations < 1:
-        raise ValueError(f"iterations: expected an integer >= 1, got {iterations!r}")
+    check_int("iterations", iterations)
     times, points = check_path(times, points)
     dtype, device = plant.lower.dtype, plant.lower.device
     times, points = times.to(dtype=dtype, device=device), points.to(dtype=dtype, device=device)
-    q = as_float_tensor("q0", q0).to(dtype=dtype, device=device)
-    check_finite("q0", q)
-    q = plant.clamp(q)[None]  # (1, *C, n)
-    if points.ndim == 2 and plant.chain_shape:
-        raise ValueError(f"path: a hand needs one path per finger, (T, {plant.chain_shape[0]}, 3)")
-    rate = LimitAware(controller, plant).rate if limit_aware else (
-        lambda q, e: (controller(q) @ e[..., None])[..., 0])
-    grid = torch.arange(0.0, float(times[-1]) + dt / 2, dt, dtype=dtype, device=device)
-    desired = interpolate(times, points, grid)  # (S, *C, 3)
-    x = plant.fk(q)
-    qs, xs = [q[0]], [x[0]]
-    for k in range(1, grid.numel()):
-        goal = desired[k][None]
-        for _ in range(iterations):
-            q = plant.clamp(q + rate(q, goal - x))
-            x = plant._fk(q)
-        qs.append(q[0])
-        xs.append(x[0])
-    q_all, x_all = torch.stack(qs), torch.stack(xs)
+    item = tuple(plant.chain_shape)
+    if points.ndim not in (len(item) + 2, len(item) + 3) or tuple(points.shape[points.ndim - 1 - len(item):-1]) != item:
+        want = ", ".join(map(str, (*item, 3)))
+        raise ValueError(f"path: expected ({times.numel()}, {want}) points" + (" (one path per finger)" if item else "")
+                         + f" or ({times.numel()}, B, {want}), got {tuple(points.shape)}")
+    grid = torch.arange(0.0, float(times[-1]) + dt / 2, dt, dtype=dtype, device=device)  # (S,)
+    desired = interpolate(times, points, grid)  # (S, [B,] *C, 3)
+    ahead = torch.arange(1, grid.numel() + 1, device=device).clamp(max=grid.numel() - 1)
+    goals = desired[ahead].repeat_interleave(iterations, dim=0)  # (S·iterations, ...): each step's end, held
+    path_batch = points.ndim == len(item) + 3
+    q0 = None if q0 is None else as_float_tensor("q0", q0)
+    start_batch = q0 is not None and q0.ndim == len(item) + 2
+    first = goals[0] if path_batch or not start_batch else goals[0].expand(q0.shape[0], *item, 3)
+    target, q, _ = check_targets(plant, first, q0)  # (B, *C, 3), (B, *C, n): checked, q clamped to the limits
+    single = not (path_batch or start_batch)
+    batch = target.shape[0]
+    goals = goals.reshape(goals.shape[0], -1, *item, 3).expand(-1, batch, *item, 3)  # (K, B, *C, 3)
+    sub_dt = dt / iterations
+    duration = max(grid.numel() - 1, 1) * dt
+    settings = ReachSettings(dt=sub_dt, max_duration=duration, min_duration=duration, g0=1.0 / sub_dt, beta=0.0,
+                             limit_aware=limit_aware)
+    perturbations = list(perturbations)
+    moving = apply_plant_changes(plant, perturbations) if perturbations else plant
+    try:
+        qs, xs, _, _, _ = rollout(moving, controller, target, q, settings, exit_check_every=0,  # never settles
+                                  perturbations=[TargetSchedule(goals), *perturbations])
+    except NonFiniteError as exc:  # the path and q0 are finite, so the controller's output was not
+        raise _controller_error(controller) from exc
+    q_all = torch.stack(qs[::iterations][: grid.numel()])  # (S, B, *C, n) at the control steps
+    x_all = torch.stack(xs[::iterations][: grid.numel()])
+    if not bool(torch.isfinite(x_all).all()):  # one check, after the loop
+        raise _controller_error(controller)
+    desired = desired.reshape(grid.numel(), -1, *item, 3).expand_as(x_all)
+    if single:
+        q_all, x_all, desired = q_all[:, 0], x_all[:, 0], desired[:, 0]
     return TrackResult(t=grid, q=q_all, x=x_all, target=desired, error_mm=(x_all - desired).norm(dim=-1) * 1000)

@@ -4,13 +4,16 @@
 ``--shape circle|eight|triangle`` builds one through the start fingertip in the y–z plane (``--size`` mm: the
 circle's diameter, the eight's width, the triangle's side; ``--frequency`` Hz; ``--duration`` s, default two laps).
 The finger (``--tip`` of a hand checkpoint) follows it from the start posture with the path fed forward
-(:func:`cortex_ik.tracking.track`: each 5 ms control step aims at where the path will be at its end). ``O.csv``
-has one row per path sample::
+(:func:`cortex_ik.tracking.track`, the reaching loop with the path as its target schedule: each 5 ms control step
+aims at where the path will be at its end). ``O.csv`` has one row per path sample::
 
     t,x,y,z,<joint names>,tip_x,tip_y,tip_z,error_mm
 
 (the path point, the joint angles in rad, the fingertip in metres, their distance in mm). The RMS error after
-the first 0.5 s is printed. ``--controller pinv|dls`` track with the baselines in the same loop.
+the first 0.5 s is printed. ``--controller pinv|dls`` track with the baselines in the same loop. eval/reach.py's
+perturbations apply (:mod:`cortex_ik.perturb`, no re-learning): ``--clamp JOINT[=DEG]`` (a joint of the tracking
+finger), ``--tool [TIP:]DX,DY,DZ`` (its end follows the path, ``--shape`` builds the path through its start, and
+``tip_*`` report it), ``--delay MS``, ``--noise MM --seed N``, ``--rotate DEG``.
 
 A checkpoint of a command plant (``train/babble.py --mjcf`` or ``--plant``) tracks in the plant: the loop of
 :func:`cortex_ik.plant_reach.reach_plant` with the path as its target schedule and its velocity fed forward
@@ -35,10 +38,17 @@ import torch  # noqa: E402
 from cortex_ik._validate import ArgumentParser, read_csv_columns, run_cli  # noqa: E402
 from cortex_ik.checkpoint import atomic_write_bytes, hand_and_net, load_checkpoint, plant_kind  # noqa: E402
 from cortex_ik.controllers import DirectController, DLSController, PinvController  # noqa: E402
+from cortex_ik.perturb import apply_plant_changes  # noqa: E402
 from cortex_ik.tracking import SHAPES, check_path, interpolate, shape_path, track  # noqa: E402
 
 sys.path.insert(0, str(Path(__file__).resolve().parent))
-from reach import add_perturbation_arguments, plant_controller, plant_perturbations, vision_lag  # noqa: E402
+from reach import (  # noqa: E402
+    add_perturbation_arguments,
+    perturbations_from,
+    plant_controller,
+    plant_perturbations,
+    vision_lag,
+)
 
 PROG = "track.py"
 
@@ -75,27 +85,34 @@ def main(argv: list[str] | None = None) -> int:
     if args.controller in ("mujoco", "forward"):
         raise ValueError(f"--controller {args.controller}: needs a checkpoint trained on a command plant")
     args.controller = args.controller or "direct"
-    given = [f"--{n}" for n in ("clamp", "tool", "delay", "noise", "rotate") if getattr(args, n)]
-    if given or args.urdf is not None:
-        raise ValueError(f"{(given or ['--urdf'])[0]}: tracking a URDF hand takes no perturbations yet (they work on "
-                         "command plants, and in eval/reach.py)")
+    if args.urdf is not None:
+        raise ValueError("--urdf: only for a checkpoint trained on a command plant (its pinv and dls baselines); a "
+                         "URDF checkpoint names its own robot")
     hand, net, q0 = hand_and_net(ckpt)
     net.eval().requires_grad_(False)
     f = tip_index(args.tip, hand.tips)
     finger = hand.fingers[f]
     start = q0[f, : finger.n_joints]
+    for text in args.clamp:
+        joint = text.partition("=")[0].strip()
+        if joint in hand.joint_names and joint not in finger.joint_names:
+            raise ValueError(f"--clamp: {joint!r} is not a joint of the tracking finger {finger.tip!r} "
+                             f"({', '.join(finger.joint_names)})")
+    perturbations = perturbations_from(args, finger)  # checked against the tracking finger (one-line errors)
+    seen = apply_plant_changes(finger, perturbations)  # with a tool, its end is what follows the path
     if args.path is not None:
         table = read_csv_columns(args.path, ("t", "x", "y", "z"), name="--path")
         times, points = check_path(table[:, 0], table[:, 1:])
     else:
-        times, points = shape_path(args.shape, finger.fk(start), size_m=args.size / 1000.0,
+        times, points = shape_path(args.shape, seen.fk(start), size_m=args.size / 1000.0,
                                    frequency_hz=args.frequency, duration_s=args.duration)
     if args.controller == "direct":
         controller = DirectController(net.finger(f))
     else:
         controller = (PinvController if args.controller == "pinv" else DLSController)(finger)
     with torch.no_grad():
-        result = track(finger, controller, times, points, start, iterations=args.iterations)
+        result = track(finger, controller, times, points, start, iterations=args.iterations,
+                       perturbations=perturbations)
     q = interpolate(result.t, result.q, times.to(result.t))
     x = interpolate(result.t, result.x, times.to(result.t))
     write_samples(args.out, times, points.to(x), finger.joint_names, q, x, controller.name)

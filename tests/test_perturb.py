@@ -13,7 +13,7 @@ from cortex_ik import perturb as P
 from cortex_ik import protocol
 from cortex_ik.checkpoint import save_checkpoint
 from cortex_ik.ik import DirectIK
-from cortex_ik.reach import DirectController, PinvController, reach
+from cortex_ik.reach import DirectController, PinvController, ReachSettings, go_signal, reach
 from cortex_ik.tracking import check_path, shape_path, track
 from cortex_ik.training import BabbleConfig, Trainer
 
@@ -165,6 +165,93 @@ def test_directik_movement_mode_takes_perturbations(trained):
     assert bool((q[:, 0] == Q0[0]).all())
 
 
+# A perturbation is just a class: these three are defined here, and the loop runs them through its hooks alone.
+class VisionOffset(P.Perturbation):
+    """Vision sees every fingertip sample shifted by a constant ``offset`` (3,), metres (a miscalibrated camera)."""
+
+    def __init__(self, offset):
+        self.offset = torch.as_tensor(offset, dtype=torch.float64)
+
+    def observe(self, state, x):
+        return x + self.offset.to(x)
+
+
+class SensedGain(P.Perturbation):
+    """The seen difference vector scaled by ``gain`` (vision that misjudges distances)."""
+
+    def __init__(self, gain):
+        self.gain = gain
+
+    def difference(self, state, error):
+        return self.gain * error
+
+
+class Ceiling(P.Perturbation):
+    """Joint ``j`` may not rise above ``rad`` (a soft-tissue stop below the URDF limit)."""
+
+    def __init__(self, j, rad):
+        self.j, self.rad = j, rad
+
+    def bounds(self, state):
+        upper = state.upper.clone()
+        upper[..., self.j] = torch.clamp(upper[..., self.j], max=self.rad)
+        return state.lower, upper
+
+
+class LateEye(P.Perturbation):
+    """Vision 100 ms late, declared through the sensing hook only (the loop's Vision realises and filters it)."""
+
+    def sensing(self):
+        return P.Sensing(latency_s=0.1)
+
+
+def test_a_perturbation_with_every_hook_left_alone_is_the_plain_loop_bit_for_bit(trained):
+    finger, net, _ = trained
+    targets = protocol.targets(finger.fk(Q0))[:6]
+    plain = reach(finger, DirectController(net), targets, Q0)
+    hooked = reach(finger, DirectController(net), targets, Q0, perturbations=[P.Perturbation()])
+    torch.testing.assert_close(hooked.q, plain.q, rtol=0, atol=0)
+
+
+def test_a_new_vision_offset_is_reached_in_what_vision_sees(trained):
+    finger, net, _ = trained
+    targets = protocol.targets(finger.fk(Q0))[:6]
+    offset = torch.tensor([0.0, 0.002, -0.001], dtype=torch.float64)
+    for ctrl in (DirectController(net), PinvController(finger)):
+        res = reach(finger, ctrl, targets, Q0, perturbations=[VisionOffset(offset)])
+        # the seen fingertip, x + offset, lands on the target: the true one stops `offset` short of it
+        torch.testing.assert_close(res.final_x, targets - offset, rtol=0, atol=2e-6)
+
+
+def test_a_new_difference_and_a_new_joint_bound_take_part_without_a_loop_change(trained):
+    finger, net, _ = trained
+    targets = protocol.targets(finger.fk(Q0))[:6]
+    plain = reach(finger, DirectController(net), targets, Q0)
+    slow = reach(finger, DirectController(net), targets, Q0, perturbations=[SensedGain(0.5)])
+    assert bool(slow.reached.all()) and int(slow.steps.min()) > int(plain.steps.max())  # half the gain: slower
+    ceiling = float(Q0[2]) + 0.05
+    free = reach(finger, PinvController(finger), targets, Q0)
+    capped = reach(finger, PinvController(finger), targets, Q0, perturbations=[Ceiling(2, ceiling)])
+    assert float(free.q[..., 2].max()) > ceiling  # the stop binds
+    assert float(capped.q[..., 2].max()) <= ceiling
+
+
+def test_a_declared_latency_is_the_delay_bit_for_bit(trained):
+    finger, net, _ = trained
+    targets = protocol.targets(finger.fk(Q0))[::4]
+    late = reach(finger, DirectController(net), targets, Q0, perturbations=[LateEye()])
+    delay = reach(finger, DirectController(net), targets, Q0, perturbations=[P.Delay(100)])
+    torch.testing.assert_close(late.q, delay.q, rtol=0, atol=0)
+
+
+def test_go_signal_beta_zero_is_a_step():
+    assert go_signal(0.0, g0=200.0, beta=0.0) == 200.0
+    torch.testing.assert_close(go_signal(torch.tensor([0.0, 0.1]), g0=5.0, beta=0.0), torch.tensor([5.0, 5.0]))
+    ReachSettings(beta=0.0)  # allowed: the tracking loop's
+    with pytest.raises(ValueError, match="beta: expected a finite non-negative number"):
+        ReachSettings(beta=-1.0)
+
+
 @pytest.mark.parametrize(
     "make, fragment",
     [
@@ -174,7 +261,11 @@ def test_directik_movement_mode_takes_perturbations(trained):
         (lambda f: P.Tool([0, 0, float("nan")]), "tool: expected an offset of 3 finite numbers"),
         (lambda f: P.Delay(-1), "delay: expected a finite non-negative number"),
         (lambda f: P.Noise(float("inf")), "noise: expected a finite non-negative number"),
-        (lambda f: P.Rotate(float("nan")), "rotate: expected a finite angle"),
+        (lambda f: P.Rotate(float("nan")), "rotate: expected a value in (-inf, inf), got nan"),
+        (lambda f: P.Clamp("rh_FFJ3", float("inf")), "clamp: expected a value in (-inf, inf), got inf"),
+        (lambda f: P.Push("rh_FFJ3", True), "push: expected a value in (-inf, inf), got True"),
+        (lambda f: P.Noise(0.1, seed=-1), "seed: expected an integer >= 0, got -1"),
+        (lambda f: P.TargetSchedule(torch.zeros(0, 3)), "targets: expected a schedule of shape (K, ..., 3)"),
         (lambda f: P.Tool([0, 0, 0.01], tip="rh_mftip").modify_plant(f), "tool: tip 'rh_mftip' is not this finger's"),
     ],
 )
@@ -264,6 +355,33 @@ def test_other_shapes_start_at_the_start_fingertip(trained, shape):
     assert float(track(finger, DirectController(net), t, path, Q0).rms_mm()) < 0.05
 
 
+def test_a_batch_of_paths_is_tracked_as_each_path_alone(trained):
+    finger, net, _ = trained
+    p0 = finger.fk(Q0)
+    t, _ = shape_path("circle", p0, frequency_hz=1.0)
+    paths = torch.stack([shape_path(s, p0, frequency_hz=1.0)[1] for s in ("circle", "eight", "triangle")], 1)
+    batched = track(finger, DirectController(net), t, paths, Q0)  # (T, 3, 3) paths
+    assert batched.q.shape == (t.numel(), 3, 4) and batched.rms_mm().shape == (3,)
+    for b in range(3):
+        alone = track(finger, DirectController(net), t, paths[:, b], Q0)
+        torch.testing.assert_close(batched.q[:, b], alone.q, rtol=0, atol=1e-12)
+        torch.testing.assert_close(batched.error_mm[:, b], alone.error_mm, rtol=0, atol=1e-9)
+
+
+def test_tracking_takes_the_perturbations_of_a_reach(trained):
+    finger, net, _ = trained
+    t, path = shape_path("circle", finger.fk(Q0), size_m=0.010, frequency_hz=0.5)
+    clamped = track(finger, DirectController(net), t, path, Q0, perturbations=[P.Clamp("rh_FFJ4")])
+    assert bool((clamped.q[..., 0] == Q0[0]).all()) and float(clamped.rms_mm()) <= 0.02  # the path is in y-z
+    tool = P.Tool([0.0, 0.0, 0.02])
+    t, path = shape_path("circle", tool.modify_plant(finger).fk(Q0), size_m=0.010, frequency_hz=0.5)
+    held = track(finger, DirectController(net), t, path, Q0, perturbations=[tool])
+    assert float(held.rms_mm()) <= 0.05  # the tool's end follows the path
+    torch.testing.assert_close(held.x, tool.modify_plant(finger).fk(held.q), rtol=0, atol=1e-12)
+    late = track(finger, DirectController(net), t, path, Q0, perturbations=[tool, P.Delay(50)])
+    assert bool(torch.isfinite(late.error_mm).all()) and float(late.rms_mm()) > float(held.rms_mm())
+
+
 def test_path_validation():
     with pytest.raises(ValueError, match="t: expected strictly increasing times"):
         check_path(torch.tensor([0.0, 0.2, 0.1]), torch.zeros(3, 3))
@@ -293,6 +411,24 @@ def test_track_script_writes_one_row_per_sample_and_refuses_bad_paths(trained, t
     assert track_script.cli(["--checkpoint", str(path), "--path", str(tmp_path / "not.csv"), "--out",
                              str(tmp_path / "b.csv")]) == 2
     assert "lacks column(s) t" in capsys.readouterr().err
+
+
+def test_track_script_takes_the_perturbation_options(trained, tmp_path, capsys):
+    finger, _, path = trained
+    out = tmp_path / "o.csv"
+    assert track_script.cli(["--checkpoint", str(path), "--shape", "circle", "--duration", "1", "--out", str(out),
+                             "--clamp", "rh_FFJ4", "--tool", "0,0,0.02", "--delay", "20"]) == 0
+    with out.open() as fh:
+        table = list(csv.DictReader(fh))
+    assert {float(r["rh_FFJ4"]) for r in table} == {float(Q0[0])}
+    q = torch.tensor([[float(r[n]) for n in finger.joint_names] for r in table], dtype=torch.float64)
+    tip = torch.tensor([[float(r[c]) for c in ("tip_x", "tip_y", "tip_z")] for r in table], dtype=torch.float64)
+    torch.testing.assert_close(tip, P.Tool([0, 0, 0.02]).modify_plant(finger).fk(q), rtol=0, atol=1e-9)
+    start = torch.tensor([float(table[0][c]) for c in ("x", "y", "z")], dtype=torch.float64)
+    torch.testing.assert_close(start, tip[0], rtol=0, atol=1e-12)  # the shape starts at the tool's end
+    assert track_script.cli(["--checkpoint", str(path), "--shape", "circle", "--out", str(tmp_path / "b.csv"),
+                             "--rotate", "nan"]) == 2
+    assert "--rotate: expected a finite number" in capsys.readouterr().err and not (tmp_path / "b.csv").exists()
 
 
 def test_the_perturbation_suite_writes_its_table(trained, tmp_path):
