@@ -126,7 +126,7 @@ class FusedSolve:
 
     def serves(self, plant, net, step_size: float, damping: float) -> bool:
         """Whether this solve is still that of ``plant`` and ``net`` as they are now (nothing moved or changed)."""
-        return (plant is self.plant and net is self.net and plant.geometry is self.geometry
+        return (plant is self.plant and net is self.net and plant._modules.get("geometry") is self.geometry
                 and step_size == self.step_size and damping == self.damping and self._watch.current())
 
     # ---------------------------------------------------------------------------------------- kinematics
@@ -216,33 +216,35 @@ class FusedSolve:
                 x = self.tip(q)
             err = target - x
             e2 = (err * err).sum(-1)
-            if tol2 and (e2 <= tol2).all():
-                return q
             if reach2:
-                close = e2 <= reach2
-                if close.all():
+                worst = e2.max()
+                if worst <= tol2:
+                    return q
+                if worst <= reach2:
                     break
+                close = e2 <= reach2
             dq = self.alpha * (self.gain(q) @ err[..., None])[..., 0]
             if reach2:
                 dq[close] = 0.0
             q, jac = self._clamp(q + dq), None
         checked = False  # whether `done` is already that of the current q (tested after the last step)
+        lower, upper = self.lower, self.upper
         for k in range(polish_steps):
             if jac is None:
                 x, jac = self.tip_and_jacobian(q)
             err = target - x
             e2 = (err * err).sum(-1)
+            worst = e2.max()
             if tol2 and not checked:
-                done = e2 <= tol2
-                if done.all():
+                if worst <= tol2:
                     return q
-            e2_max = e2.max()
+                done = e2 <= tol2
             dq = self._damped(jac, err)
             if tol2:
                 dq[done] = 0.0
             moved = q + dq
-            if ((moved < self.lower) | (moved > self.upper)).any():  # else nothing is blocked, nothing clamps
-                blocked = ((q <= self.lower) & (dq < 0)) | ((q >= self.upper) & (dq > 0))
+            if ((moved < lower) | (moved > upper)).any():  # else nothing is blocked, nothing clamps
+                blocked = ((q <= lower) & (dq < 0)) | ((q >= upper) & (dq > 0))
                 if blocked.any():
                     dq = self._damped(jac * ~blocked[..., None, :], err)
                     if tol2:
@@ -252,10 +254,10 @@ class FusedSolve:
             # Test the new tip now (cheap: no Jacobian) only where Gauss–Newton's quadratic convergence says it has
             # probably converged, e' ≈ κ e²; otherwise the next step's tip and Jacobian test it. Either way the same
             # fingers stop at the same posture: this only picks which pass measures the tip.
-            if tol2 and k + 1 < polish_steps and _CURVATURE * float(e2_max) <= tol:
+            if tol2 and k + 1 < polish_steps and _CURVATURE * float(worst) <= tol:
                 err = target - self.tip(q)
-                done = (err * err).sum(-1) <= tol2
-                if done.all():
+                e2 = (err * err).sum(-1)
+                if e2.max() <= tol2:
                     return q
-                checked = True
+                done, checked = e2 <= tol2, True
         return q

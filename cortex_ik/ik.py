@@ -368,10 +368,13 @@ class DirectIK(nn.Module):
         if not self.fused:
             return None
         cache = self._fused_cache
-        if cache is not None and (cache[1] is None and cache[0] == self._fused_id() or
-                                  cache[1] is not None and cache[1].serves(self.plant, self.net, self.step_size,
-                                                                           self.damping)):
-            return cache[1]
+        if cache is not None:
+            engine = cache[1]
+            if engine is None:
+                if cache[0] == self._fused_id():
+                    return None
+            elif engine.serves(self._modules["plant"], self._modules["net"], self.step_size, self.damping):
+                return engine
         plant, net = self.plant, self.net
         ok = (plant.lower.device.type == "cpu" and getattr(plant, "fast", True) and net.shared_context
               and net.n_outputs == plant.width and plant.lower.dtype in (torch.float32, torch.float64))
@@ -412,7 +415,7 @@ class DirectIK(nn.Module):
             return None
         t_np = target.numpy().reshape(n_b, engine.n_fingers, 3)
         q_np = q0.numpy().reshape(-1, n)
-        if not math.isfinite(float(t_np.sum()) + float(q_np.sum())):  # a NaN or inf anywhere (or a 1e308 sum)
+        if not math.isfinite(t_np.sum() + q_np.sum()):  # a NaN or inf anywhere (or a sum past 1e308)
             return None
         out = torch.from_numpy(engine.solve_flat(q_np, t_np, self.solve_steps, self.polish_steps, self.tol,
                                                  self.handoff))
