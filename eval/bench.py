@@ -799,7 +799,16 @@ def stream_bench(layer: DirectIK, n: int, seed: int, repeats: int, mjcf: Path = 
     frames = [target[k:k + 1].clone() for k in range(n)]  # (1, F, 3) each, as a stream delivers them
     directik_stream(layer, frames[:3])  # warm up
     seconds, q = timed(lambda: directik_stream(layer, frames), layer.q0.device, repeats=repeats)
-    rows.append(row(f"DirectIK defaults ({layer.solve_steps} DIRECT + {layer.polish_steps} GN)", seconds, q,
+    rows.append(row(f"DirectIK defaults ({layer.solve_steps} DIRECT + {layer.polish_steps} GN, tol {layer.tol:g} m)",
+                    seconds, q, iterations_per_frame=None, max_iterations=None))
+    default_tol = layer.tol
+    try:  # the same layer stopped as mink is: once every tip is within MINK_TOL_M
+        layer.tol = MINK_TOL_M
+        directik_stream(layer, frames[:3])
+        seconds, q = timed(lambda: directik_stream(layer, frames), layer.q0.device, repeats=repeats)
+    finally:
+        layer.tol = default_tol
+    rows.append(row(f"DirectIK, tol {MINK_TOL_M:g} m (mink's stopping rule)", seconds, q,
                     iterations_per_frame=None, max_iterations=None))
     note = None
     try:

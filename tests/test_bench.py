@@ -162,14 +162,15 @@ def test_stream_section_streams_directik_and_mink_on_the_same_frames(hand_checkp
     result, _ = stream_rows(bench, hand_checkpoint, tmp_path)
     assert result["sections"] == ["stream"] and "ik" not in result and "hand_ik" not in result
     rows = result["stream"]["rows"]
-    assert [r["method"][:8] for r in rows] == ["DirectIK", "mink sol"] and result["stream"]["mink_note"] is None
+    assert [r["method"][:8] for r in rows] == ["DirectIK", "DirectIK", "mink sol"]
+    assert result["stream"]["mink_note"] is None
     keys = {"frames", "frames_per_s", "x_directik", "iterations_per_frame", "max_iterations", "within_0.01mm",
             "within_0.1mm", "median_error_mm", "max_error_mm"}
     for row in rows:
         assert keys <= row.keys() and row["frames"] == 20 and row["frames_per_s"] > 0
         assert 0.0 <= row["within_0.01mm"] <= row["within_0.1mm"] <= 1.0
         assert row["median_error_mm"] <= row["max_error_mm"]
-    mink_row = rows[1]
+    mink_row = rows[2]
     # The first frame is not the start posture, so mink iterates; on this smooth path it converges well within its
     # 20 iterations, and the URDF's FK of its answer (qpos mapped back by joint name, targets moved into MuJoCo's
     # world and back) must then be within its 1e-5 m stop tolerance at every fingertip.
@@ -185,7 +186,8 @@ def test_stream_section_without_mink_keeps_the_directik_row_and_says_how_to_inst
     bench = load_bench()
     result, _ = stream_rows(bench, hand_checkpoint, tmp_path)
     rows = result["stream"]["rows"]
-    assert len(rows) == 1 and rows[0]["method"].startswith("DirectIK defaults") and rows[0]["frames"] == 20
+    assert len(rows) == 2 and rows[0]["method"].startswith("DirectIK defaults") and rows[0]["frames"] == 20
+    assert "mink's stopping rule" in rows[1]["method"] and rows[1]["max_error_mm"] <= bench.MINK_TOL_M * 1e3
     assert 'pip install -e ".[bench]"' in result["stream"]["mink_note"]
     notes = [line for line in capsys.readouterr().out.splitlines() if line.startswith("note:")]
     assert len(notes) == 1 and "mink is not installed" in notes[0]
