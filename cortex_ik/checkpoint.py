@@ -3,9 +3,10 @@
 A checkpoint is a plain dict of tensors, numbers, strings, lists and dicts, so loading it can never run
 code. It records the run's config, the SHA-256 of the URDF it was trained on, the hand it was trained for (tips,
 base, every actuated joint by name, the start posture), the library and torch versions, the networks (one per
-finger, stacked), and (for resuming) the learner and optimiser state, the babbling postures, the RNG states, the
-evaluation history and the last loss (:meth:`cortex_ik.training.Trainer.state_dict`). A one-finger checkpoint
-is a one-tip hand's; files of the first format (one finger, before hands) still load.
+finger, stacked), the evaluation history and the last loss. What only resuming needs — the learner's normal
+equations and optimiser state, the babbling postures, the RNG states (:data:`RESUME_STATE_KEYS`) — is kept in a
+resume file beside it, named in the checkpoint with its sha256, so loading a model reads a small file. A
+one-finger checkpoint is a one-tip hand's; files of the earlier formats still load (format 3 still resumes).
 
 It is written to a temporary file beside the target, flushed to disk and renamed into place, so a crash at
 any moment leaves either the previous checkpoint or the new one, never a half-written file.
@@ -23,14 +24,21 @@ import torch
 from cortex_ik.direct import DirectNet
 from cortex_ik.kinematics import DEFAULT_URDF, RobotModel
 
-__all__ = ["FORMAT", "save_checkpoint", "load_checkpoint", "hand_and_net", "finger_and_net", "plant_and_net",
-           "plant_forward_net",
-           "plant_kind", "atomic_write_bytes", "json_ready", "write_json"]
+__all__ = ["FORMAT", "RESUME_STATE_KEYS", "save_checkpoint", "load_checkpoint", "resume_files", "hand_and_net",
+           "finger_and_net", "plant_and_net", "plant_forward_net", "plant_kind", "atomic_write_bytes", "json_ready",
+           "write_json"]
 
-#: Identifies the layout; bump it when the layout changes. Format 3 adds the ``plant`` record.
-FORMAT = "cortex_ik.checkpoint/3"
-#: Earlier layouts that :func:`load_checkpoint` still reads (converted to :data:`FORMAT`).
-OLD_FORMATS = ("cortex_ik.checkpoint/1", "cortex_ik.checkpoint/2")
+#: Identifies the layout; bump it when the layout changes. Format 3 added the ``plant`` record; format 4 moves the
+#: state only resuming needs into a resume file beside the checkpoint (:data:`RESUME_STATE_KEYS`).
+FORMAT = "cortex_ik.checkpoint/4"
+#: Earlier layouts that :func:`load_checkpoint` still reads (converted to :data:`FORMAT`; format 3 kept its resume
+#: state inside the checkpoint, and still resumes).
+OLD_FORMATS = ("cortex_ik.checkpoint/1", "cortex_ik.checkpoint/2", "cortex_ik.checkpoint/3")
+#: The layout of a resume file.
+RESUME_FORMAT = "cortex_ik.resume/1"
+#: The parts of :meth:`cortex_ik.training.Trainer.state_dict` that only resuming needs: the learners' normal
+#: equations (most of the bytes: ΦᵀΦ per finger) and optimiser state, the babbling postures and the RNG states.
+RESUME_STATE_KEYS = ("learner", "babbler", "babbler_x", "generator", "torch_rng_state", "forward_learner")
 _REQUIRED = ("format", "config", "net", "net_args", "urdf_hash", "joint_names", "tips")
 
 
@@ -100,10 +108,29 @@ def _to_cpu(obj):
     return obj
 
 
-def save_checkpoint(path: str | Path, trainer, *, metrics: dict | None = None) -> None:
-    """Save a :class:`~cortex_ik.training.Trainer`'s full state to ``path`` atomically."""
+def _serialise(obj) -> bytes:
     import io
 
+    buf = io.BytesIO()
+    torch.save(_to_cpu(obj), buf)
+    return buf.getvalue()
+
+
+def resume_files(path: str | Path) -> list[Path]:
+    """The resume files of checkpoint ``path`` in its folder (``<stem>.resume-<movements>.pt``), oldest first."""
+    path = Path(path)
+    return sorted(path.parent.glob(f"{path.stem}.resume-*.pt"))
+
+
+def save_checkpoint(path: str | Path, trainer, *, metrics: dict | None = None, resume_state: bool = True) -> None:
+    """Save a :class:`~cortex_ik.training.Trainer` to ``path`` atomically: the model, and beside it its resume state.
+
+    ``path`` gets what using the model needs (the networks, the plant or hand, the config, the evaluation history:
+    small). Unless ``resume_state`` is False, the state only resuming needs (:data:`RESUME_STATE_KEYS`) goes to
+    ``<stem>.resume-<movements>.pt`` beside it, written first; the checkpoint records its name and sha256, and
+    the older resume files of this checkpoint are removed only once the new checkpoint is in place, so a crash at
+    any moment leaves a checkpoint whose resume file exists.
+    """
     from cortex_ik import __version__
 
     net, hand = trainer.net, trainer.hand
@@ -120,23 +147,70 @@ def save_checkpoint(path: str | Path, trainer, *, metrics: dict | None = None) -
                     "base": hand.base, "joint_names": list(hand.joint_names),
                     "start_rad": hand.pack(trainer.q0),  # (n,) by joint_names
                     "plant": {"kind": "urdf"}}
+    full = trainer.state_dict()  # config, net, learner, babbler, RNG states, history, last_loss, movements
+    resume = {k: full.pop(k) for k in RESUME_STATE_KEYS if k in full}
     state = {
-        **trainer.state_dict(),  # config, net, learner, babbler, RNG states, history, last_loss, movements
+        **full,
         "format": FORMAT,
         "config": asdict(trainer.config),
         "net_args": {"n_basis": net.n_basis, "shared_context": net.shared_context, "width": net.width},
         **identity,
         "versions": {"cortex_ik": str(__version__), "torch": str(torch.__version__)},  # plain str: weights_only
         "metrics": metrics or {},
+        "resume": None,
     }
-    buf = io.BytesIO()
-    torch.save(_to_cpu(state), buf)
-    atomic_write_bytes(path, buf.getvalue())
+    path = Path(path)
+    if path.is_dir():
+        raise ValueError(f"output: {str(path)!r} is a folder; expected a file name")
+    keep = None
+    if resume_state:
+        import hashlib
+
+        keep = path.parent / f"{path.stem}.resume-{int(trainer.movements):09d}.pt"
+        data = _serialise({"format": RESUME_FORMAT, "movements": int(trainer.movements), **resume})
+        atomic_write_bytes(keep, data)
+        state["resume"] = {"file": keep.name, "sha256": hashlib.sha256(data).hexdigest(), "bytes": len(data)}
+    atomic_write_bytes(path, _serialise(state))
+    for old in resume_files(path):
+        if keep is None or old.name != keep.name:
+            old.unlink(missing_ok=True)
+
+
+def _with_resume_state(path: Path, ckpt: dict) -> dict:
+    """``ckpt`` with its resume state (from its resume file; format 3 kept it inside)."""
+    if all(k in ckpt for k in ("learner", "babbler", "generator")):
+        return ckpt
+    record = ckpt.get("resume")
+    if not isinstance(record, dict) or "file" not in record:
+        raise ValueError(f"checkpoint: {str(path)!r} was saved without its resume state "
+                         "(train/babble.py --no-resume-state): it loads as a model, but cannot be resumed")
+    file = path.parent / str(record["file"])
+    if not file.is_file():
+        raise ValueError(f"checkpoint: {str(path)!r} cannot be resumed: its resume state {str(file)!r} is missing")
+    import hashlib
+
+    data = file.read_bytes()
+    if hashlib.sha256(data).hexdigest() != record.get("sha256"):
+        raise ValueError(f"checkpoint: {str(file)!r} is not the resume state of {str(path)!r} (its sha256 differs)")
+    try:
+        import io
+
+        resume = torch.load(io.BytesIO(data), map_location="cpu", weights_only=True)
+    except Exception as exc:
+        first = (str(exc).strip().splitlines() or [type(exc).__name__])[0][:200]
+        raise ValueError(f"checkpoint: resume state {str(file)!r} is corrupt ({first})") from exc
+    if not isinstance(resume, dict) or resume.get("format") != RESUME_FORMAT:
+        raise ValueError(f"checkpoint: {str(file)!r} is not a {RESUME_FORMAT} file")
+    return {**ckpt, **{k: v for k, v in resume.items() if k in RESUME_STATE_KEYS}}
 
 
 def _upgrade(ckpt: dict) -> dict:
-    """A format-1 (one finger, before hands) or format-2 (before plants) checkpoint in the current layout."""
+    """A format-1 (one finger, before hands), format-2 (before plants) or format-3 (resume state inside) checkpoint
+    in the current layout."""
     ckpt = dict(ckpt)
+    if ckpt.get("format") == "cortex_ik.checkpoint/3":
+        ckpt["format"] = FORMAT
+        return ckpt  # its resume state, if any, stays inside (load_checkpoint(..., resume_state=True) takes it)
     if ckpt.get("format") == "cortex_ik.checkpoint/2":
         ckpt["plant"] = {"kind": "urdf"}
         ckpt["format"] = FORMAT
@@ -159,11 +233,17 @@ def _upgrade(ckpt: dict) -> dict:
     return ckpt
 
 
-def load_checkpoint(path: str | Path) -> dict:
+def load_checkpoint(path: str | Path, *, resume_state: bool = False) -> dict:
     """Load and check a checkpoint dict (on the CPU) without executing any code from it.
 
+    Args:
+        path: the checkpoint file.
+        resume_state: also load the state only resuming needs (from the resume file beside it), for
+            :meth:`cortex_ik.training.Trainer.from_checkpoint`. Using the model never reads it.
+
     Raises:
-        ValueError: the file is missing, truncated, corrupt, or not a cortex_ik checkpoint.
+        ValueError: the file is missing, truncated, corrupt, or not a cortex_ik checkpoint; with ``resume_state``,
+            a checkpoint saved without its resume state, or a missing or foreign resume file.
     """
     path = Path(path)
     if path.is_dir():
@@ -200,7 +280,7 @@ def load_checkpoint(path: str | Path) -> dict:
     if not isinstance(ckpt["config"], dict) or not isinstance(ckpt["net_args"], dict):
         raise ValueError(f"checkpoint: {str(path)!r} is corrupt (config or net_args is not a dict)")
     ckpt.setdefault("plant", {"kind": "urdf"})
-    return ckpt
+    return _with_resume_state(path, ckpt) if resume_state else ckpt
 
 
 def plant_kind(ckpt: dict) -> str:

@@ -13,6 +13,9 @@ fingers in one call. Two modes:
   step (≈ 0.4 for a trained model), so a dozen steps take a 15 mm reach below 0.01 mm. Optionally
   ``polish_steps`` exact Gauss–Newton steps q ← clamp(q + J⁺(q)(x_T − FK(q))) finish the job with the
   finger's own Jacobian; with ``polish_steps > 0`` the layer is a *hybrid* (learned map, then exact steps).
+  A finger within ``handoff`` of its target goes straight to the exact steps. Without autograd each finger stops
+  once within ``tol``, and small CPU batches run the same iteration fused in NumPy (:mod:`cortex_ik._fused`),
+  which is what makes frame-by-frame streaming fast.
 * ``"movement"``: the GO-gated reach of the paper (:func:`cortex_ik.reach.reach` with the DIRECT
   controller), dθ = g(t) G(θ)(x_T − x(θ)) dt, clamped, each finger freezing once it has settled; the result
   equals ``reach(finger, DirectController(net), target, q0).final_q`` (the same :func:`cortex_ik.reach.rollout`

@@ -453,6 +453,10 @@ class Trainer:
             ValueError: a key is missing or a tensor does not fit this trainer's config or URDF.
         """
         missing = [k for k in self.RESUME_KEYS if k not in state]
+        if missing and "resume" in state and set(missing) <= {"learner", "babbler", "generator"}:
+            why = ("it was saved without its resume state" if not state["resume"] else
+                   "its resume state is not loaded: load it with load_checkpoint(path, resume_state=True)")
+            raise ValueError(f"checkpoint: cannot resume, {why}")
         if missing:
             raise ValueError(f"checkpoint: cannot resume, it lacks {', '.join(missing)}")
         if self.plant is None and "urdf_hash" in state and state["urdf_hash"] != self.hand.urdf_hash:

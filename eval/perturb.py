@@ -205,6 +205,11 @@ def render(rows: list[dict], growth: list[dict], source: str) -> str:
 
 def run(path: Path, out: Path, *, tip: str | None = None) -> dict:
     ckpt = load_checkpoint(path)
+    if ckpt.get("resume"):  # the growth adaptation starts from the learner's normal equations, kept beside it
+        try:
+            ckpt = load_checkpoint(path, resume_state=True)
+        except ValueError as exc:
+            print(f"note: {exc}; the growth adaptation starts from no prior", file=sys.stderr)
     hand, net, q0s = hand_and_net(ckpt)
     net.eval().requires_grad_(False)
     if tip is None and hand.n_fingers > 1:

@@ -6,6 +6,7 @@ checked on the CPU with one thread, where it is a guarantee rather than a coinci
 
 from __future__ import annotations
 
+import hashlib
 import json
 import os
 import signal
@@ -78,7 +79,7 @@ def test_trainer_resumed_from_a_checkpoint_continues_bit_for_bit(learner, tmp_pa
 
     with pytest.raises(_Crash):
         Trainer(tiny_config(**cfg)).run(on_checkpoint=crash_after_second)
-    resumed = Trainer.from_checkpoint(load_checkpoint(path))
+    resumed = Trainer.from_checkpoint(load_checkpoint(path, resume_state=True))
     assert resumed.movements == 400 and len(resumed.history) == 3
     assert resumed.run() == expected
     for a, b in zip(resumed.history, reference.history, strict=True):
@@ -203,18 +204,68 @@ def test_checkpoint_holds_everything_and_loads_with_plain_weights_only(adam_chec
     assert ckpt["urdf_hash"] == Finger().urdf_hash and len(ckpt["urdf_hash"]) == 64
     assert type(ckpt["versions"]["torch"]) is str and ckpt["versions"]["torch"] == str(torch.__version__)
     assert ckpt["versions"]["cortex_ik"]
-    assert torch.equal(ckpt["generator"], trainer.generator.get_state())
-    assert ckpt["torch_rng_state"].dtype == torch.uint8
-    assert ckpt["learner"]["optimizer"]["state"]  # Adam moments
     assert ckpt["movements"] == 200 and len(ckpt["history"]) == 2 and ckpt["last_loss"] == trainer.last_loss
+    # what only resuming needs is beside it, named with its sha256
+    assert not set(checkpoint.RESUME_STATE_KEYS) & ckpt.keys()
+    resume_file = path.parent / ckpt["resume"]["file"]
+    assert resume_file.name == "checkpoint.resume-000000200.pt" and checkpoint.resume_files(path) == [resume_file]
+    resume = torch.load(resume_file, weights_only=True)
+    assert hashlib.sha256(resume_file.read_bytes()).hexdigest() == ckpt["resume"]["sha256"]
+    assert torch.equal(resume["generator"], trainer.generator.get_state())
+    assert resume["torch_rng_state"].dtype == torch.uint8
+    assert resume["learner"]["optimizer"]["state"]  # Adam moments
     mask = os.umask(0)
     os.umask(mask)
-    assert path.stat().st_mode & 0o777 == 0o666 & ~mask  # as open() would make it, not mkstemp's 0600
+    for f in (path, resume_file):
+        assert f.stat().st_mode & 0o777 == 0o666 & ~mask  # as open() would make it, not mkstemp's 0600
+
+
+def test_the_model_loads_without_its_resume_state_and_resuming_says_what_is_missing(tmp_path):
+    from cortex_ik import DirectIK
+
+    trainer = Trainer(tiny_config(movements=200, eval_points=1))
+    trainer.run()
+    path = tmp_path / "checkpoint.pt"
+    save_checkpoint(path, trainer)
+    first = checkpoint.resume_files(path)
+    save_checkpoint(path, trainer)  # saved again: one resume file, the latest checkpoint's
+    assert checkpoint.resume_files(path) == first
+    resume_file = first[0]
+    assert path.stat().st_size < resume_file.stat().st_size
+    moved = resume_file.rename(tmp_path / "elsewhere.pt")
+    DirectIK.from_checkpoint(path)  # using the model never reads it
+    with pytest.raises(ValueError, match="cannot be resumed: its resume state .* is missing"):
+        load_checkpoint(path, resume_state=True)
+    with pytest.raises(ValueError, match="its resume state is not loaded"):
+        Trainer.from_checkpoint(load_checkpoint(path))
+    moved.write_bytes(moved.read_bytes()[:-1] + b"x")
+    moved.rename(resume_file)
+    with pytest.raises(ValueError, match="is not the resume state of"):
+        load_checkpoint(path, resume_state=True)
+    save_checkpoint(path, trainer, resume_state=False)
+    assert checkpoint.resume_files(path) == []
+    with pytest.raises(ValueError, match="was saved without its resume state"):
+        load_checkpoint(path, resume_state=True)
+    with pytest.raises(ValueError, match="cannot resume, it was saved without its resume state"):
+        Trainer.from_checkpoint(load_checkpoint(path))
+
+
+def test_a_format_3_checkpoint_with_its_state_inside_still_resumes(tmp_path):
+    trainer = Trainer(tiny_config(movements=400, eval_points=2))
+    trainer.run(on_checkpoint=lambda tr: tr.movements == 200 and save_checkpoint(tmp_path / "c.pt", tr))
+    new = load_checkpoint(tmp_path / "c.pt", resume_state=True)
+    old = {**{k: v for k, v in new.items() if k != "resume"}, "format": "cortex_ik.checkpoint/3"}
+    torch.save(old, tmp_path / "old.pt")
+    resumed = Trainer.from_checkpoint(load_checkpoint(tmp_path / "old.pt", resume_state=True))
+    assert resumed.movements == 200
+    resumed.run()
+    for a, b in zip(resumed.history, trainer.history, strict=True):
+        torch.testing.assert_close(a["reach_error_mm"], b["reach_error_mm"], rtol=0, atol=0)
 
 
 def test_checkpoint_for_another_urdf_is_refused(adam_checkpoint, tmp_path):
     path, _ = adam_checkpoint
-    ckpt = load_checkpoint(path)
+    ckpt = load_checkpoint(path, resume_state=True)
     other = tmp_path / "longer.urdf"
     other.write_text(DEFAULT_URDF.read_text().replace('xyz="0 0 0.026"', 'xyz="0 0 0.030"', 1))
     with pytest.raises(ValueError, match="is not the URDF this checkpoint was trained on"):
@@ -234,7 +285,7 @@ def test_damaged_checkpoints_are_value_errors(adam_checkpoint, tmp_path):
     with pytest.raises(ValueError, match="no such file"):
         load_checkpoint(tmp_path / "none.pt")
     torch.save({**good, "format": "something/else"}, tmp_path / "fmt.pt")
-    with pytest.raises(ValueError, match="is not a cortex_ik.checkpoint/3 file"):
+    with pytest.raises(ValueError, match="is not a cortex_ik.checkpoint/4 file"):
         load_checkpoint(tmp_path / "fmt.pt")
     no_net = {k: v for k, v in good.items() if k != "net"}
     torch.save(no_net, tmp_path / "nonet.pt")
@@ -246,7 +297,10 @@ def test_damaged_checkpoints_are_value_errors(adam_checkpoint, tmp_path):
     small = {**good, "net_args": {**good["net_args"], "n_basis": 8}}
     with pytest.raises(ValueError, match="network weights do not fit"):
         finger_and_net(small)
-    no_state = {k: v for k, v in good.items() if k not in ("learner", "generator")}
+    with pytest.raises(ValueError, match="cannot resume, its resume state is not loaded"):
+        Trainer.from_checkpoint(good)
+    full = load_checkpoint(path, resume_state=True)
+    no_state = {k: v for k, v in full.items() if k not in ("learner", "generator", "resume")}
     with pytest.raises(ValueError, match="cannot resume, it lacks learner, generator"):
         Trainer.from_checkpoint(no_state)
     with pytest.raises(ValueError, match="unknown field"):
@@ -321,6 +375,21 @@ def test_bad_babble_option_is_one_line_and_writes_nothing(argv, fragment, tmp_pa
     assert len(lines) == 1 and lines[0].startswith("babble.py: error:") and fragment in lines[0], lines
     assert not (tmp_path / "run").exists()
     assert sorted(p.name for p in tmp_path.iterdir()) == ["EMPTY", "FILE"] and not any((tmp_path / "EMPTY").iterdir())
+
+
+def test_a_run_saved_without_its_resume_state_is_usable_but_refuses_to_resume(tmp_path, capsys):
+    out = tmp_path / "run"
+    assert run_babble(["--out", out, *TINY, "--no-resume-state"]) == 0
+    assert (out / "checkpoint.pt").is_file() and not list(out.glob("checkpoint.resume-*"))
+    before = sorted((p.name, p.stat().st_mtime_ns) for p in out.iterdir())
+    capsys.readouterr()
+    assert run_babble(["--resume", out, "--no-progress"]) == 2
+    lines = capsys.readouterr().err.strip().splitlines()
+    assert len(lines) == 1 and "was saved without its resume state" in lines[0], lines
+    assert sorted((p.name, p.stat().st_mtime_ns) for p in out.iterdir()) == before  # nothing touched
+    # the default keeps exactly one resume file, the last checkpoint's, and --overwrite removes it with the rest
+    assert run_babble(["--out", out, *TINY, "--overwrite"]) == 0
+    assert [p.name for p in out.glob("checkpoint.resume-*")] == ["checkpoint.resume-000000600.pt"]
 
 
 def test_bad_option_from_the_command_line_has_no_traceback(tmp_path):

@@ -6,9 +6,10 @@ default), ``--base LINK`` picks the frame, ``--start JOINT=DEG,…`` the start p
 default ``runs/<timestamp>``) gets the TensorBoard events (``tensorboard --logdir runs``),
 ``checkpoint.pt``, ``metrics.json`` and ``center_out.png`` (``hand.png`` for several fingers).
 
-Crash safety: ``checkpoint.pt`` is rewritten atomically at evaluation points (``--checkpoint-every``), so a
-killed run loses at most the babbling since the last one; ``--resume DIR`` continues it, bit for bit the
-run it would have been. An existing run folder is never overwritten unless ``--overwrite`` (start afresh)
+Crash safety: ``checkpoint.pt`` (the model) and ``checkpoint.resume-<movements>.pt`` (what resuming needs: the
+learner's normal equations, the babbling postures, the RNG states) are rewritten atomically at evaluation points
+(``--checkpoint-every``), so a killed run loses at most the babbling since the last one; ``--resume DIR``
+continues it, bit for bit the run it would have been (``--no-resume-state`` saves the model only). An existing run folder is never overwritten unless ``--overwrite`` (start afresh)
 or ``--resume`` (continue) says so. A non-finite loss or parameter stops the run (exit status 3) and keeps
 the last good checkpoint. Bad options and files give a one-line error and exit status 2.
 """
@@ -27,7 +28,7 @@ import torch  # noqa: E402
 from cortex_ik import protocol  # noqa: E402
 from cortex_ik._validate import EXIT_DIVERGED, ArgumentParser, run_cli  # noqa: E402
 from cortex_ik.babbling import LEARNERS  # noqa: E402
-from cortex_ik.checkpoint import load_checkpoint, save_checkpoint, write_json  # noqa: E402
+from cortex_ik.checkpoint import load_checkpoint, resume_files, save_checkpoint, write_json  # noqa: E402
 from cortex_ik.kinematics import DEFAULT_URDF, RobotModel  # noqa: E402
 from cortex_ik.training import PAPER_PHASES_MM, BabbleConfig, DivergenceError, Trainer  # noqa: E402
 
@@ -85,6 +86,10 @@ def build_parser() -> ArgumentParser:
                         "mid-range otherwise)")
     p.add_argument("--threads", type=int, default=1,
                    help="torch intra-op threads (the model's tensors are tiny: a second thread mostly adds contention)")
+    p.add_argument("--resume-state", action=argparse.BooleanOptionalAction, default=True,
+                   help="keep what --resume needs (the learner's normal equations, the RNG states) in "
+                        "checkpoint.resume-<movements>.pt beside the checkpoint; --no-resume-state saves the model "
+                        "only (a run that cannot be resumed)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     return p
 
@@ -112,11 +117,13 @@ def _prepare(args, argv: list[str]) -> tuple[Trainer, Path, dict | None]:
         if not path.is_file():
             raise ValueError(f"--resume: {str(out)!r} holds no {CHECKPOINT} to resume from; start afresh with "
                              "--overwrite")
-        ckpt = load_checkpoint(path)
+        ckpt = load_checkpoint(path, resume_state=True)
         trainer = Trainer.from_checkpoint(ckpt)
         for name in RUN_FILES:  # temporary files of a write the crash interrupted
             for stale in out.glob(f".{name}.*.tmp"):
                 stale.unlink(missing_ok=True)
+        for stale in out.glob(f".{Path(CHECKPOINT).stem}.resume-*.tmp"):
+            stale.unlink(missing_ok=True)
         return trainer, out, ckpt
     tips = None if args.tip is None else tuple(t.strip() for t in args.tip.split(",") if t.strip())
     if tips is not None and not tips:
@@ -157,7 +164,8 @@ def _prepare(args, argv: list[str]) -> tuple[Trainer, Path, dict | None]:
         if not args.overwrite:
             raise ValueError(f"--out: run folder {str(out)!r} already exists; pass --resume {out} to continue it "
                              "or --overwrite to start afresh")
-        for f in [out / name for name in RUN_FILES] + sorted(out.glob("events.out.tfevents.*")):
+        for f in [out / name for name in RUN_FILES] + sorted(out.glob("events.out.tfevents.*")) + \
+                resume_files(out / CHECKPOINT):
             f.unlink(missing_ok=True)
     return trainer, out, None
 
@@ -190,7 +198,7 @@ def main(argv: list[str] | None = None) -> int:
 
     def checkpoint(tr: Trainer, metrics: dict | None = None) -> None:
         t = time.perf_counter()
-        save_checkpoint(ckpt_path, tr, metrics=metrics)
+        save_checkpoint(ckpt_path, tr, metrics=metrics, resume_state=args.resume_state)
         timing["checkpoint_s"] += time.perf_counter() - t
         timing["checkpoints"] += 1
         last_good["movements"] = tr.movements
