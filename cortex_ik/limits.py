@@ -179,7 +179,9 @@ class LimitAware:
                              f"got {tuple(command.shape)}")
         gain = self.controller(q) if gain is None else gain  # (..., n, 3)
         if lower is not None and upper is not None:
-            gain = self._without_locked(q, gain, upper - lower <= self.tol_rad)
+            locked = upper - lower <= self.tol_rad
+            real = getattr(self.finger, "joint_mask", None)  # a hand's padding slots (lower = upper = 0) are no joints
+            gain = self._without_locked(q, gain, locked if real is None else locked & real)
         plain = (gain @ command[..., None])[..., 0]  # (..., n)
         at_lower = q <= (self.finger.lower if lower is None else lower) + self.tol_rad  # (..., n)
         at_upper = q >= (self.finger.upper if upper is None else upper) - self.tol_rad

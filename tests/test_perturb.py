@@ -442,3 +442,28 @@ def test_the_perturbation_suite_writes_its_table(trained, tmp_path):
     text = (tmp_path / "perturbations.md").read_text()
     assert "| delay 100 ms | direct |" in text
     assert (tmp_path / "perturbations.png").stat().st_size > 10_000 and (tmp_path / "perturb.json").is_file()
+
+
+def test_a_clamp_on_one_finger_of_a_hand_leaves_the_other_fingers_reaches_alone():
+    """A hand's padding slots (lower = upper = 0) are not locked joints: clamping FFJ4 changes FF's reach only."""
+    from cortex_ik.babbling import Babbler, LeastSquaresLearner
+    from cortex_ik.direct import DirectNet
+    from cortex_ik.hand import Hand
+
+    hand = Hand(dtype=torch.float64)  # the Shadow hand: FF, MF, RF have 4 joints in 5 slots
+    gen = torch.Generator().manual_seed(4)
+    net = DirectNet(hand.lower, hand.upper, joint_mask=hand.joint_mask, n_basis=16, generator=gen,
+                    dtype=torch.float64)
+    babbler, learner = Babbler(hand, 100, generator=gen), LeastSquaresLearner(net, ridge=1e-3)
+    for _ in range(10):
+        learner.step(*babbler.cycle())
+    start = hand.clamp((hand.lower + hand.upper) / 2)
+    q = hand.clamp(start + (2 * torch.rand(6, *start.shape, generator=gen, dtype=torch.float64) - 1) * 0.2)
+    targets = hand.fk(q * hand.joint_mask)
+    controller = DirectController(net.requires_grad_(False))
+    plain = reach(hand, controller, targets, start)
+    clamped = reach(hand, controller, targets, start, perturbations=[P.Clamp("rh_FFJ4")])
+    ff = hand.tips.index("rh_fftip")
+    others = [f for f in range(hand.n_fingers) if f != ff]
+    torch.testing.assert_close(clamped.q[..., others, :], plain.q[..., others, :], rtol=0, atol=1e-12)
+    assert bool((clamped.q[..., ff, 0] == start[ff, 0]).all())
