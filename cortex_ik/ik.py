@@ -64,6 +64,9 @@ GRADIENTS = ("unrolled", "implicit")
 #: Default ``tol`` of :class:`DirectIK`, metres: a solve without autograd stops once every fingertip is this close.
 #: A thousandth of the 0.01 mm the benchmarks count as solved, and Gauss–Newton's next step would square it anyway.
 SOLVE_TOL_M = 1e-8
+#: Once this share of a hand batch's fingertips is within ``tol``, the remaining polish steps run finger by finger
+#: on the fingers left (without autograd).
+STRAGGLER_SHARE = 0.75
 #: Default ``handoff`` of :class:`DirectIK`, metres: with polish steps to come, a finger this close to its target takes
 #: no DIRECT step. From 1 mm one Gauss–Newton step leaves about 0.01 mm and the next about 1e-9 m.
 HANDOFF_M = 1e-3
@@ -145,7 +148,7 @@ class DirectIK(nn.Module):
         q0=None,
         mode: str = "solve",
         solve_steps: int = 3,
-        polish_steps: int = 3,
+        polish_steps: int = 6,
         step_size: float = 1.0,
         damping: float = 1e-6,
         tol: float = SOLVE_TOL_M,
@@ -301,20 +304,49 @@ class DirectIK(nn.Module):
         return (err * err).sum(-1) <= tol * tol if tol else None
 
     def _polish(self, q: torch.Tensor, jac: torch.Tensor, err: torch.Tensor,
-                done: torch.Tensor | None) -> torch.Tensor:
+                done: torch.Tensor | None, plant=None) -> torch.Tensor:
         """One exact Gauss–Newton step q + Jᵀ(JJᵀ + λ²I)⁻¹ (x_T − FK(q)), clamped, over the joints that can move.
 
         A joint on a limit that the step would push further out is left out and the step solved again without it
         (an active set), so a solution next to a limit is not lost to the clamp. Fingers marked ``done`` do not
         move.
         """
+        plant = self.plant if plant is None else plant  # one finger of the hand, for its stragglers
         dq = damped_step(jac, err, self.damping)
-        lower, upper = self.plant.lower, self.plant.upper
+        lower, upper = plant.lower, plant.upper
         blocked = ((q <= lower) & (dq < 0)) | ((q >= upper) & (dq > 0))  # (B, *C, n)
-        dq = damped_step(jac * (~blocked)[..., None, :].to(jac.dtype), err, self.damping)
+        if torch.compiler.is_compiling() or bool(blocked.any()):  # else the masked step is this one, bit for bit
+            dq = damped_step(jac * (~blocked)[..., None, :].to(jac.dtype), err, self.damping)
         if done is not None:
             dq = dq.masked_fill(done[..., None], 0.0)
-        return self.plant.clamp(q + dq)
+        return plant.clamp(q + dq)
+
+    def _stragglers(self, out: torch.Tensor, rows: torch.Tensor | None, done: torch.Tensor, target: torch.Tensor,
+                    steps: int, tol: float) -> torch.Tensor:
+        """The last ``steps`` polish steps of a hand batch in which few fingers are left: finger by finger, on the
+        frames where that finger has not converged (its own chain, no padded joints), instead of every finger of
+        every frame that has one left. Each finger's steps are the batched steps', to rounding."""
+        full = torch.ones(out.shape[:2], dtype=torch.bool, device=out.device)  # (B, F) finished
+        if rows is None:
+            full = done
+        else:
+            full[rows] = done
+        out = out.clone()
+        for f, finger in enumerate(self.plant.fingers):
+            idx = (~full[:, f]).nonzero()[:, 0]
+            if idx.numel() == 0:
+                continue
+            n = finger.n_joints
+            q, t = out[idx, f, :n], target[idx, f]
+            for _ in range(steps):
+                x, jac = finger._fk_and_jacobian(q)
+                err = t - x
+                finished = (err * err).sum(-1) <= tol * tol
+                if bool(finished.all()):
+                    break
+                q = self._polish(q, jac, err, finished, plant=finger)
+            out[idx, f, :n] = q
+        return out
 
     def _solve(self, q: torch.Tensor, target: torch.Tensor, tol: float = 0.0) -> torch.Tensor:
         """``solve_steps`` DIRECT steps, then ``polish_steps`` Gauss–Newton steps.
@@ -347,12 +379,15 @@ class DirectIK(nn.Module):
             q = self.plant.clamp(q + dq)
         q = _gather(out, rows, q)
         out, rows, t = q, None, target
-        for _ in range(self.polish_steps):
+        for step in range(self.polish_steps):
             x, jac = self.plant._fk_and_jacobian(q)  # (b, *C, 3), (b, *C, 3, n)
             err = t - x
             done = None
             if tol:
                 done = (err * err).sum(-1) <= tol * tol
+                if untaped and self._hand and self.plant.n_fingers > 1 and \
+                        int(done.sum()) >= STRAGGLER_SHARE * done.numel():
+                    return self._stragglers(_gather(out, rows, q), rows, done, target, self.polish_steps - step, tol)
                 if untaped:
                     shrunk = _shrink(~done, out, rows, q, t, err, done, jac)
                     if shrunk is None:

@@ -2,6 +2,7 @@
 
 from __future__ import annotations
 
+import inspect
 import json
 import subprocess
 import sys
@@ -208,7 +209,11 @@ def test_layer_check_measures_the_defaults_on_a_checkpoint(run_dir, tmp_path, ca
     out = tmp_path / "layer.json"
     assert check.main(["--checkpoint", str(run_dir / "checkpoint.pt"), "--frames", "32", "--json", str(out)]) == 0
     rows = json.loads(out.read_text())
-    assert rows[0]["solve_steps"] == 3 and rows[0]["polish_steps"] == 3  # the layer's defaults
+    from cortex_ik import DirectIK
+
+    defaults = inspect.signature(DirectIK).parameters
+    assert rows[0]["solve_steps"] == defaults["solve_steps"].default  # the layer's defaults
+    assert rows[0]["polish_steps"] == defaults["polish_steps"].default
     for kind in ("near", "anywhere", "stream"):
         r = rows[0][kind]
         assert 0.0 <= r["within_0_01_mm"] <= r["within_0_1_mm"] <= 1.0 and r["frames_per_s"] > 0

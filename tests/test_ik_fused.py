@@ -261,3 +261,23 @@ def test_finished_frames_are_set_aside_without_changing_any_answer(shadow_layer,
     one_by_one = torch.stack([solve(shadow_layer, t) for t in target])  # B = 1: the fused solve
     torch.testing.assert_close(together, one_by_one, rtol=0, atol=1e-12)
     torch.testing.assert_close(together[2::5], start.expand(len(target[2::5]), -1), rtol=0, atol=0)
+
+
+def test_the_last_fingers_polished_one_by_one_give_the_batched_answer(shadow_layer, monkeypatch):
+    import cortex_ik.ik as ik
+
+    target = frames(shadow_layer, 3 * _fused.FUSED_MAX_BATCH, seed=10, radius=0.6)
+    calls = []
+    original = DirectIK._stragglers
+
+    def spy(self, *args):
+        calls.append(args[-2])
+        return original(self, *args)
+
+    monkeypatch.setattr(DirectIK, "_stragglers", spy)
+    by_finger = solve(shadow_layer, target, polish_steps=8)
+    assert calls, "the stragglers were never polished finger by finger"
+    monkeypatch.setattr(ik, "STRAGGLER_SHARE", 2.0)  # never: every step on every frame that has a finger left
+    batched = solve(shadow_layer, target, polish_steps=8)
+    assert len(calls) == 1
+    torch.testing.assert_close(by_finger, batched, rtol=0, atol=1e-12)
