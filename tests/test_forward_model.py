@@ -48,3 +48,26 @@ def test_a_user_plant_checkpoint_rebuilds_its_forward_model(tmp_path):
         gain = ForwardModelController(fnet)(theta)  # (4, 1, U, 3): a right inverse of A up to the damping
         product = fnet(theta) @ gain
     torch.testing.assert_close(product, torch.eye(3, dtype=product.dtype).expand_as(product), atol=0.05, rtol=0)
+
+
+def test_a_run_with_a_forward_model_resumes_bit_for_bit_from_its_two_files(tmp_path):
+    """The forward model is part of the model (checkpoint.pt); its learner's normal equations are resume state."""
+    cfg = BabbleConfig(movements=800, eval_points=4, batch=100, n_basis=16, seed=3, forward_model=True)
+    reference = Trainer(cfg)
+    reference.run()
+    path = tmp_path / "checkpoint.pt"
+
+    def save_at_400(tr):
+        if tr.movements == 400:
+            save_checkpoint(path, tr)
+
+    Trainer(cfg).run(on_checkpoint=save_at_400)
+    model_only = load_checkpoint(path)
+    assert "forward_net" in model_only and "forward_learner" not in model_only
+    resumed = Trainer.from_checkpoint(load_checkpoint(path, resume_state=True))
+    assert resumed.movements == 400
+    resumed.run()
+    for (name, p), q in zip(resumed.forward_net.named_parameters(), reference.forward_net.parameters(), strict=True):
+        assert torch.equal(p, q), name
+    for (name, p), q in zip(resumed.net.named_parameters(), reference.net.parameters(), strict=True):
+        assert torch.equal(p, q), name
