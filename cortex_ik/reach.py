@@ -79,6 +79,7 @@ class ReachSettings:
     settle_speed: float = 1e-5  # a finger has settled once its fingertip moves slower than this, m/s
     tol_mm: float = REACHED_TOL_MM  # the reached tolerance on the final error, mm
     limit_aware: bool = True  # plan around joints blocked at a limit (cortex_ik.limits.LimitAware)
+    limit_method: str = "project"  # how LimitAware plans around them: "project" or "replan" (cortex_ik.limits)
 
     def __post_init__(self):
         for name in ("dt", "max_duration", "open_loop_duration", "g0", "settle_speed", "tol_mm"):
@@ -87,6 +88,10 @@ class ReachSettings:
             check_positive(name, getattr(self, name), allow_zero=True)
         if not isinstance(self.limit_aware, bool):
             raise ValueError(f"limit_aware: expected True or False, got {self.limit_aware!r}")
+        from cortex_ik.limits import METHODS
+
+        if self.limit_method not in METHODS:
+            raise ValueError(f"limit_method: expected one of {', '.join(METHODS)}, got {self.limit_method!r}")
 
     @classmethod
     def names(cls) -> tuple[str, ...]:
@@ -199,7 +204,7 @@ def _rate_fn(plant, controller, settings: ReachSettings):
     if hasattr(controller, "rate"):
         return lambda q, command, lower, upper: controller.rate(q, command, lower=lower, upper=upper)
     if settings.limit_aware:
-        limited = LimitAware(controller, plant)
+        limited = LimitAware(controller, plant, method=settings.limit_method)
         return lambda q, command, lower, upper: limited.rate(q, command, lower=lower, upper=upper)
     return lambda q, command, lower, upper: (controller(q) @ command[..., None])[..., 0]
 

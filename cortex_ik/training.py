@@ -70,6 +70,7 @@ class BabbleConfig:
     # Babble a forward model Δx ≈ A(θ)Δu alongside G (controller "forward"); None: on command plants only.
     forward_model: bool | None = None
     after_s: float = 1.0  # command plants: seconds an evaluation's loop goes on after the movement
+    limit_method: str = "project"  # the evaluations' LimitAware plan around blocked joints: "project" or "replan"
 
     def validate(self) -> None:
         """Raise ``ValueError`` naming the first field that is out of range."""
@@ -96,6 +97,10 @@ class BabbleConfig:
                 isinstance(k, str) and isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
                 for k, v in self.start.items()):
             raise ValueError(f"start: expected {{joint name: finite degrees}}, got {self.start!r}")
+        from cortex_ik.limits import METHODS
+
+        if self.limit_method not in METHODS:
+            raise ValueError(f"limit_method: expected one of {', '.join(METHODS)}, got {self.limit_method!r}")
         if self.plant not in ("urdf", "mujoco", "user"):
             raise ValueError(f"plant: expected 'urdf', 'mujoco' or 'user', got {self.plant!r}")
         if self.plant != "urdf" and (not isinstance(self.model, str) or not self.model):
@@ -164,14 +169,18 @@ class Evaluator:
         q0: (F, W) start posture, rad (default :func:`cortex_ik.protocol.default_start`).
         probe_size: number of probe configurations per finger (a Sobol sample of the finger's joint box shrunk
             by 10% of each range at both ends, away from the limits where J loses rank).
+        settings: the reaching loop's parameters (:class:`cortex_ik.reach.ReachSettings`; default its defaults).
 
     Attributes:
         targets: (18, F, 3) every finger's 18 targets (:func:`cortex_ik.protocol.finger_targets`), metres.
         planes: (F lists of 18) their labels: the paper's planes, or ``"posture"``.
     """
 
-    def __init__(self, hand: Hand, *, q0=None, probe_size: int = 256):
+    def __init__(self, hand: Hand, *, q0=None, probe_size: int = 256, settings=None):
+        from cortex_ik.reach import ReachSettings
+
         self.hand = hand
+        self.settings = settings or ReachSettings()
         dtype, device = hand.lower.dtype, hand.lower.device
         self.q0 = protocol.default_start(hand) if q0 is None else q0  # (F, W)
         per_finger = [protocol.finger_targets(f, self.q0[i, : f.n_joints]) for i, f in enumerate(hand.fingers)]
@@ -209,8 +218,8 @@ class Evaluator:
         """Closed-loop and open-loop reach errors (mm, (18, F)) and the inverse-model errors, all fingers at once
         (of the network's :class:`DirectController`, or of ``controller``)."""
         ctrl = controller or DirectController(net)
-        closed = reach(self.hand, ctrl, self.targets, self.q0)
-        open_ = reach(self.hand, ctrl, self.targets, self.q0, open_loop=True)
+        closed = reach(self.hand, ctrl, self.targets, self.q0, settings=self.settings)
+        open_ = reach(self.hand, ctrl, self.targets, self.q0, open_loop=True, settings=self.settings)
         inv = self.inverse_errors(net, controller).cpu()
         return {
             "reach_error_mm": closed.error_mm.cpu(),
@@ -352,7 +361,10 @@ class Trainer:
         self.learner = self._make_learner()
         if cfg.forward_model:
             self._init_forward(self.hand.lower, self.hand.upper, self.hand.joint_mask, self.hand.width, device, dtype)
-        self.evaluator = Evaluator(self.hand, q0=self.q0, probe_size=cfg.probe_size)
+        from cortex_ik.reach import ReachSettings
+
+        self.evaluator = Evaluator(self.hand, q0=self.q0, probe_size=cfg.probe_size,
+                                   settings=ReachSettings(limit_method=cfg.limit_method))
         self._init_schedule()
 
     def _make_learner(self):

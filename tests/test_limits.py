@@ -172,3 +172,25 @@ def test_the_damped_solve_is_the_svd_closed_form_and_tends_to_the_pseudoinverse(
     torch.testing.assert_close(step, (torch.linalg.pinv(jac) @ err[..., None])[..., 0])
     torch.testing.assert_close(step[..., 1], step[..., 2])
     assert torch.equal(step[..., 3], torch.zeros_like(step[..., 3]))
+
+
+def test_the_reaching_loop_and_training_take_the_limit_method(finger64, tmp_path):
+    from cortex_ik.reach import ReachSettings, reach
+    from cortex_ik.training import BabbleConfig, Trainer
+
+    ctrl = bent_map(finger64)
+    start = blocked_postures(finger64, 6)  # FFJ2 and FFJ1 on their limits: the plans differ from the first step
+    g = torch.Generator().manual_seed(5)
+    target = finger64.fk(start) + 0.01 * torch.randn(6, 3, generator=g, dtype=torch.float64)
+    runs = {}
+    for method in METHODS:
+        runs[method] = reach(finger64, ctrl, target, start, limit_method=method).q
+        direct = reach(finger64, LimitAware(ctrl, finger64, method=method), target, start).q
+        assert torch.equal(runs[method], direct)
+    assert float((runs["project"][-1] - runs["replan"][-1]).abs().max()) > 1e-6
+    with pytest.raises(ValueError, match="limit_method: expected one of project, replan, got 'mixed'"):
+        ReachSettings(limit_method="mixed")
+    with pytest.raises(ValueError, match="limit_method: expected one of project, replan"):
+        BabbleConfig(limit_method="mixed").validate()
+    trainer = Trainer(BabbleConfig(movements=200, eval_points=1, n_basis=8, limit_method="replan"))
+    assert trainer.evaluator.settings.limit_method == "replan"

@@ -357,6 +357,8 @@ def test_existing_run_folder_is_not_overwritten_unless_asked(tmp_path, capsys):
         (["--tip", "rh_thtip"], "tip: link 'rh_thtip' is not in shadow_ff.urdf"),
         (["--movements", "ten"], "argument --movements: invalid int value"),
         (["--learner", "bfgs"], "argument --learner: invalid choice"),
+        (["--limit-method", "mixed"], "argument --limit-method: invalid choice"),
+        (["--resume", "EMPTY", "--limit-method", "replan"], "drop --limit-method"),
         (["--resume", "NOPE"], "--resume: no such run folder"),
         (["--resume", "EMPTY"], "holds no checkpoint.pt"),
         (["--resume", "EMPTY", "--overwrite"], "at most one of them"),

@@ -9,8 +9,8 @@ default ``runs/<timestamp>``) gets the TensorBoard events (``tensorboard --logdi
 Crash safety: ``checkpoint.pt`` (the model) and ``checkpoint.resume-<movements>.pt`` (what resuming needs: the
 learner's normal equations, the babbling postures, the RNG states) are rewritten atomically at evaluation points
 (``--checkpoint-every``), so a killed run loses at most the babbling since the last one; ``--resume DIR``
-continues it, bit for bit the run it would have been (``--no-resume-state`` saves the model only). An existing run folder is never overwritten unless ``--overwrite`` (start afresh)
-or ``--resume`` (continue) says so. A non-finite loss or parameter stops the run (exit status 3) and keeps
+continues it, bit for bit the run it would have been (``--no-resume-state`` saves the model only). An existing
+run folder is never overwritten unless ``--overwrite`` (start afresh) or ``--resume`` (continue) says so. A non-finite loss or parameter stops the run (exit status 3) and keeps
 the last good checkpoint. Bad options and files give a one-line error and exit status 2.
 """
 
@@ -39,7 +39,7 @@ RUN_FILES = (CHECKPOINT, "metrics.json", "center_out.png", "hand.png")
 #: Options that define the run; with ``--resume`` they come from the checkpoint and may not be given.
 RUN_OPTIONS = ("--seed", "--movements", "--batch", "--learner", "--lr", "--switch-after", "--n-basis", "--per-pair",
                "--eval-points", "--device", "--dtype", "--urdf", "--tip", "--base", "--start", "--checkpoint-every",
-               "--mjcf", "--plant", "--hold", "--forward-model", "--no-forward-model")
+               "--mjcf", "--plant", "--hold", "--forward-model", "--no-forward-model", "--limit-method")
 
 
 def build_parser() -> ArgumentParser:
@@ -72,6 +72,10 @@ def build_parser() -> ArgumentParser:
                         "robots/shadow_hand.xml (needs pip install -e \".[sim]\")")
     p.add_argument("--plant", default=None, metavar="FILE.py",
                    help="a user plant: a Python file with make_plant(batch) (DESIGN.md, 'Plants')")
+    p.add_argument("--limit-method", choices=("project", "replan"), default=d.limit_method,
+                   help="how the evaluations' reaches plan around joints blocked at a limit: project the command "
+                        "onto what the free joints can do (the paper's report), or re-plan over the free joints "
+                        "with the map's own forward model (fewer little-finger misses on some seeds)")
     p.add_argument("--hold", type=float, default=d.hold_s, metavar="S",
                    help="command plants: seconds each babbling command is held")
     p.add_argument("--forward-model", action=argparse.BooleanOptionalAction, default=None,
@@ -155,6 +159,7 @@ def _prepare(args, argv: list[str]) -> tuple[Trainer, Path, dict | None]:
         device=args.device, urdf=str(Path(args.urdf).resolve()), tips=tips, base=args.base, start=start,
         checkpoint_every=args.checkpoint_every, plant=kind,
         model=None if model is None else str(Path(model).resolve()), hold_s=args.hold, forward_model=args.forward_model,
+        limit_method=args.limit_method,
     )
     out = args.out or Path("runs") / time.strftime("%Y%m%d-%H%M%S")
     if out.exists() and not out.is_dir():
