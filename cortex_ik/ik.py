@@ -441,6 +441,8 @@ class DirectIK(nn.Module):
         engine = self._engine()
         if engine is None:
             return None
+        if self._hand and engine.n_fingers == 1 and target.ndim in (1, 2) and target.shape[-1] == 3:
+            target = target[..., None, :]  # a one-tip hand takes (B, 3) like a finger, as _inputs does
         shape, item = target.shape, engine.item
         single = len(shape) == len(item)
         if shape[len(shape) - len(item):] != item or not (single or len(shape) == len(item) + 1):

@@ -281,3 +281,14 @@ def test_the_last_fingers_polished_one_by_one_give_the_batched_answer(shadow_lay
     batched = solve(shadow_layer, target, polish_steps=8)
     assert len(calls) == 1
     torch.testing.assert_close(by_finger, batched, rtol=0, atol=1e-12)
+
+
+def test_a_one_tip_hand_takes_finger_shaped_targets_with_the_general_paths_shapes():
+    """A one-finger checkpoint is a one-tip hand: (B, 3) and (3,) targets give (B, n) and (n,) on both paths."""
+    one_tip = Hand(TOY, ["a_tip"], dtype=torch.float64)
+    layer = DirectIK(one_tip, babble(one_tip, cycles=10))
+    target = frames(layer, 3, seed=11)[:, 0]  # (3, 3): finger-shaped
+    for t in (target[:1], target, target[0]):
+        fused, plain = solve(layer, t, fused=True), solve(layer, t, fused=False)
+        assert fused.shape == plain.shape == (*t.shape[:-1], layer.n_joints)
+        torch.testing.assert_close(fused, plain, rtol=0, atol=1e-12)
