@@ -448,7 +448,7 @@ class DirectIK(nn.Module):
         if shape[len(shape) - len(item):] != item or not (single or len(shape) == len(item) + 1):
             return None
         n_b, n = 1 if single else shape[0], engine.n_actuated
-        if n_b > FUSED_MAX_BATCH or q0.shape[-1] != n or q0.ndim > 2 or (q0.ndim == 2 and q0.shape[0] not in
+        if n_b == 0 or n_b > FUSED_MAX_BATCH or q0.shape[-1] != n or q0.ndim > 2 or (q0.ndim == 2 and q0.shape[0] not in
                                                                          (1, n_b)):
             return None
         if target.requires_grad or q0.requires_grad:
@@ -506,6 +506,8 @@ class DirectIK(nn.Module):
             if q is not None:
                 return q
         target, q, single = self._inputs(target, q0)
+        if target.shape[0] == 0:  # an empty batch: nothing to solve
+            return q.new_zeros(0, self.n_joints)
         if mode == "solve":
             tol = self.tol if self._untaped() else 0.0  # decided before the implicit mode's untaped inner loop
             def run(q, target):

@@ -292,3 +292,12 @@ def test_a_one_tip_hand_takes_finger_shaped_targets_with_the_general_paths_shape
         fused, plain = solve(layer, t, fused=True), solve(layer, t, fused=False)
         assert fused.shape == plain.shape == (*t.shape[:-1], layer.n_joints)
         torch.testing.assert_close(fused, plain, rtol=0, atol=1e-12)
+
+
+@pytest.mark.parametrize("mode", ["solve", "movement"])
+def test_an_empty_batch_gives_an_empty_answer(shadow_layer, mode):
+    empty = torch.zeros(0, shadow_layer.plant.n_fingers, 3, dtype=torch.float64)
+    for grad in (False, True):
+        with torch.set_grad_enabled(grad):
+            q = shadow_layer(empty, mode=mode)
+        assert q.shape == (0, shadow_layer.n_joints) and q.dtype == torch.float64
