@@ -13,9 +13,11 @@ NumPy arrays, where an operation on arrays this small costs about a microsecond,
   nothing when nothing is blocked — the same numbers);
 * the convergence test after a polish step reads the tip alone, not the tip and the Jacobian.
 
-The answer equals the torch solve's to rounding (tested to 1e-12 rad). :class:`FusedSolve` is built once per set of
-parameters and rebuilt when the network's or the plant's tensors change (their version counters), so training the
-network between calls is safe. It runs only without autograd (``torch.no_grad``/``inference_mode``): the torch
+The answer equals the torch solve's to rounding where the solve converges (tested to 1e-12 rad); for targets
+out of reach the iteration does not converge and rounding differences grow (up to ~1e-5 rad), as they do
+between torch batches of different sizes. :class:`FusedSolve` is built once per set of parameters and rebuilt
+when the network's or the plant's tensors change (their version counters), so training the network between calls
+is safe. It runs only without autograd (``torch.no_grad``/``inference_mode``): the torch
 solve is the differentiable one.
 """
 
