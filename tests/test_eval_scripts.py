@@ -238,3 +238,20 @@ def test_the_paper_scripts_start_where_the_checkpoint_started(tmp_path):
     torch.testing.assert_close(data["result"].x[0, 0], finger.fk(start))  # the reaches leave from that posture
     tri = load_eval("triangle")
     torch.testing.assert_close(tri.triangle_vertices(finger, start)[0], finger.fk(start))
+
+
+def test_starts_reaches_from_every_start_with_each_controller(run_dir, tmp_path, capsys):
+    starts = load_eval("starts")
+    out = tmp_path / "starts.json"
+    assert starts.main(["--checkpoint", str(run_dir / "checkpoint.pt"), "--random", "1", "--json", str(out)]) == 0
+    result = json.loads(out.read_text())
+    rows = {(r["start"], r["controller"]): r for r in result["rows"]}
+    assert set(rows) == {(s, c) for s in ("start", "mid-range", "random 0") for c in ("G", "pinv")}
+    tip = result["tips"][0]
+    assert rows[("start", "pinv")]["within_0_01_mm"][tip] == 18  # the exact Jacobian from the paper's start
+    for r in rows.values():
+        assert 0 <= r["within_0_01_mm"][tip] <= 18 and r["max_mm"][tip] >= 0
+    assert "of 18 within 0.01 mm" in capsys.readouterr().out
+    assert starts.run_cli(starts.main, "starts.py", ["--checkpoint", str(run_dir / "checkpoint.pt"),
+                                                     "--random", "-1"]) == 2
+    assert starts.run_cli(starts.main, "starts.py", ["--checkpoint", str(tmp_path / "none.pt")]) == 2

@@ -1,0 +1,104 @@
+"""The closed loop from any start: ``python eval/starts.py --checkpoint C [--random N] [--json FILE]``.
+
+For a URDF checkpoint (a finger or a hand), each finger reaches its 18 targets built around the fingertip of a
+start posture (:func:`cortex_ik.protocol.finger_targets`), from the checkpoint's own start, from the middle of
+every joint's range, and from ``--random`` postures drawn uniformly within the limits (seeded). Each start is
+reached by the learned map G, by the forward model's damped inverse where the run babbled one
+(``--forward-model``), and by the URDF pseudoinverse in the same loop, so a target that the exact Jacobian does
+not reach from there either is told apart from the map's own misses. It prints, per start and controller, how
+many of each finger's 18 targets end within 0.01 mm, and the worst error.
+"""
+
+from __future__ import annotations
+
+import sys
+from pathlib import Path
+
+sys.path.insert(0, str(Path(__file__).resolve().parent))
+import torch  # noqa: E402
+
+from _common import ArgumentParser, load_checkpoint, run_cli, write_json  # noqa: E402
+
+PROG = "starts.py"
+TOL_MM = 0.01
+
+
+def forward_net(ckpt: dict, hand):
+    """The forward model Δx ≈ A(θ)Δθ of a URDF run that babbled one, or None."""
+    from cortex_ik.direct import DirectNet
+
+    state = ckpt.get("forward_net")
+    if not isinstance(state, dict):
+        return None
+    args = {k: v for k, v in ckpt["net_args"].items() if k != "shared_context"}
+    net = DirectNet(hand.lower, hand.upper, joint_mask=hand.joint_mask,
+                    output_mask=torch.ones(hand.n_fingers, 3, dtype=torch.bool), n_space=hand.width,
+                    shared_context=True, dtype=hand.lower.dtype, **args)
+    try:
+        net.load_state_dict({k: v.to(hand.lower.dtype) if v.is_floating_point() else v for k, v in state.items()})
+    except RuntimeError as exc:
+        raise ValueError(f"checkpoint: forward-model weights do not fit ({str(exc).splitlines()[0]})") from exc
+    return net.requires_grad_(False)
+
+
+def starts(hand, q0: torch.Tensor, n_random: int, seed: int) -> list[tuple[str, torch.Tensor]]:
+    """(name, (F, W) posture) pairs: the checkpoint's start, mid-range, and ``n_random`` seeded random postures."""
+    gen = torch.Generator().manual_seed(seed)
+    out = [("start", q0), ("mid-range", hand.clamp((hand.lower + hand.upper) / 2))]
+    for k in range(n_random):
+        u = torch.rand(hand.lower.shape, generator=gen, dtype=hand.lower.dtype)
+        out.append((f"random {k}", hand.clamp(hand.lower + u * (hand.upper - hand.lower))))
+    return out
+
+
+def measure(path: Path, n_random: int, seed: int) -> dict:
+    from cortex_ik import protocol
+    from cortex_ik.checkpoint import hand_and_net, plant_kind
+    from cortex_ik.controllers import ForwardModelController
+    from cortex_ik.reach import DirectController, PinvController, reach
+
+    ckpt = load_checkpoint(path)
+    if plant_kind(ckpt) != "urdf":
+        raise ValueError(f"checkpoint: {str(path)!r} was trained on a command plant; this script needs a URDF run")
+    hand, net, q0 = hand_and_net(ckpt)
+    net.requires_grad_(False)
+    controllers = [("G", DirectController(net))]
+    fnet = forward_net(ckpt, hand)
+    if fnet is not None:
+        controllers.append(("forward", ForwardModelController(fnet)))
+    controllers.append(("pinv", PinvController(hand)))
+    rows = []
+    for name, start in starts(hand, q0, n_random, seed):
+        per = [protocol.finger_targets(f, start[i, : f.n_joints]) for i, f in enumerate(hand.fingers)]
+        targets = torch.stack([t for t, _ in per], dim=1)  # (18, F, 3)
+        for cname, ctrl in controllers:
+            with torch.no_grad():
+                err = reach(hand, ctrl, targets, start).error_mm  # (18, F)
+            rows.append({"start": name, "controller": cname,
+                         "within_0_01_mm": {tip: int((err[:, f] <= TOL_MM).sum()) for f, tip in enumerate(hand.tips)},
+                         "max_mm": {tip: float(err[:, f].max()) for f, tip in enumerate(hand.tips)}})
+    return {"checkpoint": str(path), "tips": list(hand.tips), "rows": rows}
+
+
+def main(argv: list[str] | None = None) -> int:
+    p = ArgumentParser(prog=PROG, description=__doc__.splitlines()[0], allow_abbrev=False)
+    p.add_argument("--checkpoint", type=Path, required=True)
+    p.add_argument("--random", type=int, default=3, help="random start postures (default 3)")
+    p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--json", type=Path, default=None)
+    args = p.parse_args(argv)
+    if args.random < 0:
+        raise ValueError(f"--random: expected an integer >= 0, got {args.random}")
+    result = measure(args.checkpoint, args.random, args.seed)
+    tips = result["tips"]
+    print(f"{'start':<10} {'controller':<8} " + " ".join(f"{t[-12:]:>12}" for t in tips) + "   (of 18 within 0.01 mm)")
+    for r in result["rows"]:
+        print(f"{r['start']:<10} {r['controller']:<8} " + " ".join(f"{r['within_0_01_mm'][t]:>12}" for t in tips)
+              + f"   max {max(r['max_mm'].values()):.3g} mm")
+    if args.json is not None:
+        write_json(args.json, result)
+    return 0
+
+
+if __name__ == "__main__":
+    sys.exit(run_cli(main, PROG))
