@@ -99,10 +99,10 @@ class FusedSolve:
         self.lower = _np(plant.lower).reshape(n_f, -1)
         self.upper = _np(plant.upper).reshape(n_f, -1)
         self.width = self.lower.shape[-1]
-        self.rotates = bool(geo.rotates)
+        rotates = bool(geo.rotates)
         # Joint-major copies, (P', 1, F, ...): joint j's slice of every array is one contiguous (B, F, ...) block.
         # tip: v ← (R_j + s RK_j + c RK2_j) v + t_j, from the tip back (the offset R_j folded into the rotation)
-        r = rot[:, :n_path] if self.rotates else np.broadcast_to(np.eye(3, dtype=rot.dtype), skew.shape)
+        r = rot[:, :n_path] if rotates else np.broadcast_to(np.eye(3, dtype=rot.dtype), skew.shape)
 
         def joint_major(a: np.ndarray) -> np.ndarray:
             return np.ascontiguousarray(np.moveaxis(a, 1, 0)[:, None])
@@ -122,7 +122,6 @@ class FusedSolve:
         self.n_actuated = len(plant.joint_names)
         self.slots = (np.flatnonzero(_np(mask).reshape(-1)) if mask is not None
                       else np.arange(self.width))  # flat (F·W) slot of each actuated joint
-        self.alpha = float(step_size)
         self.damping2 = float(damping) ** 2
         self.n_rows = self.n_cols // 3
 
@@ -225,7 +224,7 @@ class FusedSolve:
                 if worst <= reach2:
                     break
                 close = e2 <= reach2
-            dq = self.alpha * (self.gain(q) @ err[..., None])[..., 0]
+            dq = self.step_size * (self.gain(q) @ err[..., None])[..., 0]
             if reach2:
                 dq[close] = 0.0
             q, jac = self._clamp(q + dq), None

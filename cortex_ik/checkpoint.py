@@ -14,6 +14,8 @@ any moment leaves either the previous checkpoint or the new one, never a half-wr
 
 from __future__ import annotations
 
+import hashlib
+import io
 import os
 import tempfile
 from dataclasses import asdict
@@ -109,8 +111,6 @@ def _to_cpu(obj):
 
 
 def _serialise(obj) -> bytes:
-    import io
-
     buf = io.BytesIO()
     torch.save(_to_cpu(obj), buf)
     return buf.getvalue()
@@ -164,8 +164,6 @@ def save_checkpoint(path: str | Path, trainer, *, metrics: dict | None = None, r
         raise ValueError(f"output: {str(path)!r} is a folder; expected a file name")
     keep = None
     if resume_state:
-        import hashlib
-
         keep = path.parent / f"{path.stem}.resume-{int(trainer.movements):09d}.pt"
         data = _serialise({"format": RESUME_FORMAT, "movements": int(trainer.movements), **resume})
         atomic_write_bytes(keep, data)
@@ -187,14 +185,10 @@ def _with_resume_state(path: Path, ckpt: dict) -> dict:
     file = path.parent / str(record["file"])
     if not file.is_file():
         raise ValueError(f"checkpoint: {str(path)!r} cannot be resumed: its resume state {str(file)!r} is missing")
-    import hashlib
-
     data = file.read_bytes()
     if hashlib.sha256(data).hexdigest() != record.get("sha256"):
         raise ValueError(f"checkpoint: {str(file)!r} is not the resume state of {str(path)!r} (its sha256 differs)")
     try:
-        import io
-
         resume = torch.load(io.BytesIO(data), map_location="cpu", weights_only=True)
     except Exception as exc:
         first = (str(exc).strip().splitlines() or [type(exc).__name__])[0][:200]

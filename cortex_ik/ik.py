@@ -298,11 +298,6 @@ class DirectIK(nn.Module):
         """Whether this call records no autograd graph and is not being compiled (early exit and fusing allowed)."""
         return not torch.is_grad_enabled() and not torch.compiler.is_compiling()
 
-    @staticmethod
-    def _done(err: torch.Tensor, tol: float) -> torch.Tensor | None:
-        """(B, *C) which fingertips are within ``tol`` (None when ``tol`` is 0: no early exit)."""
-        return (err * err).sum(-1) <= tol * tol if tol else None
-
     def _polish(self, q: torch.Tensor, jac: torch.Tensor, err: torch.Tensor,
                 done: torch.Tensor | None, plant=None) -> torch.Tensor:
         """One exact Gauss–Newton step q + Jᵀ(JJᵀ + λ²I)⁻¹ (x_T − FK(q)), clamped, over the joints that can move.
@@ -357,11 +352,11 @@ class DirectIK(nn.Module):
         finger has: a finger's answer does not depend on the rest of the batch. Without autograd, the frames none
         of whose fingers has a step left are set aside (:func:`_shrink`), so the steps run on the rest only.
         """
-        if self._untaped() and self._fusable(q):
+        untaped = self._untaped()
+        if untaped and self._fusable(q):
             return self._solve_fused(q, target, tol)
         handoff = self.handoff if self.polish_steps >= 2 else 0.0  # one exact step from 1 mm leaves ~0.01 mm
         reach = max(handoff, tol)  # DIRECT steps only for fingertips farther than this
-        untaped = self._untaped()
         out, rows, t = q, None, target  # out: every frame's posture; q, t: those of the frames `rows` still moving
         for _ in range(self.solve_steps):
             err = t - self.plant._fk(q)  # (b, *C, 3)

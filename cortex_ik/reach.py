@@ -33,6 +33,7 @@ import torch
 
 from cortex_ik._validate import NonFiniteError, as_float_tensor, check_finite, check_last_dim, check_positive
 from cortex_ik.controllers import DLS_DAMPING_M, DirectController, DLSController, PinvController
+from cortex_ik.limits import METHODS as LIMIT_METHODS
 from cortex_ik.limits import LimitAware
 
 __all__ = [
@@ -88,10 +89,9 @@ class ReachSettings:
             check_positive(name, getattr(self, name), allow_zero=True)
         if not isinstance(self.limit_aware, bool):
             raise ValueError(f"limit_aware: expected True or False, got {self.limit_aware!r}")
-        from cortex_ik.limits import METHODS
-
-        if self.limit_method not in METHODS:
-            raise ValueError(f"limit_method: expected one of {', '.join(METHODS)}, got {self.limit_method!r}")
+        if self.limit_method not in LIMIT_METHODS:
+            raise ValueError(f"limit_method: expected one of {', '.join(LIMIT_METHODS)}, "
+                             f"got {self.limit_method!r}")
 
     @classmethod
     def names(cls) -> tuple[str, ...]:

@@ -30,7 +30,8 @@ from cortex_ik.babbling import LEARNERS, Babbler, LeastSquaresLearner, make_lear
 from cortex_ik.direct import DirectNet
 from cortex_ik.hand import Hand
 from cortex_ik.kinematics import DEFAULT_URDF, RobotModel
-from cortex_ik.reach import REACHED_TOL_MM, DirectController, reach
+from cortex_ik.limits import METHODS as LIMIT_METHODS
+from cortex_ik.reach import REACHED_TOL_MM, DirectController, ReachSettings, reach
 
 __all__ = ["BabbleConfig", "DivergenceError", "Evaluator", "Trainer", "phase_summary", "PAPER_PHASES_MM"]
 
@@ -97,10 +98,9 @@ class BabbleConfig:
                 isinstance(k, str) and isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
                 for k, v in self.start.items()):
             raise ValueError(f"start: expected {{joint name: finite degrees}}, got {self.start!r}")
-        from cortex_ik.limits import METHODS
-
-        if self.limit_method not in METHODS:
-            raise ValueError(f"limit_method: expected one of {', '.join(METHODS)}, got {self.limit_method!r}")
+        if self.limit_method not in LIMIT_METHODS:
+            raise ValueError(f"limit_method: expected one of {', '.join(LIMIT_METHODS)}, "
+                             f"got {self.limit_method!r}")
         if self.plant not in ("urdf", "mujoco", "user"):
             raise ValueError(f"plant: expected 'urdf', 'mujoco' or 'user', got {self.plant!r}")
         if self.plant != "urdf" and (not isinstance(self.model, str) or not self.model):
@@ -177,8 +177,6 @@ class Evaluator:
     """
 
     def __init__(self, hand: Hand, *, q0=None, probe_size: int = 256, settings=None):
-        from cortex_ik.reach import ReachSettings
-
         self.hand = hand
         self.settings = settings or ReachSettings()
         dtype, device = hand.lower.dtype, hand.lower.device
@@ -244,8 +242,6 @@ class PlantEvaluator:
     """
 
     def __init__(self, plant, *, settings=None, after_s: float = 1.0):
-        from cortex_ik.reach import ReachSettings
-
         self.plant = plant.with_batch(18)
         self.settings = settings or ReachSettings()
         self.after_s = float(after_s)
@@ -361,8 +357,6 @@ class Trainer:
         self.learner = self._make_learner()
         if cfg.forward_model:
             self._init_forward(self.hand.lower, self.hand.upper, self.hand.joint_mask, self.hand.width, device, dtype)
-        from cortex_ik.reach import ReachSettings
-
         self.evaluator = Evaluator(self.hand, q0=self.q0, probe_size=cfg.probe_size,
                                    settings=ReachSettings(limit_method=cfg.limit_method))
         self._init_schedule()

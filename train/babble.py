@@ -10,8 +10,9 @@ Crash safety: ``checkpoint.pt`` (the model) and ``checkpoint.resume-<movements>.
 learner's normal equations, the babbling postures, the RNG states) are rewritten atomically at evaluation points
 (``--checkpoint-every``), so a killed run loses at most the babbling since the last one; ``--resume DIR``
 continues it, bit for bit the run it would have been (``--no-resume-state`` saves the model only). An existing
-run folder is never overwritten unless ``--overwrite`` (start afresh) or ``--resume`` (continue) says so. A non-finite loss or parameter stops the run (exit status 3) and keeps
-the last good checkpoint. Bad options and files give a one-line error and exit status 2.
+run folder is never overwritten unless ``--overwrite`` (start afresh) or ``--resume`` (continue) says so. A
+non-finite loss or parameter stops the run (exit status 3) and keeps the last good checkpoint. Bad options and
+files give a one-line error and exit status 2.
 """
 
 from __future__ import annotations
