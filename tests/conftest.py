@@ -59,6 +59,25 @@ def load_script(path: Path, name: str | None = None):
     return module
 
 
+def babble(plant, *, n_basis: int = 64, cycles: int = 40, shared: bool = True, seed: int = 0, ridge: float = 1e-4,
+           generator: torch.Generator | None = None):
+    """A DIRECT net of a finger or a hand, trained by least squares on cycles × 100 babbling movements (float64).
+
+    ``generator`` (default: a new one seeded with ``seed``) draws the centres and the babbling.
+    """
+    from cortex_ik.babbling import Babbler, LeastSquaresLearner
+    from cortex_ik.direct import DirectNet
+
+    gen = generator if generator is not None else torch.Generator().manual_seed(seed)
+    net = DirectNet(plant.lower, plant.upper, joint_mask=getattr(plant, "joint_mask", None), n_basis=n_basis,
+                    shared_context=shared, generator=gen, dtype=plant.lower.dtype)
+    babbler = Babbler(plant, 100, generator=gen)
+    learner = LeastSquaresLearner(net, ridge=ridge)
+    for _ in range(cycles):
+        learner.step(*babbler.cycle())
+    return net
+
+
 def random_q(finger: Finger, n: int, seed: int = 0) -> torch.Tensor:
     g = torch.Generator().manual_seed(seed)
     u = torch.rand(n, finger.n_joints, generator=g, dtype=finger.lower.dtype)

@@ -6,28 +6,14 @@ import pytest
 import torch
 from torch.func import functional_call
 
-from conftest import load_script
+from conftest import babble, load_script
 from cortex_ik import protocol
-from cortex_ik.babbling import Babbler, LeastSquaresLearner
 from cortex_ik.direct import DirectNet
 from cortex_ik.ik import DirectIK
 from cortex_ik.kinematics import Finger
 from cortex_ik.reach import DirectController, reach
 
 CUDA = torch.cuda.is_available()
-
-
-
-def babble(finger: Finger, *, n_basis: int = 64, cycles: int = 40, shared: bool = True, seed: int = 0) -> DirectNet:
-    """A DIRECT net trained by least squares on cycles × 100 babbling movements (well under a second)."""
-    gen = torch.Generator().manual_seed(seed)
-    dtype = finger.lower.dtype
-    net = DirectNet(finger.lower, finger.upper, n_basis=n_basis, shared_context=shared, generator=gen, dtype=dtype)
-    babbler = Babbler(finger, 100, generator=gen)
-    learner = LeastSquaresLearner(net, ridge=1e-4)
-    for _ in range(cycles):
-        learner.step(*babbler.cycle())
-    return net
 
 
 @pytest.fixture(scope="module")

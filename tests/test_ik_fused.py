@@ -7,9 +7,8 @@ from pathlib import Path
 import pytest
 import torch
 
+from conftest import babble
 from cortex_ik import _fused
-from cortex_ik.babbling import Babbler, LeastSquaresLearner
-from cortex_ik.direct import DirectNet
 from cortex_ik.hand import Hand
 from cortex_ik.ik import DirectIK
 from cortex_ik.kinematics import Finger
@@ -17,34 +16,23 @@ from cortex_ik.kinematics import Finger
 TOY = Path(__file__).parent / "data" / "toy_hand.urdf"
 
 
-def babble(plant, *, n_basis: int = 32, cycles: int = 30, seed: int = 0) -> DirectNet:
-    gen = torch.Generator().manual_seed(seed)
-    mask = getattr(plant, "joint_mask", None)
-    net = DirectNet(plant.lower, plant.upper, joint_mask=mask, n_basis=n_basis, generator=gen, dtype=torch.float64)
-    babbler = Babbler(plant, 100, generator=gen)
-    learner = LeastSquaresLearner(net, ridge=1e-4)
-    for _ in range(cycles):
-        learner.step(*babbler.cycle())
-    return net
-
-
 @pytest.fixture(scope="module")
 def finger_layer():
     finger = Finger(dtype=torch.float64)
-    return DirectIK(finger, babble(finger))
+    return DirectIK(finger, babble(finger, n_basis=32, cycles=30))
 
 
 @pytest.fixture(scope="module")
 def shadow_layer():
     hand = Hand(dtype=torch.float64)
-    return DirectIK(hand, babble(hand, cycles=20))
+    return DirectIK(hand, babble(hand, n_basis=32, cycles=20))
 
 
 @pytest.fixture(scope="module")
 def toy_layer():
     """Two fingers of different joint counts, a mimic joint and base joints: padding and mimic columns."""
     hand = Hand(TOY, ["a_tip", "b_tip"], dtype=torch.float64)
-    return DirectIK(hand, babble(hand))
+    return DirectIK(hand, babble(hand, n_basis=32, cycles=30))
 
 
 def frames(layer: DirectIK, n: int, seed: int, radius: float = 0.3) -> torch.Tensor:
@@ -286,7 +274,7 @@ def test_the_last_fingers_polished_one_by_one_give_the_batched_answer(shadow_lay
 def test_a_one_tip_hand_takes_finger_shaped_targets_with_the_general_paths_shapes():
     """A one-finger checkpoint is a one-tip hand: (B, 3) and (3,) targets give (B, n) and (n,) on both paths."""
     one_tip = Hand(TOY, ["a_tip"], dtype=torch.float64)
-    layer = DirectIK(one_tip, babble(one_tip, cycles=10))
+    layer = DirectIK(one_tip, babble(one_tip, n_basis=32, cycles=10))
     target = frames(layer, 3, seed=11)[:, 0]  # (3, 3): finger-shaped
     for t in (target[:1], target, target[0]):
         fused, plain = solve(layer, t, fused=True), solve(layer, t, fused=False)

@@ -8,7 +8,7 @@ import math
 import pytest
 import torch
 
-from conftest import DATA, load_script, shadow_closed_form
+from conftest import DATA, babble, load_script, shadow_closed_form
 from cortex_ik import perturb as P
 from cortex_ik import protocol
 from cortex_ik.checkpoint import save_checkpoint
@@ -446,17 +446,11 @@ def test_the_perturbation_suite_writes_its_table(trained, tmp_path):
 
 def test_a_clamp_on_one_finger_of_a_hand_leaves_the_other_fingers_reaches_alone():
     """A hand's padding slots (lower = upper = 0) are not locked joints: clamping FFJ4 changes FF's reach only."""
-    from cortex_ik.babbling import Babbler, LeastSquaresLearner
-    from cortex_ik.direct import DirectNet
     from cortex_ik.hand import Hand
 
     hand = Hand(dtype=torch.float64)  # the Shadow hand: FF, MF, RF have 4 joints in 5 slots
     gen = torch.Generator().manual_seed(4)
-    net = DirectNet(hand.lower, hand.upper, joint_mask=hand.joint_mask, n_basis=16, generator=gen,
-                    dtype=torch.float64)
-    babbler, learner = Babbler(hand, 100, generator=gen), LeastSquaresLearner(net, ridge=1e-3)
-    for _ in range(10):
-        learner.step(*babbler.cycle())
+    net = babble(hand, n_basis=16, cycles=10, ridge=1e-3, generator=gen)
     start = hand.clamp((hand.lower + hand.upper) / 2)
     q = hand.clamp(start + (2 * torch.rand(6, *start.shape, generator=gen, dtype=torch.float64) - 1) * 0.2)
     targets = hand.fk(q * hand.joint_mask)
