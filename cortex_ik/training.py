@@ -30,7 +30,6 @@ from cortex_ik.babbling import LEARNERS, Babbler, LeastSquaresLearner, make_lear
 from cortex_ik.direct import DirectNet
 from cortex_ik.hand import Hand
 from cortex_ik.kinematics import DEFAULT_URDF, RobotModel
-from cortex_ik.limits import METHODS as LIMIT_METHODS
 from cortex_ik.reach import REACHED_TOL_MM, DirectController, ReachSettings, reach
 
 __all__ = ["BabbleConfig", "DivergenceError", "Evaluator", "Trainer", "phase_summary", "PAPER_PHASES_MM"]
@@ -98,9 +97,7 @@ class BabbleConfig:
                 isinstance(k, str) and isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
                 for k, v in self.start.items()):
             raise ValueError(f"start: expected {{joint name: finite degrees}}, got {self.start!r}")
-        if self.limit_method not in LIMIT_METHODS:
-            raise ValueError(f"limit_method: expected one of {', '.join(LIMIT_METHODS)}, "
-                             f"got {self.limit_method!r}")
+        ReachSettings(limit_method=self.limit_method)  # its check: one of cortex_ik.limits.METHODS
         if self.plant not in ("urdf", "mujoco", "user"):
             raise ValueError(f"plant: expected 'urdf', 'mujoco' or 'user', got {self.plant!r}")
         if self.plant != "urdf" and (not isinstance(self.model, str) or not self.model):
