@@ -192,20 +192,21 @@ class FusedSolve:
     def solve_flat(self, q: np.ndarray, target: np.ndarray, solve_steps: int, polish_steps: int,
                    tol: float, handoff: float = 0.0) -> np.ndarray:
         """:meth:`solve` from and to flat (B, n) or (1, n) actuated angles (joint-name order): padded, clamped to the
-        limits, solved, packed. Returns a new (B, n) array."""
+        limits, solved, packed. Returns a new (B, n) array and :meth:`solve`'s convergence flag."""
         n_b = target.shape[0]
         padded = np.zeros((n_b, self.n_fingers * self.width), dtype=q.dtype)
         padded[:, self.slots] = q
         q = self._clamp(padded.reshape(n_b, self.n_fingers, self.width))
-        out = self.solve(q, target, solve_steps, polish_steps, tol, handoff)
-        return np.ascontiguousarray(out.reshape(n_b, -1)[:, self.slots])
+        out, converged = self.solve(q, target, solve_steps, polish_steps, tol, handoff)
+        return np.ascontiguousarray(out.reshape(n_b, -1)[:, self.slots]), converged
 
     def solve(self, q: np.ndarray, target: np.ndarray, solve_steps: int, polish_steps: int,
-              tol: float, handoff: float = 0.0) -> np.ndarray:
+              tol: float, handoff: float = 0.0) -> tuple[np.ndarray, bool]:
         """:meth:`DirectIK._solve`: ``solve_steps`` DIRECT steps, then ``polish_steps`` Gauss–Newton steps; a finger
         whose tip is within ``tol`` metres takes no further step, and the loop ends once every finger's is
         (``tol`` = 0: every step runs); with two or more polish steps to come, one within ``handoff`` takes no
-        DIRECT step."""
+        DIRECT step. Returns the postures and whether every fingertip ended within ``tol`` (False also where
+        that was not tested: ``tol`` = 0, or the last step left it untested)."""
         tol2 = tol * tol
         reach2 = max(handoff * handoff if polish_steps >= 2 else 0.0, tol2)  # DIRECT steps only beyond this
         done = None  # (B, F): fingertips within tol, which take no further step
@@ -220,7 +221,7 @@ class FusedSolve:
             if reach2:
                 worst = e2.max()
                 if worst <= tol2:
-                    return q
+                    return q, True
                 if worst <= reach2:
                     break
                 close = e2 <= reach2
@@ -238,7 +239,7 @@ class FusedSolve:
             worst = e2.max()
             if tol2 and not checked:
                 if worst <= tol2:
-                    return q
+                    return q, True
                 done = e2 <= tol2
             dq = self._damped(jac, err)
             if tol2:
@@ -259,6 +260,6 @@ class FusedSolve:
                 err = target - self.tip(q)
                 e2 = (err * err).sum(-1)
                 if e2.max() <= tol2:
-                    return q
+                    return q, True
                 done, checked = e2 <= tol2, True
-        return q
+        return q, False

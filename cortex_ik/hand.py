@@ -170,7 +170,7 @@ class Hand(nn.Module):
 
     def pack(self, q: torch.Tensor) -> torch.Tensor:
         """Padded (..., F, W) → flat (..., n) actuated angles in :attr:`joint_names` order."""
-        return q.reshape(*q.shape[:-2], -1)[..., self._slots]
+        return q.reshape(*q.shape[:-2], self.n_fingers * self.width)[..., self._slots]
 
     def unpack(self, q: torch.Tensor) -> torch.Tensor:
         """Flat (..., n) actuated angles → padded (..., F, W), zeros in the padding slots."""

@@ -53,7 +53,7 @@ from cortex_ik.controllers import damped_step
 from cortex_ik.direct import DirectNet
 from cortex_ik.reach import ReachSettings, check_targets, rollout
 
-__all__ = ["DirectIK", "MODES", "GRADIENTS", "SOLVE_TOL_M", "HANDOFF_M"]
+__all__ = ["DirectIK", "MODES", "GRADIENTS", "SOLVE_TOL_M", "HANDOFF_M", "RESTARTS", "RESTART_TOL_M", "RESTART_TABLE"]
 
 #: Accepted ``mode`` values.
 MODES = ("solve", "movement")
@@ -70,11 +70,25 @@ STRAGGLER_SHARE = 0.75
 #: Default ``handoff`` of :class:`DirectIK`, metres: with polish steps to come, a finger this close to its target takes
 #: no DIRECT step. From 1 mm one Gauss–Newton step leaves about 0.01 mm and the next about 1e-9 m.
 HANDOFF_M = 1e-3
+#: Default ``restarts`` of :class:`DirectIK`: solves again, from other postures, of a finger that misses its target.
+RESTARTS = 2
+#: A finger whose tip ends farther than this (metres; or than ``tol``, if larger) from its target is restarted: the
+#: 0.01 mm that the benchmarks count as solved.
+RESTART_TOL_M = 1e-5
+#: Postures per finger in the table the restarts start from (a scrambled Sobol sample of each finger's joint box).
+RESTART_TABLE = 2048
+_RESTART_SEED = 2011
+_RESTART_CHUNK = 256  # targets per nearest-neighbour search (a (F, chunk, table) distance matrix)
 
 
 def _gather(out: torch.Tensor, rows: torch.Tensor | None, q: torch.Tensor) -> torch.Tensor:
     """Every frame's posture: ``out`` with the moving frames ``rows`` replaced by ``q`` (``q`` itself if all move)."""
     return q if rows is None else out.index_copy(0, rows, q)
+
+
+def _any_finger(mask: torch.Tensor) -> torch.Tensor:
+    """(B,) whether any finger of each frame is marked in a (B, *C) mask."""
+    return mask.reshape(mask.shape[0], -1).any(1)
 
 
 def _shrink(left: torch.Tensor, out: torch.Tensor, rows: torch.Tensor | None, q: torch.Tensor, *tensors):
@@ -118,6 +132,18 @@ class DirectIK(nn.Module):
             takes no (further) DIRECT step and goes straight to the Gauss–Newton steps, two of which converge from
             there (a warm-started stream's frames start that close). 0 = every DIRECT step runs. With fewer polish
             steps, and in the pure DIRECT solve (``polish_steps=0``), every DIRECT step runs.
+        restarts: cold solves (solve mode, ``polish_steps`` ≥ 2, a call without ``q0``, which starts from the
+            layer's own): a finger whose tip ends farther than :data:`RESTART_TOL_M` (or ``tol``, if larger) from its
+            target is solved again from up to ``restarts`` other postures, those of a fixed table of
+            :data:`RESTART_TABLE` postures per finger (spread over its joint box) whose fingertips lie nearest the
+            target, nearest first. A restart's answer replaces the finger's only if it is within that tolerance:
+            restarts only turn a miss into a hit, so a target out of reach keeps its first answer (and costs up to
+            ``restarts`` more solves of its frame). Gauss–Newton from one start can stop on a joint limit short of a
+            reachable target: on LEAP 3.8 % of the fingertips of postures drawn anywhere in the joint box do, 0.07 %
+            with two restarts (docs/layer.md). A call given ``q0`` is a warm start (a stream), which gets none: a
+            restart could jump to another branch of the solutions, and a stream's out-of-reach frames would pay for
+            them every frame. With autograd the search runs without a graph and the recorded solve is the one from
+            the chosen start; under ``torch.compile`` there are none (the search is data-dependent). 0 = none.
         fused: solve mode without autograd, on the CPU, for batches of at most
             :data:`~cortex_ik._fused.FUSED_MAX_BATCH` frames: run the same iteration on NumPy arrays
             (:mod:`cortex_ik._fused`, equal to rounding, several times faster per frame when streaming at B = 1).
@@ -153,6 +179,7 @@ class DirectIK(nn.Module):
         damping: float = 1e-6,
         tol: float = SOLVE_TOL_M,
         handoff: float = HANDOFF_M,
+        restarts: int = RESTARTS,
         fused: bool = True,
         settings: ReachSettings | None = None,
         early_exit: bool = True,
@@ -178,6 +205,9 @@ class DirectIK(nn.Module):
         check_int("solve_steps", solve_steps, minimum=0)
         check_int("polish_steps", polish_steps, minimum=0)
         check_int("exit_check_every", exit_check_every, minimum=1)
+        check_int("restarts", restarts, minimum=0)
+        self.restarts = int(restarts)
+        self._restart_cache: tuple | None = None
         self.solve_steps, self.polish_steps, self.exit_check_every = solve_steps, polish_steps, exit_check_every
         check_positive("step_size", step_size)
         check_positive("damping", damping)
@@ -425,7 +455,7 @@ class DirectIK(nn.Module):
         None when anything is unusual (a wrong shape or dtype, a non-finite value, a large batch, a GPU tensor):
         the general path then runs, and raises its own errors.
         """
-        start = self.q0
+        start, cold = self.q0, q0 is None
         dtype = start.dtype
         if type(target) is not torch.Tensor or target.dtype != dtype or target.device.type != "cpu":
             return None
@@ -452,8 +482,11 @@ class DirectIK(nn.Module):
         q_np = q0.numpy().reshape(-1, n)
         if not math.isfinite(t_np.sum() + q_np.sum()):  # a NaN or inf anywhere (or a sum past 1e308)
             return None
-        out = torch.from_numpy(engine.solve_flat(q_np, t_np, self.solve_steps, self.polish_steps, self.tol,
-                                                 self.handoff))
+        out, converged = engine.solve_flat(q_np, t_np, self.solve_steps, self.polish_steps, self.tol, self.handoff)
+        out = torch.from_numpy(out)
+        if cold and not converged and self.restarts:  # a fingertip may have missed: restart it (the general code)
+            t = target.reshape(n_b, *self.plant.chain_shape, 3)
+            out = self._flat(self._restart(self._padded(out), t))
         return out[0] if single else out
 
     def _solve_fused(self, q: torch.Tensor, target: torch.Tensor, tol: float) -> torch.Tensor:
@@ -461,8 +494,73 @@ class DirectIK(nn.Module):
         shape = q.shape
         q_np = q.detach().numpy().reshape(shape[0], engine.n_fingers, -1)
         t_np = target.detach().numpy().reshape(shape[0], engine.n_fingers, 3)
-        out = engine.solve(q_np, t_np, self.solve_steps, self.polish_steps, tol, self.handoff)
+        out, _ = engine.solve(q_np, t_np, self.solve_steps, self.polish_steps, tol, self.handoff)
         return torch.from_numpy(np.ascontiguousarray(out, dtype=q_np.dtype)).reshape(shape)
+
+    def _restart_table(self) -> tuple[torch.Tensor, torch.Tensor]:
+        """(M, *C, W) postures spread over every finger's joint box and their (M, *C, 3) fingertips, built once (for
+        the plant's current device and dtype)."""
+        lower, upper = self.plant.lower, self.plant.upper
+        key = (lower.device, lower.dtype, lower.data_ptr(), lower._version, upper._version)
+        if self._restart_cache is None or self._restart_cache[0] != key:
+            with torch.no_grad():
+                u = torch.quasirandom.SobolEngine(lower.numel(), scramble=True, seed=_RESTART_SEED).draw(
+                    RESTART_TABLE, dtype=torch.float64).to(dtype=lower.dtype, device=lower.device)
+                postures = lower + (upper - lower) * u.reshape(RESTART_TABLE, *lower.shape)
+                self._restart_cache = (key, postures, self.plant._fk(postures))
+        return self._restart_cache[1], self._restart_cache[2]
+
+    def _seeds(self, target: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
+        """For each finger of each (b, *C, 3) target, the ``restarts`` table postures whose fingertips are nearest
+        it, nearest first: (restarts, b, *C, W) postures and (restarts, b, *C) distances, metres."""
+        postures, tips = self._restart_table()
+        m, n_f = postures.shape[0], math.prod(self.plant.chain_shape)
+        postures, tips = postures.reshape(m, n_f, -1), tips.reshape(m, n_f, 3).transpose(0, 1)  # (M, F, W), (F, M, 3)
+        t = target.reshape(-1, n_f, 3).transpose(0, 1)  # (F, b, 3)
+        k = min(self.restarts, m)
+        found = [torch.cdist(t[:, i:i + _RESTART_CHUNK], tips).topk(k, dim=-1, largest=False)
+                 for i in range(0, t.shape[1], _RESTART_CHUNK)]
+        near = torch.cat([f.values for f in found], dim=1).permute(2, 1, 0)  # (k, b, F)
+        index = torch.cat([f.indices for f in found], dim=1).permute(2, 1, 0)
+        seeds = postures[index, torch.arange(n_f, device=postures.device)]  # (k, b, F, W)
+        return seeds.reshape(k, *target.shape[:-1], postures.shape[-1]), near.reshape(k, *target.shape[:-1])
+
+    def _restart(self, q: torch.Tensor, target: torch.Tensor, run=None) -> torch.Tensor:
+        """``q`` (B, *C, W) with each finger that misses its target (see ``restarts``) solved again from the nearest
+        table postures whose fingertips are nearer the target than its answer, the first that reaches it kept.
+        ``run``: the recorded solve (with autograd), run once more from the chosen starts; without it the search's
+        answers are returned."""
+        if not self.restarts or self.polish_steps < 2 or torch.compiler.is_compiling():  # data-dependent: eager
+            return q
+        limit = max(RESTART_TOL_M, self.tol)
+        with torch.no_grad():
+            err = (target - self.plant._fk(q.detach())).norm(dim=-1)  # (B, *C)
+            miss = err > limit
+            if not bool(miss.any()):
+                return q
+            rows = _any_finger(miss).nonzero()[:, 0]
+            t, err = target[rows].detach(), err[rows]
+            seeds, near = self._seeds(t)
+            todo = miss[rows].expand_as(near)  # (k, b, *C)
+            best = chosen = q[rows].detach()
+            taken = torch.zeros_like(err, dtype=torch.bool)
+            for seed, use in zip(seeds, todo, strict=True):
+                use = use & ~taken
+                sub = _any_finger(use).nonzero()[:, 0]
+                if sub.numel() == 0:
+                    continue
+                use, ts = use[sub], t[sub]
+                start = torch.where(use[..., None], seed[sub], best[sub])
+                found = self._solve(start, ts, self.tol)
+                hit = use & ((ts - self.plant._fk(found)).norm(dim=-1) <= limit)
+                best = best.index_copy(0, sub, torch.where(hit[..., None], found, best[sub]))
+                chosen = chosen.index_copy(0, sub, torch.where(hit[..., None], start, chosen[sub]))
+                taken = taken.index_copy(0, sub, taken[sub] | hit)
+            if not bool(taken.any()):
+                return q
+        if run is not None:
+            best = torch.where(taken[..., None], run(chosen, target[rows]), q[rows])
+        return q.index_copy(0, rows, best)
 
     def _movement(self, q: torch.Tensor, target: torch.Tensor) -> torch.Tensor:
         every = self.exit_check_every if self.early_exit else 0
@@ -496,6 +594,7 @@ class DirectIK(nn.Module):
             ValueError: wrong shape, non-finite values, or an unknown mode.
         """
         mode = self.mode if mode is None else self._check_mode(mode)
+        restart = mode == "solve" and q0 is None  # restarts are for cold solves (see ``restarts``)
         if mode == "solve" and self.gradient == "unrolled" and self.fused and self._untaped():
             q = self._fused_forward(target, q0)
             if q is not None:
@@ -512,12 +611,15 @@ class DirectIK(nn.Module):
         if self.gradient == "implicit":
             with torch.no_grad():
                 q = run(q, target)
+                if restart:
+                    q = self._restart(q, target)
             q = self._implicit(q, target)
         else:
-            q = run(q, target)
+            q = run(q, target) if not restart else self._restart(run(q, target), target,
+                                                                      None if self._untaped() else run)
         q = self._flat(q)
         return q[0] if single else q
 
     def extra_repr(self) -> str:
         return (f"tips={self.tips}, mode={self.mode!r}, solve_steps={self.solve_steps}, "
-                f"polish_steps={self.polish_steps}, gradient={self.gradient!r}")
+                f"polish_steps={self.polish_steps}, restarts={self.restarts}, gradient={self.gradient!r}")

@@ -74,7 +74,7 @@ def check(path: Path, n: int, seed: int, *, compile_layer: bool = False, **optio
     if layer.hand is None:
         raise ValueError(f"checkpoint: {str(path)!r} holds no hand layer")
     out = {"checkpoint": str(path), "tips": layer.tips, "solve_steps": layer.solve_steps,
-           "polish_steps": layer.polish_steps}
+           "polish_steps": layer.polish_steps, "restarts": layer.restarts}
     for kind in ("near", "anywhere"):
         target = frames(layer, n, kind, seed)
         with torch.no_grad():
@@ -101,12 +101,13 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--compile", action="store_true", help="stream through torch.compile(layer, fullgraph=True)")
     p.add_argument("--solve-steps", type=int, default=None, help="override the default (to compare)")
     p.add_argument("--polish-steps", type=int, default=None, help="override the default (to compare)")
+    p.add_argument("--restarts", type=int, default=None, help="override the default (to compare)")
     args = p.parse_args(argv)
     if args.frames < 1:
         raise ValueError(f"--frames: expected a positive integer, got {args.frames}")
     torch.set_num_threads(1)
-    options = {k: v for k, v in (("solve_steps", args.solve_steps), ("polish_steps", args.polish_steps))
-               if v is not None}
+    options = {k: v for k, v in (("solve_steps", args.solve_steps), ("polish_steps", args.polish_steps),
+                                 ("restarts", args.restarts)) if v is not None}
     rows = [check(c, args.frames, args.seed, compile_layer=args.compile, **options) for c in args.checkpoint]
     print(f"{'checkpoint':<34} {'set':<9} {'≤0.01 mm':>9} {'≤0.1 mm':>8} {'median mm':>10} {'max mm':>9} "
           f"{'frames/s':>9}")
