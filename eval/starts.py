@@ -1,12 +1,18 @@
 """The closed loop from any start: ``python eval/starts.py --checkpoint C [--random N] [--json FILE]``.
 
-For a URDF checkpoint (a finger or a hand), each finger reaches its 18 targets built around the fingertip of a
-start posture (:func:`cortex_ik.protocol.finger_targets`), from the checkpoint's own start, from the middle of
-every joint's range, and from ``--random`` postures drawn uniformly within the limits (seeded). Each start is
-reached by the learned map G, by the forward model's damped inverse where the run babbled one
-(``--forward-model``), and by the URDF pseudoinverse in the same loop, so a target that the exact Jacobian does
-not reach from there either is told apart from the map's own misses. It prints, per start and controller, how
-many of each finger's 18 targets end within 0.01 mm, and the worst error.
+For a URDF checkpoint (a finger or a hand), each finger reaches 18 targets from the checkpoint's own start (its
+evaluation targets, :func:`cortex_ik.protocol.finger_targets`: the paper's planes for the Shadow fingers), from the
+middle of every joint's range, and from ``--random`` postures drawn uniformly within the limits (seeded). Away
+from the paper's start its ±15 mm planes leave the workspace, so there the targets are reachable by construction:
+the fingertips of 18 seeded postures within ±0.3 rad of the start, clamped to the limits
+(:func:`cortex_ik.protocol.posture_targets`, as every non-Shadow finger is evaluated). Each start is reached by the
+learned map G, by the forward model's damped inverse where the run babbled one (``--forward-model``), and by the
+URDF pseudoinverse in the same loop (``--limit-method``: how all three plan around joints blocked at a limit), so a
+target that the exact Jacobian does not reach from there either is told apart from the map's own misses. It
+prints, per start and controller, how many of each finger's 18 targets end within 0.01 mm, and the worst error;
+then each controller's map: the mean ‖J G − I‖_F over the training run's probe postures (a Sobol sample of the
+central 80 % of every joint's range, :class:`cortex_ik.training.Evaluator`) and the open-loop error from the
+checkpoint's start (the direction planned once, no feedback), per finger.
 """
 
 from __future__ import annotations
@@ -51,11 +57,12 @@ def starts(hand, q0: torch.Tensor, n_random: int, seed: int) -> list[tuple[str, 
     return out
 
 
-def measure(path: Path, n_random: int, seed: int) -> dict:
+def measure(path: Path, n_random: int, seed: int, limit_method: str = "project") -> dict:
     from cortex_ik import protocol
     from cortex_ik.checkpoint import hand_and_net, plant_kind
     from cortex_ik.controllers import ForwardModelController
     from cortex_ik.reach import DirectController, PinvController, reach
+    from cortex_ik.training import Evaluator
 
     ckpt = load_checkpoint(path)
     if plant_kind(ckpt) != "urdf":
@@ -69,15 +76,28 @@ def measure(path: Path, n_random: int, seed: int) -> dict:
     controllers.append(("pinv", PinvController(hand)))
     rows = []
     for name, start in starts(hand, q0, n_random, seed):
-        per = [protocol.finger_targets(f, start[i, : f.n_joints]) for i, f in enumerate(hand.fingers)]
-        targets = torch.stack([t for t, _ in per], dim=1)  # (18, F, 3)
+        if name == "start":
+            per = [protocol.finger_targets(f, start[i, : f.n_joints])[0] for i, f in enumerate(hand.fingers)]
+        else:  # reachable by construction
+            per = [protocol.posture_targets(f, start[i, : f.n_joints]) for i, f in enumerate(hand.fingers)]
+        targets = torch.stack(per, dim=1)  # (18, F, 3)
         for cname, ctrl in controllers:
             with torch.no_grad():
-                err = reach(hand, ctrl, targets, start).error_mm  # (18, F)
+                err = reach(hand, ctrl, targets, start, limit_method=limit_method).error_mm  # (18, F)
             rows.append({"start": name, "controller": cname,
                          "within_0_01_mm": {tip: int((err[:, f] <= TOL_MM).sum()) for f, tip in enumerate(hand.tips)},
                          "max_mm": {tip: float(err[:, f].max()) for f, tip in enumerate(hand.tips)}})
-    return {"checkpoint": str(path), "tips": list(hand.tips), "rows": rows}
+    evaluator = Evaluator(hand, q0=q0)
+    maps = []
+    for cname, ctrl in controllers:
+        with torch.no_grad():
+            inverse = evaluator.inverse_errors(net, None if cname == "G" else ctrl)  # (F,)
+            open_loop = reach(hand, ctrl, evaluator.targets, q0, open_loop=True,
+                              limit_method=limit_method).error_mm.mean(0)  # (F,)
+        maps.append({"controller": cname, "inverse_error": dict(zip(hand.tips, map(float, inverse), strict=True)),
+                     "open_loop_mm": dict(zip(hand.tips, map(float, open_loop), strict=True))})
+    return {"checkpoint": str(path), "tips": list(hand.tips), "limit_method": limit_method, "rows": rows,
+            "maps": maps}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -85,16 +105,22 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--checkpoint", type=Path, required=True)
     p.add_argument("--random", type=int, default=3, help="random start postures (default 3)")
     p.add_argument("--seed", type=int, default=0)
+    p.add_argument("--limit-method", choices=("project", "replan"), default="project",
+                   help="how the loop plans around joints blocked at a limit (cortex_ik.limits; default project)")
     p.add_argument("--json", type=Path, default=None)
     args = p.parse_args(argv)
     if args.random < 0:
         raise ValueError(f"--random: expected an integer >= 0, got {args.random}")
-    result = measure(args.checkpoint, args.random, args.seed)
+    result = measure(args.checkpoint, args.random, args.seed, args.limit_method)
     tips = result["tips"]
     print(f"{'start':<10} {'controller':<8} " + " ".join(f"{t[-12:]:>12}" for t in tips) + "   (of 18 within 0.01 mm)")
     for r in result["rows"]:
         print(f"{r['start']:<10} {r['controller']:<8} " + " ".join(f"{r['within_0_01_mm'][t]:>12}" for t in tips)
               + f"   max {max(r['max_mm'].values()):.3g} mm")
+    print(f"\n{'map':<19} " + " ".join(f"{t[-12:]:>12}" for t in tips) + "   (‖JG − I‖ over the probe / open loop, mm)")
+    for m in result["maps"]:
+        print(f"{m['controller']:<19} " + " ".join(f"{m['inverse_error'][t]:>5.3f} /{m['open_loop_mm'][t]:>5.3f}"
+                                                  for t in tips))
     if args.json is not None:
         write_json(args.json, result)
     return 0

@@ -249,9 +249,17 @@ def test_starts_reaches_from_every_start_with_each_controller(run_dir, tmp_path,
     assert set(rows) == {(s, c) for s in ("start", "mid-range", "random 0") for c in ("G", "pinv")}
     tip = result["tips"][0]
     assert rows[("start", "pinv")]["within_0_01_mm"][tip] == 18  # the exact Jacobian from the paper's start
+    assert rows[("mid-range", "pinv")]["within_0_01_mm"][tip] == 18  # targets away from q0 are reachable
+    assert result["limit_method"] == "project"
+    maps = {m["controller"]: m for m in result["maps"]}
+    assert maps["pinv"]["inverse_error"][tip] < 1e-9 < maps["G"]["inverse_error"][tip]  # J J⁺ = I exactly
+    assert maps["pinv"]["open_loop_mm"][tip] < maps["G"]["open_loop_mm"][tip]
     for r in rows.values():
         assert 0 <= r["within_0_01_mm"][tip] <= 18 and r["max_mm"][tip] >= 0
     assert "of 18 within 0.01 mm" in capsys.readouterr().out
     assert starts.run_cli(starts.main, "starts.py", ["--checkpoint", str(run_dir / "checkpoint.pt"),
                                                      "--random", "-1"]) == 2
+    assert starts.main(["--checkpoint", str(run_dir / "checkpoint.pt"), "--random", "0", "--limit-method", "replan",
+                        "--json", str(out)]) == 0
+    assert json.loads(out.read_text())["limit_method"] == "replan"
     assert starts.run_cli(starts.main, "starts.py", ["--checkpoint", str(tmp_path / "none.pt")]) == 2
