@@ -16,6 +16,8 @@ fingers in one call. Two modes:
   A finger within ``handoff`` of its target goes straight to the exact steps. Without autograd each finger stops
   once within ``tol``, and small CPU batches run the same iteration fused in NumPy (:mod:`cortex_ik._fused`),
   which is what makes frame-by-frame streaming fast.
+  A cold call (no ``q0``) solves a finger that still misses its target again from the nearest postures of a
+  fixed table (``restarts``): Gauss–Newton from one start can stop against a joint limit.
 * ``"movement"``: the GO-gated reach of the paper (:func:`cortex_ik.reach.reach` with the DIRECT
   controller), dθ = g(t) G(θ)(x_T − x(θ)) dt, clamped, each finger freezing once it has settled; the result
   equals ``reach(finger, DirectController(net), target, q0).final_q`` (the same :func:`cortex_ik.reach.rollout`
