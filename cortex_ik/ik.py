@@ -512,24 +512,22 @@ class DirectIK(nn.Module):
                 self._restart_cache = (key, postures, self.plant._fk(postures))
         return self._restart_cache[1], self._restart_cache[2]
 
-    def _seeds(self, target: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
-        """For each finger of each (b, *C, 3) target, the ``restarts`` table postures whose fingertips are nearest
-        it, nearest first: (restarts, b, *C, W) postures and (restarts, b, *C) distances, metres."""
+    def _seeds(self, target: torch.Tensor) -> torch.Tensor:
+        """(restarts, b, *C, W): for each finger of each (b, *C, 3) target, the table postures whose fingertips are
+        nearest it, nearest first."""
         postures, tips = self._restart_table()
         m, n_f = postures.shape[0], math.prod(self.plant.chain_shape)
         postures, tips = postures.reshape(m, n_f, -1), tips.reshape(m, n_f, 3).transpose(0, 1)  # (M, F, W), (F, M, 3)
         t = target.reshape(-1, n_f, 3).transpose(0, 1)  # (F, b, 3)
         k = min(self.restarts, m)
-        found = [torch.cdist(t[:, i:i + _RESTART_CHUNK], tips).topk(k, dim=-1, largest=False)
-                 for i in range(0, t.shape[1], _RESTART_CHUNK)]
-        near = torch.cat([f.values for f in found], dim=1).permute(2, 1, 0)  # (k, b, F)
-        index = torch.cat([f.indices for f in found], dim=1).permute(2, 1, 0)
+        index = torch.cat([torch.cdist(t[:, i:i + _RESTART_CHUNK], tips).topk(k, dim=-1, largest=False).indices
+                           for i in range(0, t.shape[1], _RESTART_CHUNK)], dim=1).permute(2, 1, 0)  # (k, b, F)
         seeds = postures[index, torch.arange(n_f, device=postures.device)]  # (k, b, F, W)
-        return seeds.reshape(k, *target.shape[:-1], postures.shape[-1]), near.reshape(k, *target.shape[:-1])
+        return seeds.reshape(k, *target.shape[:-1], postures.shape[-1])
 
     def _restart(self, q: torch.Tensor, target: torch.Tensor, run=None) -> torch.Tensor:
-        """``q`` (B, *C, W) with each finger that misses its target (see ``restarts``) solved again from the nearest
-        table postures whose fingertips are nearer the target than its answer, the first that reaches it kept.
+        """``q`` (B, *C, W) with each finger that misses its target (see ``restarts``) solved again from the table
+        postures nearest it, the first answer that reaches it kept.
         ``run``: the recorded solve (with autograd), run once more from the chosen starts; without it the search's
         answers are returned."""
         if not self.restarts or self.polish_steps < 2 or torch.compiler.is_compiling():  # data-dependent: eager
@@ -541,13 +539,11 @@ class DirectIK(nn.Module):
             if not bool(miss.any()):
                 return q
             rows = _any_finger(miss).nonzero()[:, 0]
-            t, err = target[rows].detach(), err[rows]
-            seeds, near = self._seeds(t)
-            todo = miss[rows].expand_as(near)  # (k, b, *C)
+            t, missed = target[rows].detach(), miss[rows]
             best = chosen = q[rows].detach()
-            taken = torch.zeros_like(err, dtype=torch.bool)
-            for seed, use in zip(seeds, todo, strict=True):
-                use = use & ~taken
+            taken = torch.zeros_like(missed)
+            for seed in self._seeds(t):
+                use = missed & ~taken
                 sub = _any_finger(use).nonzero()[:, 0]
                 if sub.numel() == 0:
                     continue

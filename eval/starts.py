@@ -24,6 +24,7 @@ sys.path.insert(0, str(Path(__file__).resolve().parent))
 import torch  # noqa: E402
 
 from _common import ArgumentParser, load_checkpoint, run_cli, write_json  # noqa: E402
+from cortex_ik.limits import METHODS as LIMIT_METHODS  # noqa: E402
 
 PROG = "starts.py"
 TOL_MM = 0.01
@@ -105,7 +106,7 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--checkpoint", type=Path, required=True)
     p.add_argument("--random", type=int, default=3, help="random start postures (default 3)")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--limit-method", choices=("project", "replan"), default="project",
+    p.add_argument("--limit-method", choices=LIMIT_METHODS, default="project",
                    help="how the loop plans around joints blocked at a limit (cortex_ik.limits; default project)")
     p.add_argument("--json", type=Path, default=None)
     args = p.parse_args(argv)

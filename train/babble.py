@@ -31,6 +31,7 @@ from cortex_ik._validate import EXIT_DIVERGED, ArgumentParser, run_cli  # noqa: 
 from cortex_ik.babbling import LEARNERS  # noqa: E402
 from cortex_ik.checkpoint import load_checkpoint, resume_files, save_checkpoint, write_json  # noqa: E402
 from cortex_ik.kinematics import DEFAULT_URDF, RobotModel  # noqa: E402
+from cortex_ik.limits import METHODS as LIMIT_METHODS  # noqa: E402
 from cortex_ik.training import PAPER_PHASES_MM, BabbleConfig, DivergenceError, Trainer  # noqa: E402
 
 PROG = "babble.py"
@@ -73,7 +74,7 @@ def build_parser() -> ArgumentParser:
                         "robots/shadow_hand.xml (needs pip install -e \".[sim]\")")
     p.add_argument("--plant", default=None, metavar="FILE.py",
                    help="a user plant: a Python file with make_plant(batch) (DESIGN.md, 'Plants')")
-    p.add_argument("--limit-method", choices=("project", "replan"), default=d.limit_method,
+    p.add_argument("--limit-method", choices=LIMIT_METHODS, default=d.limit_method,
                    help="how the evaluations' reaches plan around joints blocked at a limit: project the command "
                         "onto what the free joints can do (the paper's report), or re-plan over the free joints "
                         "with the map's own forward model (fewer little-finger misses on some seeds)")
