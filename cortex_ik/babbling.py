@@ -229,6 +229,7 @@ class LeastSquaresLearner:
             torch.optim.Adam([net.mu, net.raw_sigma], lr=adapt_lr) if adapt_lr > 0 else None
         )
         self.stale = False  # accumulated statistics not yet solved into the network
+        self._work = None  # the solve's matrix, reused
 
     def step(self, q: torch.Tensor, dq: torch.Tensor, dx: torch.Tensor, *, solve: bool = True) -> torch.Tensor:
         """Add a minibatch to the normal equations and re-solve; returns the loss before the update.
@@ -247,8 +248,16 @@ class LeastSquaresLearner:
             pred = pred[..., 0, :] if self.net.shared_context else torch.diagonal(pred, dim1=-2, dim2=-1)
             err = ((pred - dq) ** 2).sum(-1)  # (B, *F)
             loss = err.reshape(err.shape[0], -1).sum(-1).mean()
-            self.gram.mul_(self.forgetting).add_(torch.einsum("b...gx,b...gy->...gxy", feats, feats))
-            self.moment.mul_(self.forgetting).add_(torch.einsum("b...gx,b...i->...gxi", feats, dq))
+            if self.forgetting != 1.0:
+                self.gram.mul_(self.forgetting)
+                self.moment.mul_(self.forgetting)
+            # ΦᵀΦ += Σ_b φ_b φ_bᵀ and ΦᵀΘ^R += Σ_b φ_b Δθ_bᵀ, one in-place batched GEMM per (finger, group) each
+            n_feat, groups = feats.shape[-1], feats.shape[-2]
+            flat = feats.reshape(feats.shape[0], -1, n_feat).transpose(0, 1)  # (*F·g, B, X)
+            targets = dq.reshape(dq.shape[0], -1, 1, dq.shape[-1]).expand(-1, -1, groups, -1)
+            targets = targets.reshape(dq.shape[0], -1, dq.shape[-1]).transpose(0, 1)  # (*F·g, B, n)
+            self.gram.view(-1, n_feat, n_feat).baddbmm_(flat.transpose(1, 2), flat)
+            self.moment.view(-1, n_feat, dq.shape[-1]).baddbmm_(flat.transpose(1, 2), targets.to(flat.dtype))
             self.stale = True
             if solve:
                 self.sync()
@@ -268,12 +277,13 @@ class LeastSquaresLearner:
 
     def solve(self) -> torch.Tensor:
         """(*F, n, X) the ridge solution of the accumulated normal equations."""
-        n_feat = self.gram.shape[-1]
         diag = torch.diagonal(self.gram, dim1=-2, dim2=-1)  # (*F, g, X)
         scale = diag.sum(-1) / self._n_real if self._padded else diag.mean(-1)
         scale = scale.clamp_min(torch.finfo(self.gram.dtype).tiny)
-        eye = torch.eye(n_feat, dtype=self.gram.dtype, device=self.gram.device)
-        a = self.gram + (self.ridge * scale)[..., None, None] * eye
+        if self._work is None or self._work.shape != self.gram.shape:
+            self._work = torch.empty_like(self.gram)  # kept: a fresh matrix this size costs more than the copy
+        a = self._work.copy_(self.gram)
+        a.diagonal(dim1=-2, dim2=-1).add_((self.ridge * scale)[..., None])  # ΦᵀΦ + ridge·scale·I
         chol, info = torch.linalg.cholesky_ex(a)
         sol = torch.cholesky_solve(self.moment, chol)  # (*F, g, X, n)
         if self.net.shared_context:

@@ -41,6 +41,7 @@ __all__ = [
     "ReachSettings",
     "go_signal",
     "reach",
+    "reach_errors",
     "rollout",
     "DirectController",
     "PinvController",
@@ -299,7 +300,9 @@ def rollout(plant, controller, target: torch.Tensor, q: torch.Tensor, settings: 
         controller: callable (B, *C, n) → (B, *C, n, 3), or an object with ``rate(q, command, lower=, upper=)``.
         target: (B, *C, 3) targets, metres. q: (B, *C, n) start postures inside the limits, rad.
         settings: the loop's parameters.
-        open_loop: plan the direction once, no visual feedback.
+        open_loop: plan the direction once, no visual feedback; or a (B,) bool tensor, True for the items that
+            move open loop while the others close the loop (one loop for both, each item exactly as alone: an
+            open-loop item stops after its fixed duration, a closed-loop one when it settles).
         record: keep the trajectory (``reach``); off, only the final state is kept (``DirectIK``).
         exit_check_every: look every this many steps whether every finger has settled (one host sync; skipped
             under torch.compile, which then runs every step; settled fingers are frozen, so the answer is the same).
@@ -328,9 +331,15 @@ def rollout(plant, controller, target: torch.Tensor, q: torch.Tensor, settings: 
     if state is not None:
         state.x = x
         vision = _sensing(perturbations, controller, x, dt, state=state)
-    n_steps = settings.n_steps(open_loop)
-    if open_loop:
-        times = torch.arange(n_steps, dtype=q.dtype, device=q.device) * dt
+    mixed = isinstance(open_loop, torch.Tensor)  # some items open loop, the others closed
+    if mixed:
+        open_items = open_loop.to(device=q.device, dtype=torch.bool).reshape(-1, *[1] * (q.ndim - 1))  # (B, 1..)
+        n_open = settings.n_steps(True)
+        n_steps = max(n_open, settings.n_steps(False))
+    else:
+        n_open = n_steps = settings.n_steps(open_loop)
+    if mixed or open_loop:
+        times = torch.arange(n_open, dtype=q.dtype, device=q.device) * dt
         rate = go_signal(times, g0=settings.g0, beta=settings.beta)
         rate = rate / (rate.sum() * dt)  # ṡ(t), integrates to 1 over the movement
         direction = target - x  # (B, *C, 3)
@@ -338,7 +347,8 @@ def rollout(plant, controller, target: torch.Tensor, q: torch.Tensor, settings: 
     steps = torch.zeros(q.shape[:-1], dtype=torch.long, device=q.device)
     peak = torch.zeros(q.shape[:-1], dtype=q.dtype, device=q.device)
     qs, xs = [q], [x]
-    check = exit_check_every > 0 and not open_loop and not torch.compiler.is_compiling()
+    closing = mixed or not open_loop  # some item closes the loop: it settles, and the loop may end early
+    check = exit_check_every > 0 and closing and not torch.compiler.is_compiling()
     for k in range(n_steps):
         t = k * dt
         if state is not None:
@@ -355,7 +365,7 @@ def rollout(plant, controller, target: torch.Tensor, q: torch.Tensor, settings: 
                 new = p.target(state)
                 if new is not None:
                     target = new
-        if open_loop:
+        if not mixed and open_loop:
             command = direction * rate[k]  # (B, *C, 3), m/s along the planned line
         else:
             if state is None:
@@ -364,6 +374,9 @@ def rollout(plant, controller, target: torch.Tensor, q: torch.Tensor, settings: 
                 seen = _observe(perturbations, state, x) if vision is None else vision.estimate
                 error = _difference(perturbations, state, target - seen)  # (B, *C, 3) as the controller sees it
             command = go_signal(t, g0=settings.g0, beta=settings.beta) * error
+            if mixed:
+                planned = direction * rate[k] if k < n_open else torch.zeros_like(direction)
+                command = torch.where(open_items, planned, command)
         if k == 0:
             _check_controller_output(controller(q), q)
         dq = rate_of(q, command, lower, upper) * dt  # (B, *C, n)
@@ -375,9 +388,13 @@ def rollout(plant, controller, target: torch.Tensor, q: torch.Tensor, settings: 
         if vision is not None:
             vision.update(q, q_next - q, x_next)
         steps = steps + active[..., 0].detach().to(torch.long)
-        if not open_loop and t + dt >= settings.min_duration:
+        if closing and t + dt >= settings.min_duration:
             moving = (x_next - x).detach().norm(dim=-1, keepdim=True) / dt >= settings.settle_speed
+            if mixed:  # an open-loop item does not settle: it moves for exactly its duration
+                moving = moving | open_items
             active = active * moving.to(active.dtype)
+        if mixed and k + 1 == n_open:
+            active = active * (~open_items).to(active.dtype)
         q, x = q_next, x_next
         if record:
             qs.append(q)
@@ -450,3 +467,41 @@ def reach(plant, controller, target, q0=None, *, settings: ReachSettings | None 
         steps=steps,
         peak_joint_speed=peak,
     )
+
+
+@torch.no_grad()
+def reach_errors(plant, controller, target, q0=None, *, settings: ReachSettings | None = None):
+    """The final errors of the closed-loop and the open-loop reach of each target, in one loop (an evaluation).
+
+    The numbers of ``reach(...).error_mm`` and ``reach(..., open_loop=True).error_mm`` at about half the cost: the
+    two movements of every target run side by side in one batch, and no trajectory is kept. Each item moves exactly
+    as alone; only the batched kernels' rounding can differ with the batch size (by ~1e-13 mm; on the protocol's 18
+    targets the training evaluations came out bit for bit the same).
+
+    Args:
+        plant, controller, target, q0, settings: as for :func:`reach`.
+
+    Returns:
+        ``(closed_mm, open_mm)``, each (B, *C) (B = 1 for an unbatched target, as :func:`reach` gives).
+
+    Raises:
+        ValueError: as :func:`reach`.
+    """
+    if not (hasattr(plant, "fk") and hasattr(plant, "chain_shape")):
+        raise ValueError(f"finger: expected a Finger or Hand, got {type(plant).__name__}")
+    if not callable(controller):
+        raise ValueError(f"controller: expected a callable q -> G(q), got {type(controller).__name__}")
+    settings = settings or ReachSettings()
+    target, q, _ = check_targets(plant, target, q0)
+    batch = target.shape[0]
+    both = torch.cat([target, target])
+    open_items = torch.arange(2 * batch, device=target.device) >= batch
+    try:
+        _, xs, _, _, _ = rollout(plant, controller, both, torch.cat([q, q]), settings, open_loop=open_items,
+                                 record=False)
+    except NonFiniteError as exc:
+        raise _controller_error(controller) from exc
+    error_mm = (both - xs[-1]).norm(dim=-1) * 1000.0
+    if not bool(torch.isfinite(error_mm).all()):
+        raise _controller_error(controller)
+    return error_mm[:batch], error_mm[batch:]

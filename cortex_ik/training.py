@@ -30,7 +30,7 @@ from cortex_ik.babbling import LEARNERS, Babbler, LeastSquaresLearner, make_lear
 from cortex_ik.direct import DirectNet
 from cortex_ik.hand import Hand
 from cortex_ik.kinematics import DEFAULT_URDF, RobotModel
-from cortex_ik.reach import REACHED_TOL_MM, DirectController, ReachSettings, reach
+from cortex_ik.reach import REACHED_TOL_MM, DirectController, ReachSettings, reach_errors
 
 __all__ = ["BabbleConfig", "DivergenceError", "Evaluator", "Trainer", "phase_summary", "PAPER_PHASES_MM"]
 
@@ -213,12 +213,11 @@ class Evaluator:
         """Closed-loop and open-loop reach errors (mm, (18, F)) and the inverse-model errors, all fingers at once
         (of the network's :class:`DirectController`, or of ``controller``)."""
         ctrl = controller or DirectController(net)
-        closed = reach(self.hand, ctrl, self.targets, self.q0, settings=self.settings)
-        open_ = reach(self.hand, ctrl, self.targets, self.q0, open_loop=True, settings=self.settings)
+        closed, open_ = reach_errors(self.hand, ctrl, self.targets, self.q0, settings=self.settings)
         inv = self.inverse_errors(net, controller).cpu()
         return {
-            "reach_error_mm": closed.error_mm.cpu(),
-            "open_loop_error_mm": open_.error_mm.cpu(),
+            "reach_error_mm": closed.cpu(),
+            "open_loop_error_mm": open_.cpu(),
             "inverse_error": float(inv.mean()),
             "inverse_error_fingers": inv,
         }

@@ -100,3 +100,25 @@ def test_hybrid_learner_solves_then_adapts_the_context(finger64):
     assert not torch.equal(net.linear_parameters(), solved)
     with pytest.raises(ValueError, match="switch_after"):
         make_learner("lstsq-adam", net, switch_after=-1)
+
+
+@pytest.mark.parametrize("shared, forgetting", [(True, 1.0), (False, 1.0), (True, 0.9)])
+def test_normal_equations_are_the_features_gram(finger64, shared, forgetting):
+    """ΦᵀΦ and ΦᵀΘ^R, accumulated in place minibatch by minibatch, are those of the features (any group layout,
+    with forgetting), on a finger and on a padded hand."""
+    from cortex_ik.hand import Hand
+
+    for plant in (finger64, Hand(dtype=torch.float64)):
+        net = DirectNet(plant.lower, plant.upper, joint_mask=getattr(plant, "joint_mask", None), n_basis=4,
+                        shared_context=shared, dtype=torch.float64, generator=torch.Generator().manual_seed(1))
+        learner = LeastSquaresLearner(net, forgetting=forgetting)
+        bab = Babbler(plant, 30, generator=torch.Generator().manual_seed(4))
+        gram = moment = 0.0
+        for _ in range(3):
+            q, dq, dx = bab.cycle()
+            learner.step(q, dq, dx, solve=False)
+            f = net.features(q, dx)  # (B, *F, g, X)
+            gram = forgetting * gram + torch.einsum("b...gx,b...gy->...gxy", f, f)
+            moment = forgetting * moment + torch.einsum("b...gx,b...i->...gxi", f, dq)
+        torch.testing.assert_close(learner.gram, gram, rtol=1e-12, atol=1e-15)
+        torch.testing.assert_close(learner.moment, moment, rtol=1e-12, atol=1e-15)

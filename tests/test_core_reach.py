@@ -93,3 +93,40 @@ def test_learned_map_stretches_fully_and_calmly_into_the_singular_region(finger6
         assert float((direct.final_x[k] - best).norm()) * 1e3 <= 0.5
         assert float(direct.peak_joint_speed[k]) <= float(pinv.peak_joint_speed[k]) / 3
     assert float((plain.final_x[2] - best).norm()) * 1e3 > 1.0  # without limit awareness it stalls short
+
+
+def test_reach_errors_is_both_reaches():
+    """Closed and open loop side by side in one batch give the two separate reaches (Shadow hand, a net whose
+    reaches meet the limits, so the limit-aware plan runs too; uneven settling times), to the batched kernels'
+    rounding."""
+    from conftest import babble
+    from cortex_ik.hand import Hand
+    from cortex_ik.reach import DirectController, reach_errors
+
+    hand = Hand(dtype=torch.float64)
+    ctrl = DirectController(babble(hand, n_basis=16, cycles=6))
+    q0 = protocol.default_start(hand)
+    g = torch.Generator().manual_seed(3)
+    u = torch.rand(7, *q0.shape, generator=g, dtype=torch.float64)
+    target = hand.fk(hand.lower + u * (hand.upper - hand.lower))  # (7, F, 3)
+    closed, open_ = reach_errors(hand, ctrl, target, q0)
+    alone = reach(hand, ctrl, target, q0)
+    same = {"rtol": 0, "atol": 1e-9}  # mm
+    torch.testing.assert_close(closed, alone.error_mm.detach(), **same)
+    torch.testing.assert_close(open_, reach(hand, ctrl, target, q0, open_loop=True).error_mm.detach(), **same)
+    assert float(open_.min()) > 1e-3  # the open loop is not the closed loop's answer
+    assert int(alone.steps.min()) < int(alone.steps.max())  # the fingers settled at different times
+    single = reach_errors(hand, ctrl, target[0], q0)  # an unbatched target: B = 1, as reach gives
+    torch.testing.assert_close(single[0], reach(hand, ctrl, target[0], q0).error_mm.detach(), **same)
+
+
+def test_reach_errors_rejects_bad_input(finger64, targets):
+    from cortex_ik.reach import reach_errors
+
+    with pytest.raises(ValueError, match="^controller: expected a callable"):
+        reach_errors(finger64, "pinv", targets)
+    with pytest.raises(ValueError, match="^target: "):
+        reach_errors(finger64, PinvController(finger64), targets[..., :2])
+    nan = lambda q: torch.full((*q.shape, 3), float("nan"), dtype=q.dtype)  # noqa: E731
+    with pytest.raises(ValueError, match="NaN/inf"):
+        reach_errors(finger64, nan, targets)
