@@ -18,6 +18,7 @@ batched Cholesky factorisation.
 from __future__ import annotations
 
 import math
+from contextlib import contextmanager
 
 import torch
 
@@ -193,6 +194,20 @@ class GradientLearner:
         self.optimizer.load_state_dict(state["optimizer"])
 
 
+@contextmanager
+def intra_op_threads(n: int | None):
+    """Run the block with ``n`` torch intra-op threads (None: as set), then restore the setting."""
+    old = torch.get_num_threads()
+    if n is None or n == old:
+        yield
+        return
+    torch.set_num_threads(n)
+    try:
+        yield
+    finally:
+        torch.set_num_threads(old)
+
+
 class LeastSquaresLearner:
     """Exact ridge regression for (w, z) with the context field (μ, σ) fixed.
 
@@ -207,14 +222,21 @@ class LeastSquaresLearner:
         forgetting: factor in (0, 1] applied to the accumulated statistics before each minibatch
             (1 = remember everything; below 1 lets μ, σ adapt without stale statistics).
         adapt_lr: if > 0, an Adam step of this size on μ, σ after each solve ("slowly adapted" context).
+        threads: torch intra-op threads for the normal equations' products and factorisations, the learner's only
+            large operations (None: torch's setting). A loop of small tensors runs best on one thread while these
+            use every core; the answers may then differ in the last bits from a one-thread run.
     """
 
-    def __init__(self, net: DirectNet, *, ridge: float = 1e-3, forgetting: float = 1.0, adapt_lr: float = 0.0):
+    def __init__(self, net: DirectNet, *, ridge: float = 1e-3, forgetting: float = 1.0, adapt_lr: float = 0.0,
+                 threads: int | None = None):
         if not isinstance(net, DirectNet):
             raise ValueError(f"net: expected a DirectNet, got {type(net).__name__}")
         check_positive("ridge", ridge)
         check_interval("forgetting", forgetting, 0.0, 1.0, open_low=True)
         check_positive("adapt_lr", adapt_lr, allow_zero=True)
+        if threads is not None:
+            check_int("threads", threads)
+        self.threads = threads
         self.net, self.ridge, self.forgetting, self.adapt_lr = net, float(ridge), float(forgetting), float(adapt_lr)
         n_out = 1 if net.shared_context else net.n_outputs
         n_feat = net.linear_parameters().shape[-1]
@@ -256,8 +278,9 @@ class LeastSquaresLearner:
             flat = feats.reshape(feats.shape[0], -1, n_feat).transpose(0, 1)  # (*F·g, B, X)
             targets = dq.reshape(dq.shape[0], -1, 1, dq.shape[-1]).expand(-1, -1, groups, -1)
             targets = targets.reshape(dq.shape[0], -1, dq.shape[-1]).transpose(0, 1)  # (*F·g, B, n)
-            self.gram.view(-1, n_feat, n_feat).baddbmm_(flat.transpose(1, 2), flat)
-            self.moment.view(-1, n_feat, dq.shape[-1]).baddbmm_(flat.transpose(1, 2), targets.to(flat.dtype))
+            with intra_op_threads(self.threads):
+                self.gram.view(-1, n_feat, n_feat).baddbmm_(flat.transpose(1, 2), flat)
+                self.moment.view(-1, n_feat, dq.shape[-1]).baddbmm_(flat.transpose(1, 2), targets.to(flat.dtype))
             self.stale = True
             if solve:
                 self.sync()
@@ -284,8 +307,9 @@ class LeastSquaresLearner:
             self._work = torch.empty_like(self.gram)  # kept: a fresh matrix this size costs more than the copy
         a = self._work.copy_(self.gram)
         a.diagonal(dim1=-2, dim2=-1).add_((self.ridge * scale)[..., None])  # ΦᵀΦ + ridge·scale·I
-        chol, info = torch.linalg.cholesky_ex(a)
-        sol = torch.cholesky_solve(self.moment, chol)  # (*F, g, X, n)
+        with intra_op_threads(self.threads):
+            chol, info = torch.linalg.cholesky_ex(a)
+            sol = torch.cholesky_solve(self.moment, chol)  # (*F, g, X, n)
         if self.net.shared_context:
             return sol[..., 0, :, :].transpose(-1, -2)  # (*F, n, X)
         return torch.diagonal(sol, dim1=-3, dim2=-1).transpose(-1, -2)  # (*F, n, X): output i from group i

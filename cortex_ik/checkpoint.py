@@ -14,10 +14,13 @@ any moment leaves either the previous checkpoint or the new one, never a half-wr
 
 from __future__ import annotations
 
+import copy
 import hashlib
 import io
 import os
 import tempfile
+import threading
+import time
 from dataclasses import asdict
 from pathlib import Path
 
@@ -26,9 +29,9 @@ import torch
 from cortex_ik.direct import DirectNet
 from cortex_ik.kinematics import DEFAULT_URDF, RobotModel
 
-__all__ = ["FORMAT", "RESUME_STATE_KEYS", "save_checkpoint", "load_checkpoint", "resume_files", "hand_and_net",
-           "finger_and_net", "plant_and_net", "plant_forward_net", "plant_kind", "atomic_write_bytes", "json_ready",
-           "write_json"]
+__all__ = ["FORMAT", "RESUME_STATE_KEYS", "save_checkpoint", "CheckpointWriter", "load_checkpoint", "resume_files",
+           "hand_and_net", "finger_and_net", "plant_and_net", "plant_forward_net", "plant_kind", "atomic_write_bytes",
+           "json_ready", "write_json"]
 
 #: Identifies the layout; bump it when the layout changes. Format 3 added the ``plant`` record; format 4 moves the
 #: state only resuming needs into a resume file beside the checkpoint (:data:`RESUME_STATE_KEYS`).
@@ -129,8 +132,22 @@ def save_checkpoint(path: str | Path, trainer, *, metrics: dict | None = None, r
     small). Unless ``resume_state`` is False, the state only resuming needs (:data:`RESUME_STATE_KEYS`) goes to
     ``<stem>.resume-<movements>.pt`` beside it, written first; the checkpoint records its name and sha256, and
     the older resume files of this checkpoint are removed only once the new checkpoint is in place, so a crash at
-    any moment leaves a checkpoint whose resume file exists.
+    any moment leaves a checkpoint whose resume file exists. :class:`CheckpointWriter` does the same in the
+    background while a run goes on.
     """
+    path = _checkpoint_path(path)
+    _write_checkpoint(path, *_checkpoint_payload(trainer, metrics, resume_state))
+
+
+def _checkpoint_path(path: str | Path) -> Path:
+    path = Path(path)
+    if path.is_dir():
+        raise ValueError(f"output: {str(path)!r} is a folder; expected a file name")
+    return path
+
+
+def _checkpoint_payload(trainer, metrics: dict | None, resume_state: bool) -> tuple[dict, dict | None, int]:
+    """(the checkpoint's dict, the resume state's or None, movements): CPU copies, independent of the trainer."""
     from cortex_ik import __version__
 
     net, hand = trainer.net, trainer.hand
@@ -159,19 +176,94 @@ def save_checkpoint(path: str | Path, trainer, *, metrics: dict | None = None, r
         "metrics": metrics or {},
         "resume": None,
     }
-    path = Path(path)
-    if path.is_dir():
-        raise ValueError(f"output: {str(path)!r} is a folder; expected a file name")
+    movements = int(trainer.movements)
+    resume = {"format": RESUME_FORMAT, "movements": movements, **resume} if resume_state else None
+    # Copies: the trainer goes on changing its tensors in place while a background writer serialises these.
+    return copy.deepcopy(_to_cpu(state)), copy.deepcopy(_to_cpu(resume)), movements
+
+
+def _write_checkpoint(path: Path, state: dict, resume: dict | None, movements: int) -> None:
+    """Write a :func:`_checkpoint_payload` (the resume file first, then the checkpoint naming it), atomically."""
     keep = None
-    if resume_state:
-        keep = path.parent / f"{path.stem}.resume-{int(trainer.movements):09d}.pt"
-        data = _serialise({"format": RESUME_FORMAT, "movements": int(trainer.movements), **resume})
+    if resume is not None:
+        keep = path.parent / f"{path.stem}.resume-{movements:09d}.pt"
+        data = _serialise(resume)
         atomic_write_bytes(keep, data)
-        state["resume"] = {"file": keep.name, "sha256": hashlib.sha256(data).hexdigest(), "bytes": len(data)}
+        state = {**state, "resume": {"file": keep.name, "sha256": hashlib.sha256(data).hexdigest(),
+                                     "bytes": len(data)}}
     atomic_write_bytes(path, _serialise(state))
     for old in resume_files(path):
         if keep is None or old.name != keep.name:
             old.unlink(missing_ok=True)
+
+
+class CheckpointWriter:
+    """Checkpoints of a running trainer, written one at a time, in order, in a background thread.
+
+    :meth:`save` copies what the checkpoint holds (a hand's normal equations: tens of MB, copied in milliseconds)
+    and returns while a thread serialises, hashes and writes it as :func:`save_checkpoint` does; the next
+    :meth:`save` or :meth:`wait` waits for that write and raises its error, if any. The files on disk are always a
+    complete checkpoint and its resume file, the previous or the new one.
+
+    Args:
+        path: the checkpoint file.
+        resume_state: as for :func:`save_checkpoint`.
+        background: False writes in :meth:`save` itself.
+
+    Attributes:
+        saved_movements: the movements of the last checkpoint completely written (None before the first).
+        blocked_s: seconds the caller spent in :meth:`save` and :meth:`wait` (copying, and waiting for a write).
+    """
+
+    def __init__(self, path: str | Path, *, resume_state: bool = True, background: bool = True):
+        self.path = _checkpoint_path(path)
+        self.resume_state = bool(resume_state)
+        self.background = bool(background)
+        self.saved_movements = None
+        self.blocked_s = 0.0
+        self._thread = None
+        self._error = None
+
+    def save(self, trainer, *, metrics: dict | None = None) -> None:
+        """Checkpoint ``trainer`` as it is now (written in the background unless ``background`` is False)."""
+        t = time.perf_counter()
+        try:
+            payload = _checkpoint_payload(trainer, metrics, self.resume_state)
+            self._join()
+            if self.background:
+                self._thread = threading.Thread(target=self._write, args=payload, name="cortex_ik-checkpoint")
+                self._thread.start()
+            else:
+                self._write(*payload)
+                self._raise()
+        finally:
+            self.blocked_s += time.perf_counter() - t
+
+    def wait(self) -> None:
+        """Wait until every checkpoint saved so far is on disk; raise the error of a write that failed."""
+        t = time.perf_counter()
+        try:
+            self._join()
+        finally:
+            self.blocked_s += time.perf_counter() - t
+
+    def _join(self) -> None:
+        if self._thread is not None:
+            self._thread.join()
+            self._thread = None
+        self._raise()
+
+    def _raise(self) -> None:
+        if self._error is not None:
+            error, self._error = self._error, None
+            raise error
+
+    def _write(self, state: dict, resume: dict | None, movements: int) -> None:
+        try:
+            _write_checkpoint(self.path, state, resume, movements)
+            self.saved_movements = movements
+        except BaseException as exc:  # handed to the caller's next save() or wait()
+            self._error = exc
 
 
 def _with_resume_state(path: Path, ckpt: dict) -> dict:

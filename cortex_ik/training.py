@@ -404,6 +404,15 @@ class Trainer:
         self.evaluator = PlantEvaluator(self.plant, after_s=cfg.after_s)
         self._init_schedule()
 
+    def set_solver_threads(self, threads: int | None) -> None:
+        """Torch intra-op threads for the least-squares learners' large products and factorisations (None: torch's
+        setting), whatever the rest of the run uses (see :class:`~cortex_ik.babbling.LeastSquaresLearner`)."""
+        if threads is not None:
+            check_int("threads", threads)
+        for learner in (self.learner, getattr(self.learner, "least_squares", None), self.forward_learner):
+            if isinstance(learner, LeastSquaresLearner):
+                learner.threads = threads
+
     @property
     def finger(self):
         """The finger of a one-finger run (its :class:`~cortex_ik.kinematics.Finger`)."""

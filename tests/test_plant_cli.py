@@ -427,19 +427,21 @@ def test_an_interrupted_plant_run_resumed_ends_as_the_uninterrupted_one(tmp_path
     args = ["--plant", str(USER_PLANT), "--movements", "300", "--eval-points", "3", "--no-progress"]
     whole = tmp_path / "whole"
     assert babble_script.cli([*args, "--out", str(whole)]) == 0
-    real_save, saves = babble_script.save_checkpoint, []
+    writer = babble_script.CheckpointWriter
+    real_save, saves = writer.save, []
 
-    def save_then_die(path, trainer, **kwargs):  # killed right after the checkpoint at 100 movements
-        real_save(path, trainer, **kwargs)
+    def save_then_die(self, trainer, **kwargs):  # killed right after the checkpoint at 100 movements is written
+        real_save(self, trainer, **kwargs)
+        self.wait()
         saves.append(trainer.movements)
         if trainer.movements == 100:
             raise KeyboardInterrupt
 
     cut = tmp_path / "cut"
-    monkeypatch.setattr(babble_script, "save_checkpoint", save_then_die)
+    monkeypatch.setattr(writer, "save", save_then_die)
     assert babble_script.cli([*args, "--out", str(cut)]) == 130
     assert saves == [0, 100] and not (cut / "metrics.json").exists()
-    monkeypatch.setattr(babble_script, "save_checkpoint", real_save)
+    monkeypatch.setattr(writer, "save", real_save)
     capsys.readouterr()
     assert babble_script.cli(["--resume", str(cut), "--no-progress"]) == 0
     assert "resumed at 100" in capsys.readouterr().out

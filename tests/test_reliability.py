@@ -323,6 +323,58 @@ def test_a_crash_while_writing_leaves_the_old_file_and_no_temporary(tmp_path, mo
         atomic_write_bytes(tmp_path, b"x")
 
 
+def _same(a, b) -> bool:
+    """Equal, bit for bit, through dicts and lists (NaN equals NaN)."""
+    if isinstance(a, torch.Tensor):
+        return isinstance(b, torch.Tensor) and a.shape == b.shape and torch.equal(a.nan_to_num(7.0), b.nan_to_num(7.0))
+    if isinstance(a, dict):
+        return isinstance(b, dict) and a.keys() == b.keys() and all(_same(a[k], b[k]) for k in a)
+    if isinstance(a, (list, tuple)):
+        return isinstance(b, (list, tuple)) and len(a) == len(b) and all(map(_same, a, b))
+    return a == b or (a != a and b != b)
+
+
+def test_the_background_writer_saves_each_checkpoint_as_it_was_when_saved(tmp_path, monkeypatch):
+    """CheckpointWriter: the files equal save_checkpoint's of the same moment although the trainer went on (and
+    changed its tensors in place) while they were written; a failed write is raised by the next wait()."""
+    from cortex_ik.checkpoint import CheckpointWriter, resume_files
+
+    trainer = Trainer(tiny_config(movements=300, eval_points=3, batch=50, seed=2))
+    trainer.run()
+    save_checkpoint(tmp_path / "sync.pt", trainer)
+    writer = CheckpointWriter(tmp_path / "bg.pt")
+    gate = {"open": False}
+    real = checkpoint._write_checkpoint
+
+    def slow(*args):  # the write starts only after the trainer has moved on
+        while not gate["open"]:
+            time.sleep(0.01)
+        real(*args)
+
+    monkeypatch.setattr(checkpoint, "_write_checkpoint", slow)
+    writer.save(trainer)
+    for _ in range(2):
+        trainer.step()  # babbles and re-solves in place: new postures, normal equations and weights
+    gate["open"] = True
+    writer.wait()
+    assert writer.saved_movements == 300 and trainer.movements == 400
+    sync = load_checkpoint(tmp_path / "sync.pt", resume_state=True)
+    bg = load_checkpoint(tmp_path / "bg.pt", resume_state=True)
+    for key in ("net", "learner", "babbler", "babbler_x", "history", "movements"):
+        assert _same(bg[key], sync[key]), key
+    assert [p.name for p in resume_files(tmp_path / "bg.pt")] == ["bg.resume-000000300.pt"]
+
+    def crash(*_):
+        raise OSError("disk full")
+
+    monkeypatch.setattr(checkpoint, "_write_checkpoint", crash)
+    writer.save(trainer)
+    with pytest.raises(OSError, match="disk full"):
+        writer.wait()
+    writer.wait()  # raised once
+    assert load_checkpoint(tmp_path / "bg.pt")["movements"] == 300  # the last complete checkpoint is kept
+
+
 # ------------------------------------------------------------------------------------------------------
 # babble.py: refusing to overwrite, and bad options
 # ------------------------------------------------------------------------------------------------------
@@ -358,6 +410,7 @@ def test_existing_run_folder_is_not_overwritten_unless_asked(tmp_path, capsys):
         (["--movements", "ten"], "argument --movements: invalid int value"),
         (["--learner", "bfgs"], "argument --learner: invalid choice"),
         (["--limit-method", "mixed"], "argument --limit-method: invalid choice"),
+        (["--solver-threads", "0"], "--solver-threads: expected a positive integer, got 0"),
         (["--resume", "EMPTY", "--limit-method", "replan"], "drop --limit-method"),
         (["--resume", "NOPE"], "--resume: no such run folder"),
         (["--resume", "EMPTY"], "holds no checkpoint.pt"),

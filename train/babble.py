@@ -17,6 +17,8 @@ files give a one-line error and exit status 2.
 
 from __future__ import annotations
 
+import contextlib
+import os
 import sys
 import time
 from dataclasses import asdict
@@ -29,7 +31,7 @@ import torch  # noqa: E402
 from cortex_ik import protocol  # noqa: E402
 from cortex_ik._validate import EXIT_DIVERGED, ArgumentParser, run_cli  # noqa: E402
 from cortex_ik.babbling import LEARNERS  # noqa: E402
-from cortex_ik.checkpoint import load_checkpoint, resume_files, save_checkpoint, write_json  # noqa: E402
+from cortex_ik.checkpoint import CheckpointWriter, load_checkpoint, resume_files, write_json  # noqa: E402
 from cortex_ik.kinematics import DEFAULT_URDF, RobotModel  # noqa: E402
 from cortex_ik.limits import METHODS as LIMIT_METHODS  # noqa: E402
 from cortex_ik.training import PAPER_PHASES_MM, BabbleConfig, DivergenceError, Trainer  # noqa: E402
@@ -92,12 +94,23 @@ def build_parser() -> ArgumentParser:
                         "mid-range otherwise)")
     p.add_argument("--threads", type=int, default=1,
                    help="torch intra-op threads (the model's tensors are tiny: a second thread mostly adds contention)")
+    p.add_argument("--solver-threads", type=int, default=None, metavar="N",
+                   help="threads for the least-squares learner's normal equations, the run's only large matrices "
+                        "(default: every core this process may use)")
     p.add_argument("--resume-state", action=argparse.BooleanOptionalAction, default=True,
                    help="keep what --resume needs (the learner's normal equations, the RNG states) in "
                         "checkpoint.resume-<movements>.pt beside the checkpoint; --no-resume-state saves the model "
                         "only (a run that cannot be resumed)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     return p
+
+
+def _cores() -> int:
+    """The CPU cores this process may run on."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
 
 
 def _given(argv: list[str], options) -> list[str]:
@@ -182,8 +195,12 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     if args.threads < 1:
         raise ValueError(f"--threads: expected a positive integer, got {args.threads}")
+    solver_threads = _cores() if args.solver_threads is None else args.solver_threads
+    if solver_threads < 1:
+        raise ValueError(f"--solver-threads: expected a positive integer, got {solver_threads}")
     torch.set_num_threads(args.threads)
     trainer, out, ckpt = _prepare(args, argv)
+    trainer.set_solver_threads(solver_threads)
     cfg = trainer.config
     resumed_from = trainer.movements if ckpt is not None else None
     if ckpt is not None:
@@ -201,14 +218,13 @@ def main(argv: list[str] | None = None) -> int:
     out.mkdir(parents=True, exist_ok=True)
     ckpt_path = out / CHECKPOINT
     timing = {"checkpoint_s": 0.0, "checkpoints": 0}
-    last_good = {"movements": resumed_from}
+    # Checkpoints are written in the background while babbling goes on; checkpoint_s is the time the run waited.
+    writer = CheckpointWriter(ckpt_path, resume_state=args.resume_state)
 
     def checkpoint(tr: Trainer, metrics: dict | None = None) -> None:
-        t = time.perf_counter()
-        save_checkpoint(ckpt_path, tr, metrics=metrics, resume_state=args.resume_state)
-        timing["checkpoint_s"] += time.perf_counter() - t
+        writer.save(tr, metrics=metrics)
+        timing["checkpoint_s"] = writer.blocked_s
         timing["checkpoints"] += 1
-        last_good["movements"] = tr.movements
 
     # On resume, drop events logged after the checkpoint's evaluation (they are logged again, identically).
     logger = RunLogger(out, trainer.evaluator.planes, trainer.hand.tips,
@@ -230,10 +246,16 @@ def main(argv: list[str] | None = None) -> int:
     except DivergenceError as exc:
         bar.close()
         logger.close()
-        kept = (f"the last good checkpoint {str(ckpt_path)!r} ({last_good['movements']} movements) is kept"
-                if last_good["movements"] is not None else "no checkpoint was written")
+        writer.wait()
+        last_good = resumed_from if writer.saved_movements is None else writer.saved_movements
+        kept = (f"the last good checkpoint {str(ckpt_path)!r} ({last_good} movements) is kept"
+                if last_good is not None else "no checkpoint was written")
         print(f"{PROG}: error: {exc}; {kept}", file=sys.stderr)
         return EXIT_DIVERGED
+    except BaseException:  # Ctrl-C or an error: the checkpoint being written is finished before the run ends
+        with contextlib.suppress(Exception):
+            writer.wait()
+        raise
     wall = time.perf_counter() - t0
     bar.close()
     # Everything that depends on how the run was executed, not on what it computed, lives under "timing",
@@ -270,6 +292,8 @@ def main(argv: list[str] | None = None) -> int:
     logger.close()
 
     checkpoint(trainer, metrics=summary)
+    writer.wait()
+    timing["checkpoint_s"] = writer.blocked_s
     summary["timing"].update(checkpoint_s=timing["checkpoint_s"], checkpoints=timing["checkpoints"])
     write_json(out / "metrics.json", summary)
 
