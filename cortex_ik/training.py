@@ -19,6 +19,7 @@ loss or parameter raises :class:`DivergenceError` before anything bad is saved.
 from __future__ import annotations
 
 import math
+import os
 from dataclasses import asdict, dataclass, field
 from pathlib import Path
 
@@ -32,7 +33,8 @@ from cortex_ik.hand import Hand
 from cortex_ik.kinematics import DEFAULT_URDF, RobotModel
 from cortex_ik.reach import REACHED_TOL_MM, DirectController, ReachSettings, reach_errors
 
-__all__ = ["BabbleConfig", "DivergenceError", "Evaluator", "Trainer", "phase_summary", "PAPER_PHASES_MM"]
+__all__ = ["BabbleConfig", "DivergenceError", "Evaluator", "Trainer", "phase_summary", "PAPER_PHASES_MM",
+           "available_cores"]
 
 #: Gentili et al. (2011), Fig. 2: reach error mean ± SD (mm) in the early, middle and late phases.
 PAPER_PHASES_MM = {"early": (4.17, 2.34), "middle": (0.40, 0.47), "late": (0.40, 0.39)}
@@ -144,6 +146,14 @@ class BabbleConfig:
         cfg = cls(**data)
         cfg.validate()
         return cfg
+
+
+def available_cores() -> int:
+    """The CPU cores this process may run on (the default of ``--solver-threads``)."""
+    try:
+        return len(os.sched_getaffinity(0))
+    except AttributeError:  # not on Linux
+        return os.cpu_count() or 1
 
 
 class DivergenceError(RuntimeError):

@@ -122,3 +122,25 @@ def test_normal_equations_are_the_features_gram(finger64, shared, forgetting):
             moment = forgetting * moment + torch.einsum("b...gx,b...i->...gxi", f, dq)
         torch.testing.assert_close(learner.gram, gram, rtol=1e-12, atol=1e-15)
         torch.testing.assert_close(learner.moment, moment, rtol=1e-12, atol=1e-15)
+
+
+def test_solver_threads_are_the_learners_own_and_restored(finger64):
+    """A learner's ``threads`` apply to its products and solves only: torch's setting is restored after each call,
+    the answer is the one-thread answer to rounding, and a bad count is a one-line error."""
+    from cortex_ik.training import BabbleConfig, Trainer
+
+    before = torch.get_num_threads()
+    q, dq, dx = Babbler(finger64, 200, generator=torch.Generator().manual_seed(5)).cycle()
+    nets = [DirectNet(finger64.lower, finger64.upper, n_basis=8, dtype=torch.float64,
+                      generator=torch.Generator().manual_seed(2)) for _ in range(2)]
+    LeastSquaresLearner(nets[0], threads=1).step(q, dq, dx)
+    LeastSquaresLearner(nets[1], threads=2).step(q, dq, dx)
+    assert torch.get_num_threads() == before
+    torch.testing.assert_close(nets[1].linear_parameters(), nets[0].linear_parameters(), rtol=1e-9, atol=1e-12)
+    with pytest.raises(ValueError, match="^threads: expected a positive integer, got 0"):
+        LeastSquaresLearner(nets[0], threads=0)
+    trainer = Trainer(BabbleConfig(movements=100, eval_points=1, n_basis=4, probe_size=8))
+    trainer.set_solver_threads(2)
+    assert trainer.learner.threads == 2
+    with pytest.raises(ValueError, match="^threads: expected a positive integer"):
+        trainer.set_solver_threads(-1)

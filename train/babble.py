@@ -18,7 +18,6 @@ files give a one-line error and exit status 2.
 from __future__ import annotations
 
 import contextlib
-import os
 import sys
 import time
 from dataclasses import asdict
@@ -34,7 +33,7 @@ from cortex_ik.babbling import LEARNERS  # noqa: E402
 from cortex_ik.checkpoint import CheckpointWriter, load_checkpoint, resume_files, write_json  # noqa: E402
 from cortex_ik.kinematics import DEFAULT_URDF, RobotModel  # noqa: E402
 from cortex_ik.limits import METHODS as LIMIT_METHODS  # noqa: E402
-from cortex_ik.training import PAPER_PHASES_MM, BabbleConfig, DivergenceError, Trainer  # noqa: E402
+from cortex_ik.training import PAPER_PHASES_MM, BabbleConfig, DivergenceError, Trainer, available_cores  # noqa: E402
 
 PROG = "babble.py"
 CHECKPOINT = "checkpoint.pt"
@@ -103,14 +102,6 @@ def build_parser() -> ArgumentParser:
                         "only (a run that cannot be resumed)")
     p.add_argument("--no-progress", action="store_true", help="no progress bar")
     return p
-
-
-def _cores() -> int:
-    """The CPU cores this process may run on."""
-    try:
-        return len(os.sched_getaffinity(0))
-    except AttributeError:  # not on Linux
-        return os.cpu_count() or 1
 
 
 def _given(argv: list[str], options) -> list[str]:
@@ -195,7 +186,7 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     if args.threads < 1:
         raise ValueError(f"--threads: expected a positive integer, got {args.threads}")
-    solver_threads = _cores() if args.solver_threads is None else args.solver_threads
+    solver_threads = available_cores() if args.solver_threads is None else args.solver_threads
     if solver_threads < 1:
         raise ValueError(f"--solver-threads: expected a positive integer, got {solver_threads}")
     torch.set_num_threads(args.threads)
