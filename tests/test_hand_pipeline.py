@@ -228,7 +228,7 @@ def test_directik_on_whole_hand_frames(toy_trainer, toy_checkpoint):
     q = layer(frames)
     assert q.shape == (10, 5)
     err = (hand.fk(hand.unpack(q)) - frames).norm(dim=-1) * 1000
-    assert float(err.max()) < 0.05
+    assert float(err.detach().max()) < 0.05
     q_move = layer(frames, mode="movement")
     expected = reach(hand, DirectController(layer.net), frames, hand.unpack(layer.q0)).final_q
     torch.testing.assert_close(q_move, hand.pack(expected), rtol=0, atol=1e-12)
