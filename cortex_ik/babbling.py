@@ -318,7 +318,7 @@ class LeastSquaresLearner:
         """The normal equations; ΦᵀΦ is symmetric, so only its upper triangle is kept (``gram_triu``: half the bytes
         of the largest thing in a checkpoint)."""
         rows, cols = self._triu()
-        state = {"gram_triu": self.gram[..., rows, cols].clone(), "moment": self.moment.clone()}
+        state = {"gram_triu": self.gram[..., rows, cols], "moment": self.moment.clone()}  # indexing copies
         if self.context_optimizer is not None:
             state["context_optimizer"] = self.context_optimizer.state_dict()
         return state

@@ -349,6 +349,13 @@ def rollout(plant, controller, target: torch.Tensor, q: torch.Tensor, settings: 
     qs, xs = [q], [x]
     closing = mixed or not open_loop  # some item closes the loop: it settles, and the loop may end early
     check = exit_check_every > 0 and closing and not torch.compiler.is_compiling()
+    # Without a trajectory or perturbations to keep, the items that have settled are set aside once they are half
+    # the batch: the steps run on the rest (each item moves as in the full batch, to the kernels' rounding).
+    shrink = check and not record and state is None and not torch.is_grad_enabled()
+    if shrink:
+        all_q, all_x, all_target = q.clone(), x.clone(), target
+        all_steps, all_peak = steps.clone(), peak.clone()
+        rows = torch.arange(q.shape[0], device=q.device)  # the full batch's index of each item still stepped
     for k in range(n_steps):
         t = k * dt
         if state is not None:
@@ -399,8 +406,26 @@ def rollout(plant, controller, target: torch.Tensor, q: torch.Tensor, settings: 
         if record:
             qs.append(q)
             xs.append(x)
-        if check and (k + 1) % exit_check_every == 0 and not bool(active.any()):
-            break
+        if check and (k + 1) % exit_check_every == 0:
+            if shrink:
+                live = active.reshape(active.shape[0], -1).any(-1)  # (b,) items with a finger still moving
+                n_live = int(live.sum())
+                if n_live <= rows.numel() // 2:
+                    all_q[rows], all_x[rows], all_steps[rows], all_peak[rows] = q, x, steps, peak
+                    keep = live.nonzero()[:, 0]
+                    rows, q, x, target, active = rows[keep], q[keep], x[keep], target[keep], active[keep]
+                    steps, peak = steps[keep], peak[keep]
+                    if mixed:
+                        open_items = open_items[keep]
+                    if mixed or open_loop:
+                        direction = direction[keep]
+                if n_live == 0:
+                    break
+            elif not bool(active.any()):
+                break
+    if shrink:
+        all_q[rows], all_x[rows], all_steps[rows], all_peak[rows] = q, x, steps, peak
+        q, x, steps, peak, target = all_q, all_x, all_steps, all_peak, all_target
     if not record:
         qs, xs = [q], [x]
     return qs, xs, steps, peak, target
