@@ -434,6 +434,8 @@ def plant_forward_net(ckpt: dict, plant, *, device=None, dtype=None):
     dtype = dtype or state["w"].dtype
     f, u = plant.command_mask.shape
     args = {k: v for k, v in ckpt["net_args"].items() if k != "shared_context"}
+    if isinstance(state.get("mu"), torch.Tensor) and state["mu"].ndim >= 2:
+        args["n_basis"] = int(state["mu"].shape[-2])  # its own K (``forward_basis``), not G's
     net = DirectNet(plant.proprio_lower, plant.proprio_upper, joint_mask=plant.proprio_mask,
                     output_mask=torch.ones(f, 3, dtype=torch.bool), n_space=u, shared_context=True, device=device,
                     dtype=dtype, **args)

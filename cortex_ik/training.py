@@ -40,6 +40,8 @@ __all__ = ["BabbleConfig", "DivergenceError", "Evaluator", "Trainer", "phase_sum
 PAPER_PHASES_MM = {"early": (4.17, 2.34), "middle": (0.40, 0.47), "late": (0.40, 0.39)}
 
 _DTYPES = {"float32": torch.float32, "float64": torch.float64}
+#: The forward models an evaluation's limit-aware plan can use (:attr:`BabbleConfig.limit_model`).
+LIMIT_MODELS = ("map", "forward")
 
 
 @dataclass
@@ -73,6 +75,10 @@ class BabbleConfig:
     forward_model: bool | None = None
     after_s: float = 1.0  # command plants: seconds an evaluation's loop goes on after the movement
     limit_method: str = "project"  # the evaluations' LimitAware plan around blocked joints: "project" or "replan"
+    # The forward model that plan uses: "map" (G's own, G⁺) or "forward" (the babbled forward model, solved at every
+    # evaluation; needs forward_model, which it turns on when None).
+    limit_model: str = "map"
+    forward_basis: int | None = None  # K of the forward model's context field (None: n_basis)
 
     def validate(self) -> None:
         """Raise ``ValueError`` naming the first field that is out of range."""
@@ -83,6 +89,8 @@ class BabbleConfig:
             raise ValueError(f"seed: expected an integer below 2**63, got {self.seed!r}")
         check_int("checkpoint_every", self.checkpoint_every, minimum=0)
         check_int("switch_after", self.switch_after, minimum=0)
+        if self.forward_basis is not None:
+            check_int("forward_basis", self.forward_basis)
         if self.forward_model is not None and not isinstance(self.forward_model, bool):
             raise ValueError(f"forward_model: expected True, False or None, got {self.forward_model!r}")
         if not isinstance(self.shared_context, bool):
@@ -100,6 +108,10 @@ class BabbleConfig:
                 for k, v in self.start.items()):
             raise ValueError(f"start: expected {{joint name: finite degrees}}, got {self.start!r}")
         ReachSettings(limit_method=self.limit_method)  # its check: one of cortex_ik.limits.METHODS
+        if self.limit_model not in LIMIT_MODELS:
+            raise ValueError(f"limit_model: expected one of {', '.join(LIMIT_MODELS)}, got {self.limit_model!r}")
+        if self.limit_model == "forward" and self.forward_model is False:
+            raise ValueError("limit_model: 'forward' plans with the babbled forward model, but forward_model is False")
         if self.plant not in ("urdf", "mujoco", "user"):
             raise ValueError(f"plant: expected 'urdf', 'mujoco' or 'user', got {self.plant!r}")
         if self.plant != "urdf" and (not isinstance(self.model, str) or not self.model):
@@ -361,7 +373,7 @@ class Trainer:
                              generator=self.generator, device=device, dtype=dtype)
         self.babbler = Babbler(self.hand, cfg.batch, step_rad=cfg.step_rad, generator=self.generator)
         self.learner = self._make_learner()
-        if cfg.forward_model:
+        if cfg.forward_model or (cfg.forward_model is None and cfg.limit_model == "forward"):
             self._init_forward(self.hand.lower, self.hand.upper, self.hand.joint_mask, self.hand.width, device, dtype)
         self.evaluator = Evaluator(self.hand, q0=self.q0, probe_size=cfg.probe_size,
                                    settings=ReachSettings(limit_method=cfg.limit_method))
@@ -385,7 +397,7 @@ class Trainer:
         f = lower.shape[0]
         self.forward_net = DirectNet(lower, upper, joint_mask=mask, n_space=n_commands,
                                      output_mask=torch.ones(f, 3, dtype=torch.bool, device=device),
-                                     n_basis=cfg.n_basis, shared_context=True, width=cfg.width,
+                                     n_basis=cfg.forward_basis or cfg.n_basis, shared_context=True, width=cfg.width,
                                      generator=torch.Generator().manual_seed(cfg.seed + 1), device=device, dtype=dtype)
         self.forward_learner = LeastSquaresLearner(self.forward_net, ridge=cfg.ridge)
 
@@ -413,6 +425,15 @@ class Trainer:
                                self.plant.command_mask.shape[-1], device, dtype)
         self.evaluator = PlantEvaluator(self.plant, after_s=cfg.after_s)
         self._init_schedule()
+
+    def controller(self) -> DirectController | None:
+        """The evaluations' controller when it is not the plain network's: with ``limit_model="forward"``, G whose
+        limit-aware plan uses the babbled forward model (solved into it now). None: :class:`DirectController` of
+        :attr:`net`."""
+        if self.config.limit_model != "forward":
+            return None
+        self.forward_learner.sync()
+        return DirectController(self.net, self.forward_net)
 
     def set_solver_threads(self, threads: int | None) -> None:
         """Torch intra-op threads for the least-squares learners' large products and factorisations (None: torch's
@@ -557,7 +578,7 @@ class Trainer:
         """
         self.learner.sync()
         self.check_parameters()
-        rec = {"movements": self.movements, "loss": self.last_loss, **self.evaluator(self.net)}
+        rec = {"movements": self.movements, "loss": self.last_loss, **self.evaluator(self.net, self.controller())}
         if self.forward_learner is not None and self.movements >= self.config.movements:
             from cortex_ik.controllers import ForwardModelController
 

@@ -71,3 +71,40 @@ def test_a_run_with_a_forward_model_resumes_bit_for_bit_from_its_two_files(tmp_p
         assert torch.equal(p, q), name
     for (name, p), q in zip(resumed.net.named_parameters(), reference.net.parameters(), strict=True):
         assert torch.equal(p, q), name
+
+
+def test_planning_with_the_forward_model_uses_it_at_every_evaluation_and_resumes(tmp_path):
+    """``limit_model="forward"`` turns the forward model on (its own K), solves it at each evaluation and plans the
+    limit-aware reaches with it: G and the babbling are unchanged, the reaches differ where a joint is blocked, and
+    the run resumes bit for bit."""
+    import pytest
+
+    base = dict(urdf="robots/shadow_hand.urdf", movements=600, eval_points=3, n_basis=16, probe_size=16, seed=2,
+                limit_method="replan")
+    plain = Trainer(BabbleConfig(**base))
+    plain.run()
+    cfg = BabbleConfig(**base, limit_model="forward", forward_basis=8)
+    planned = Trainer(cfg)
+    assert planned.forward_net is not None and planned.forward_net.n_basis == 8
+    history = []
+    planned.run(on_eval=lambda rec: history.append(planned.forward_net.w.detach().clone()))
+    assert float(history[0].abs().max()) == 0  # nothing babbled yet at the first evaluation (G is 0 too)
+    assert float(history[1].abs().max()) > 0 and not torch.equal(history[1], history[2])  # solved at each one
+    for name, p in plain.net.named_parameters():
+        assert torch.equal(p, dict(planned.net.named_parameters())[name]), name
+    differs = [not torch.equal(a["reach_error_mm"], b["reach_error_mm"])
+               for a, b in zip(plain.history, planned.history, strict=True)]
+    assert any(differs)  # the little finger starts on its LFJ5 limit: its plan uses A there
+    path = tmp_path / "checkpoint.pt"
+    Trainer(cfg).run(on_checkpoint=lambda tr: save_checkpoint(path, tr) if tr.movements == 200 else None)
+    resumed = Trainer.from_checkpoint(load_checkpoint(path, resume_state=True))
+    resumed.run()
+    for a, b in zip(resumed.history, planned.history, strict=True):
+        assert torch.equal(a["reach_error_mm"], b["reach_error_mm"])
+    with pytest.raises(ValueError, match="^limit_model: expected one of map, forward, got 'exact'"):
+        BabbleConfig(limit_model="exact").validate()
+    with pytest.raises(ValueError, match="^limit_model: 'forward' plans with the babbled forward model, but "
+                                         "forward_model is False"):
+        BabbleConfig(limit_model="forward", forward_model=False).validate()
+    with pytest.raises(ValueError, match="^forward_basis: expected a positive integer, got 0"):
+        BabbleConfig(forward_basis=0).validate()

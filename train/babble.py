@@ -33,7 +33,14 @@ from cortex_ik.babbling import LEARNERS  # noqa: E402
 from cortex_ik.checkpoint import CheckpointWriter, load_checkpoint, resume_files, write_json  # noqa: E402
 from cortex_ik.kinematics import DEFAULT_URDF, RobotModel  # noqa: E402
 from cortex_ik.limits import METHODS as LIMIT_METHODS  # noqa: E402
-from cortex_ik.training import PAPER_PHASES_MM, BabbleConfig, DivergenceError, Trainer, available_cores  # noqa: E402
+from cortex_ik.training import (  # noqa: E402
+    LIMIT_MODELS,
+    PAPER_PHASES_MM,
+    BabbleConfig,
+    DivergenceError,
+    Trainer,
+    available_cores,
+)
 
 PROG = "babble.py"
 CHECKPOINT = "checkpoint.pt"
@@ -42,7 +49,8 @@ RUN_FILES = (CHECKPOINT, "metrics.json", "center_out.png", "hand.png")
 #: Options that define the run; with ``--resume`` they come from the checkpoint and may not be given.
 RUN_OPTIONS = ("--seed", "--movements", "--batch", "--learner", "--lr", "--switch-after", "--n-basis", "--per-pair",
                "--eval-points", "--device", "--dtype", "--urdf", "--tip", "--base", "--start", "--checkpoint-every",
-               "--mjcf", "--plant", "--hold", "--forward-model", "--no-forward-model", "--limit-method")
+               "--mjcf", "--plant", "--hold", "--forward-model", "--no-forward-model", "--limit-method",
+               "--limit-model", "--forward-basis")
 
 
 def build_parser() -> ArgumentParser:
@@ -79,6 +87,13 @@ def build_parser() -> ArgumentParser:
                    help="how the evaluations' reaches plan around joints blocked at a limit: project the command "
                         "onto what the free joints can do (the paper's report), or re-plan over the free joints "
                         "with the map's own forward model (fewer little-finger misses on some seeds)")
+    p.add_argument("--limit-model", choices=LIMIT_MODELS, default=d.limit_model,
+                   help="the forward model that plan uses: the map's own (G+, default) or the forward model babbled "
+                        "alongside G (turns on --forward-model; solved at every evaluation). With --limit-method "
+                        "replan it keeps the little finger, which starts on a limit, within 0.01 mm on every seed")
+    p.add_argument("--forward-basis", type=int, default=None, metavar="K",
+                   help="Gaussian units of the forward model's context field (default: --n-basis; 16 is enough to "
+                        "plan with and much cheaper to babble)")
     p.add_argument("--hold", type=float, default=d.hold_s, metavar="S",
                    help="command plants: seconds each babbling command is held")
     p.add_argument("--forward-model", action=argparse.BooleanOptionalAction, default=None,
@@ -165,7 +180,7 @@ def _prepare(args, argv: list[str]) -> tuple[Trainer, Path, dict | None]:
         device=args.device, urdf=str(Path(args.urdf).resolve()), tips=tips, base=args.base, start=start,
         checkpoint_every=args.checkpoint_every, plant=kind,
         model=None if model is None else str(Path(model).resolve()), hold_s=args.hold, forward_model=args.forward_model,
-        limit_method=args.limit_method,
+        limit_method=args.limit_method, limit_model=args.limit_model, forward_basis=args.forward_basis,
     )
     out = args.out or Path("runs") / time.strftime("%Y%m%d-%H%M%S")
     if out.exists() and not out.is_dir():
@@ -256,7 +271,8 @@ def main(argv: list[str] | None = None) -> int:
     hand, ev = trainer.hand, trainer.evaluator
     with torch.no_grad():
         if trainer.plant is None:
-            final = reach(hand, DirectController(trainer.net), ev.targets, ev.q0)
+            final = reach(hand, trainer.controller() or DirectController(trainer.net), ev.targets, ev.q0,
+                          settings=ev.settings)
         else:
             from cortex_ik.plant_reach import reach_plant
 
