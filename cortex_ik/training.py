@@ -20,7 +20,7 @@ from __future__ import annotations
 
 import math
 import os
-from dataclasses import asdict, dataclass, field
+from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
 import torch
@@ -42,6 +42,8 @@ PAPER_PHASES_MM = {"early": (4.17, 2.34), "middle": (0.40, 0.47), "late": (0.40,
 _DTYPES = {"float32": torch.float32, "float64": torch.float64}
 #: The forward models an evaluation's limit-aware plan can use (:attr:`BabbleConfig.limit_model`).
 LIMIT_MODELS = ("map", "forward")
+#: Gaussian units of a forward model babbled only for the limit-aware plan (:attr:`BabbleConfig.forward_basis`).
+FORWARD_PLAN_BASIS = 16
 
 
 @dataclass
@@ -74,11 +76,26 @@ class BabbleConfig:
     # Babble a forward model Δx ≈ A(θ)Δu alongside G (controller "forward"); None: on command plants only.
     forward_model: bool | None = None
     after_s: float = 1.0  # command plants: seconds an evaluation's loop goes on after the movement
-    limit_method: str = "project"  # the evaluations' LimitAware plan around blocked joints: "project" or "replan"
+    # The evaluations' LimitAware plan around blocked joints: "project" or "replan" (None: "replan" for a URDF hand
+    # of several fingers, "project", the paper's, otherwise).
+    limit_method: str | None = None
     # The forward model that plan uses: "map" (G's own, G⁺) or "forward" (the babbled forward model, solved at every
-    # evaluation; needs forward_model, which it turns on when None).
-    limit_model: str = "map"
-    forward_basis: int | None = None  # K of the forward model's context field (None: n_basis)
+    # evaluation; needs forward_model, which it turns on when None). None: "forward" for a URDF hand of several
+    # fingers, "map" otherwise.
+    limit_model: str | None = None
+    # K of the forward model's context field (None: n_basis if forward_model is True, else 16: a model babbled only
+    # to plan with)
+    forward_basis: int | None = None
+
+    def resolved(self, n_fingers: int) -> BabbleConfig:
+        """This config with the defaults that depend on the plant filled in (``n_fingers``: the tips trained)."""
+        hand = self.plant == "urdf" and n_fingers > 1
+        method = self.limit_method or ("replan" if hand else "project")
+        model = self.limit_model or ("forward" if hand and self.forward_model is not False else "map")
+        basis = self.forward_basis
+        if basis is None and (self.forward_model or model == "forward"):
+            basis = self.n_basis if self.forward_model else FORWARD_PLAN_BASIS
+        return replace(self, limit_method=method, limit_model=model, forward_basis=basis)
 
     def validate(self) -> None:
         """Raise ``ValueError`` naming the first field that is out of range."""
@@ -107,8 +124,9 @@ class BabbleConfig:
                 isinstance(k, str) and isinstance(v, (int, float)) and not isinstance(v, bool) and math.isfinite(v)
                 for k, v in self.start.items()):
             raise ValueError(f"start: expected {{joint name: finite degrees}}, got {self.start!r}")
-        ReachSettings(limit_method=self.limit_method)  # its check: one of cortex_ik.limits.METHODS
-        if self.limit_model not in LIMIT_MODELS:
+        if self.limit_method is not None:
+            ReachSettings(limit_method=self.limit_method)  # its check: one of cortex_ik.limits.METHODS
+        if self.limit_model is not None and self.limit_model not in LIMIT_MODELS:
             raise ValueError(f"limit_model: expected one of {', '.join(LIMIT_MODELS)}, got {self.limit_model!r}")
         if self.limit_model == "forward" and self.forward_model is False:
             raise ValueError("limit_model: 'forward' plans with the babbled forward model, but forward_model is False")
@@ -155,6 +173,9 @@ class BabbleConfig:
             raise ValueError(f"config: unknown field(s) {', '.join(map(str, unknown))}")
         if isinstance(data.get("tips"), list):
             data["tips"] = tuple(data["tips"])
+        # Runs saved before these fields existed planned with G's own forward model, by projection.
+        data.setdefault("limit_method", "project")
+        data.setdefault("limit_model", "map")
         cfg = cls(**data)
         cfg.validate()
         return cfg
@@ -365,6 +386,7 @@ class Trainer:
             return
         model = RobotModel(Path(cfg.urdf))
         self.hand = Hand(model.path, cfg.tips, base=cfg.base, model=model, device=device, dtype=dtype)
+        self.config = cfg = cfg.resolved(self.hand.n_fingers)
         self.q0 = protocol.start_from_names(self.hand, cfg.start, name="start")  # (F, W)
         self.plant = None
         self.forward_net = self.forward_learner = None
@@ -373,7 +395,7 @@ class Trainer:
                              generator=self.generator, device=device, dtype=dtype)
         self.babbler = Babbler(self.hand, cfg.batch, step_rad=cfg.step_rad, generator=self.generator)
         self.learner = self._make_learner()
-        if cfg.forward_model or (cfg.forward_model is None and cfg.limit_model == "forward"):
+        if cfg.forward_model or cfg.limit_model == "forward":
             self._init_forward(self.hand.lower, self.hand.upper, self.hand.joint_mask, self.hand.width, device, dtype)
         self.evaluator = Evaluator(self.hand, q0=self.q0, probe_size=cfg.probe_size,
                                    settings=ReachSettings(limit_method=cfg.limit_method))
@@ -406,7 +428,7 @@ class Trainer:
         from cortex_ik.babbling import PlantBabbler
         from cortex_ik.plant import make_plant
 
-        cfg = self.config
+        self.config = cfg = self.config.resolved(1)  # a command plant keeps the paper's plan (or what was asked)
         self.plant = make_plant(cfg.plant, cfg.model, cfg.batch, tips=cfg.tips, base=cfg.base, start=cfg.start,
                                 dtype=dtype, device=device)
         self.hand = self.plant
@@ -579,7 +601,9 @@ class Trainer:
         self.learner.sync()
         self.check_parameters()
         rec = {"movements": self.movements, "loss": self.last_loss, **self.evaluator(self.net, self.controller())}
-        if self.forward_learner is not None and self.movements >= self.config.movements:
+        cfg = self.config
+        measured = cfg.forward_model or (cfg.forward_model is None and cfg.plant != "urdf")  # not one only planned with
+        if self.forward_learner is not None and measured and self.movements >= cfg.movements:
             from cortex_ik.controllers import ForwardModelController
 
             self.forward_learner.sync()  # the forward model is measured once, at the end of the run

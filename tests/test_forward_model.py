@@ -81,8 +81,9 @@ def test_planning_with_the_forward_model_uses_it_at_every_evaluation_and_resumes
 
     base = dict(urdf="robots/shadow_hand.urdf", movements=600, eval_points=3, n_basis=16, probe_size=16, seed=2,
                 limit_method="replan")
-    plain = Trainer(BabbleConfig(**base))
+    plain = Trainer(BabbleConfig(**base, limit_model="map"))
     plain.run()
+    assert plain.forward_net is None
     cfg = BabbleConfig(**base, limit_model="forward", forward_basis=8)
     planned = Trainer(cfg)
     assert planned.forward_net is not None and planned.forward_net.n_basis == 8
@@ -108,3 +109,27 @@ def test_planning_with_the_forward_model_uses_it_at_every_evaluation_and_resumes
         BabbleConfig(limit_model="forward", forward_model=False).validate()
     with pytest.raises(ValueError, match="^forward_basis: expected a positive integer, got 0"):
         BabbleConfig(forward_basis=0).validate()
+
+
+def test_a_hand_plans_with_a_small_forward_model_by_default_and_a_finger_as_the_paper():
+    """The plant-dependent defaults: a URDF hand of several fingers re-plans with a 16-unit forward model, one finger
+    (the paper) and command plants project with G's own; --forward-model keeps --n-basis units; a saved config
+    from before these fields resumes as it was trained."""
+    from dataclasses import asdict
+
+    from cortex_ik.training import FORWARD_PLAN_BASIS
+
+    hand = Trainer(BabbleConfig(urdf="robots/shadow_hand.urdf", movements=100, eval_points=1, n_basis=8,
+                                probe_size=8))
+    cfg = hand.config
+    assert (cfg.limit_method, cfg.limit_model, cfg.forward_basis) == ("replan", "forward", FORWARD_PLAN_BASIS)
+    assert hand.forward_net.n_basis == FORWARD_PLAN_BASIS and hand.evaluator.settings.limit_method == "replan"
+    finger = Trainer(BabbleConfig(movements=100, eval_points=1, n_basis=8, probe_size=8)).config
+    assert (finger.limit_method, finger.limit_model, finger.forward_basis) == ("project", "map", None)
+    measured = BabbleConfig(urdf="robots/shadow_hand.urdf", n_basis=8, forward_model=True).resolved(5)
+    assert (measured.limit_model, measured.forward_basis) == ("forward", 8)
+    off = BabbleConfig(urdf="robots/shadow_hand.urdf", forward_model=False).resolved(5)
+    assert (off.limit_method, off.limit_model, off.forward_basis) == ("replan", "map", None)
+    old = {k: v for k, v in asdict(cfg).items() if k not in ("limit_method", "limit_model", "forward_basis")}
+    restored = BabbleConfig.from_dict(old)
+    assert (restored.limit_method, restored.limit_model) == ("project", "map")

@@ -83,22 +83,23 @@ def build_parser() -> ArgumentParser:
                         "robots/shadow_hand.xml (needs pip install -e \".[sim]\")")
     p.add_argument("--plant", default=None, metavar="FILE.py",
                    help="a user plant: a Python file with make_plant(batch) (DESIGN.md, 'Plants')")
-    p.add_argument("--limit-method", choices=LIMIT_METHODS, default=d.limit_method,
+    p.add_argument("--limit-method", choices=LIMIT_METHODS, default=None,
                    help="how the evaluations' reaches plan around joints blocked at a limit: project the command "
                         "onto what the free joints can do (the paper's report), or re-plan over the free joints "
-                        "with the map's own forward model (fewer little-finger misses on some seeds)")
-    p.add_argument("--limit-model", choices=LIMIT_MODELS, default=d.limit_model,
-                   help="the forward model that plan uses: the map's own (G+, default) or the forward model babbled "
-                        "alongside G (turns on --forward-model; solved at every evaluation). With --limit-method "
-                        "replan it keeps the little finger, which starts on a limit, within 0.01 mm on every seed")
+                        "(default: replan for a hand of several fingers, project for one finger and command plants)")
+    p.add_argument("--limit-model", choices=LIMIT_MODELS, default=None,
+                   help="the forward model that plan uses: the map's own (G+) or a forward model babbled alongside G "
+                        "(solved at every evaluation) (default: forward for a hand of several fingers, whose "
+                        "little finger starts on a limit; map for one finger and command plants)")
     p.add_argument("--forward-basis", type=int, default=None, metavar="K",
-                   help="Gaussian units of the forward model's context field (default: --n-basis; 16 is enough to "
-                        "plan with and much cheaper to babble)")
+                   help="Gaussian units of the forward model's context field (default: --n-basis with "
+                        "--forward-model, else 16: enough to plan with, and cheap to babble)")
     p.add_argument("--hold", type=float, default=d.hold_s, metavar="S",
                    help="command plants: seconds each babbling command is held")
     p.add_argument("--forward-model", action=argparse.BooleanOptionalAction, default=None,
-                   help="babble a forward model alongside G and measure its damped inverse at the end (default: on "
-                        "for command plants, off for a URDF)")
+                   help="babble a forward model alongside G (--n-basis units) and measure its damped inverse at the "
+                        "end (default: on for command plants, off for a URDF; a URDF hand still babbles a small one "
+                        "to plan with, see --limit-model; --no-forward-model turns that off too)")
     p.add_argument("--tip", default=None, metavar="T1,T2,...",
                    help="tip links, comma-separated (default: the Shadow fingertips the URDF has)")
     p.add_argument("--base", default=None, metavar="LINK",
