@@ -30,8 +30,8 @@ from cortex_ik.direct import DirectNet
 from cortex_ik.kinematics import DEFAULT_URDF, RobotModel
 
 __all__ = ["FORMAT", "RESUME_STATE_KEYS", "save_checkpoint", "CheckpointWriter", "load_checkpoint", "resume_files",
-           "hand_and_net", "finger_and_net", "plant_and_net", "plant_forward_net", "plant_kind", "atomic_write_bytes",
-           "json_ready", "write_json"]
+           "hand_and_net", "hand_forward_net", "limit_plan", "finger_and_net", "plant_and_net", "plant_forward_net",
+           "plant_kind", "atomic_write_bytes", "json_ready", "write_json"]
 
 #: Identifies the layout; bump it when the layout changes. Format 3 added the ``plant`` record; format 4 moves the
 #: state only resuming needs into a resume file beside the checkpoint (:data:`RESUME_STATE_KEYS`).
@@ -428,22 +428,43 @@ def plant_forward_net(ckpt: dict, plant, *, device=None, dtype=None):
     Raises:
         ValueError: weights that do not fit the plant.
     """
+    return _forward_net(ckpt, plant.proprio_lower, plant.proprio_upper, plant.proprio_mask,
+                        plant.command_mask.shape[-1], device=device, dtype=dtype)
+
+
+def _forward_net(ckpt: dict, lower, upper, mask, n_space: int, *, device=None, dtype=None):
+    """A checkpoint's forward model over joints (lower, upper, mask) with ``n_space`` inputs, or None."""
     state = ckpt.get("forward_net")
     if not isinstance(state, dict):
         return None
     dtype = dtype or state["w"].dtype
-    f, u = plant.command_mask.shape
     args = {k: v for k, v in ckpt["net_args"].items() if k != "shared_context"}
     if isinstance(state.get("mu"), torch.Tensor) and state["mu"].ndim >= 2:
         args["n_basis"] = int(state["mu"].shape[-2])  # its own K (``forward_basis``), not G's
-    net = DirectNet(plant.proprio_lower, plant.proprio_upper, joint_mask=plant.proprio_mask,
-                    output_mask=torch.ones(f, 3, dtype=torch.bool), n_space=u, shared_context=True, device=device,
-                    dtype=dtype, **args)
+    net = DirectNet(lower, upper, joint_mask=mask, output_mask=torch.ones(lower.shape[0], 3, dtype=torch.bool),
+                    n_space=n_space, shared_context=True, device=device, dtype=dtype, **args)
     try:
         net.load_state_dict({k: v.to(dtype) if v.is_floating_point() else v for k, v in state.items()})
     except RuntimeError as exc:
         raise ValueError(f"checkpoint: forward-model weights do not fit ({str(exc).splitlines()[0]})") from exc
     return net
+
+
+def limit_plan(ckpt: dict) -> dict:
+    """How a run's evaluations planned around joints blocked at a limit: ``{"limit_method", "limit_model"}``
+    (:class:`~cortex_ik.training.BabbleConfig`; runs saved before these fields projected with G's own model)."""
+    config = ckpt.get("config") or {}
+    return {"limit_method": config.get("limit_method") or "project", "limit_model": config.get("limit_model") or "map"}
+
+
+def hand_forward_net(ckpt: dict, hand, *, device=None, dtype=None):
+    """The forward model Δx ≈ A(θ)Δθ babbled alongside a URDF hand's network (:func:`hand_and_net`), or None if the
+    run had none.
+
+    Raises:
+        ValueError: weights that do not fit the hand.
+    """
+    return _forward_net(ckpt, hand.lower, hand.upper, hand.joint_mask, hand.width, device=device, dtype=dtype)
 
 
 def hand_and_net(ckpt: dict, *, urdf: str | Path | None = None, device=None, dtype=None):

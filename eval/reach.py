@@ -62,7 +62,14 @@ import torch  # noqa: E402
 
 from cortex_ik import protocol  # noqa: E402
 from cortex_ik._validate import ArgumentParser, read_csv_columns, read_csv_text_column, run_cli  # noqa: E402
-from cortex_ik.checkpoint import atomic_write_bytes, hand_and_net, load_checkpoint, plant_kind  # noqa: E402
+from cortex_ik.checkpoint import (  # noqa: E402
+    atomic_write_bytes,
+    hand_and_net,
+    hand_forward_net,
+    limit_plan,
+    load_checkpoint,
+    plant_kind,
+)
 from cortex_ik.hand import Hand  # noqa: E402
 from cortex_ik.kinematics import DEFAULT_URDF, RobotModel  # noqa: E402
 from cortex_ik.reach import DirectController, DLSController, PinvController, reach  # noqa: E402
@@ -173,10 +180,13 @@ def load_plant_and_controller(args, ckpt: dict | None = None) -> tuple[Hand, obj
     else:
         if args.tip is not None or args.base is not None:
             raise ValueError("--tip, --base: the hand comes from the checkpoint; drop them or --checkpoint")
-        hand, net, q0 = hand_and_net(ckpt if ckpt is not None else load_checkpoint(args.checkpoint), urdf=args.urdf)
+        ckpt = ckpt if ckpt is not None else load_checkpoint(args.checkpoint)
+        hand, net, q0 = hand_and_net(ckpt, urdf=args.urdf)
         net.eval().requires_grad_(False)
     if args.controller == "direct":
-        controller = DirectController(net)
+        plan = limit_plan(ckpt) if ckpt is not None else {"limit_model": "map"}
+        forward = hand_forward_net(ckpt, hand) if plan["limit_model"] == "forward" and ckpt is not None else None
+        controller = DirectController(net, forward)  # planning around limits as the run's evaluations did
     elif args.controller == "pinv":
         controller = PinvController(hand)
     else:
@@ -255,7 +265,8 @@ def main(argv: list[str] | None = None) -> int:
     rows = torch.arange(targets.shape[0])
     frames[rows, torch.tensor(fingers)] = targets.to(frames)
     with torch.no_grad():
-        result = reach(hand, controller, frames, q0, perturbations=perturbations)
+        method = limit_plan(ckpt)["limit_method"] if ckpt is not None else "project"
+        result = reach(hand, controller, frames, q0, perturbations=perturbations, limit_method=method)
     atomic_write_bytes(args.out, result_csv(targets, hand, fingers, result).encode())
     index = torch.tensor(fingers)
     err, n_reached = result.error_mm[rows, index], int(result.reached[rows, index].sum())

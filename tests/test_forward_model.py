@@ -133,3 +133,30 @@ def test_a_hand_plans_with_a_small_forward_model_by_default_and_a_finger_as_the_
     old = {k: v for k, v in asdict(cfg).items() if k not in ("limit_method", "limit_model", "forward_basis")}
     restored = BabbleConfig.from_dict(old)
     assert (restored.limit_method, restored.limit_model) == ("project", "map")
+
+
+def test_a_hand_checkpoint_gives_back_its_plan_and_eval_reach_plans_as_training_did(tmp_path):
+    import argparse
+    from pathlib import Path
+
+    from conftest import load_script
+    from cortex_ik.checkpoint import hand_and_net, hand_forward_net, limit_plan
+
+    trainer = Trainer(BabbleConfig(urdf="robots/shadow_hand.urdf", movements=300, eval_points=1, n_basis=8,
+                                   probe_size=8))
+    trainer.run()
+    save_checkpoint(tmp_path / "c.pt", trainer)
+    ckpt = load_checkpoint(tmp_path / "c.pt")
+    assert limit_plan(ckpt) == {"limit_method": "replan", "limit_model": "forward"}
+    hand, _, q0 = hand_and_net(ckpt)
+    fnet = hand_forward_net(ckpt, hand)
+    with torch.no_grad():
+        torch.testing.assert_close(fnet(q0[None]), trainer.forward_net(q0[None]), rtol=0, atol=0)
+    old = {**ckpt, "config": {k: v for k, v in ckpt["config"].items() if k not in ("limit_method", "limit_model")}}
+    assert limit_plan(old) == {"limit_method": "project", "limit_model": "map"}
+    reach_script = load_script(Path(__file__).resolve().parent.parent / "eval" / "reach.py", "_fwd_reach")
+    args = argparse.Namespace(checkpoint=tmp_path / "c.pt", controller="direct", urdf=None, tip=None, base=None)
+    _, controller, _ = reach_script.load_plant_and_controller(args, ckpt)
+    assert controller.forward_net is not None
+    with torch.no_grad():
+        torch.testing.assert_close(controller.forward_model(q0[None]), fnet(q0[None]), rtol=0, atol=0)
