@@ -6,8 +6,10 @@ middle of every joint's range, and from ``--random`` postures drawn uniformly wi
 from the paper's start its ±15 mm planes leave the workspace, so there the targets are reachable by construction:
 the fingertips of 18 seeded postures within ±0.3 rad of the start, clamped to the limits
 (:func:`cortex_ik.protocol.posture_targets`, as every non-Shadow finger is evaluated). Each start is reached by the
-learned map G, by the forward model's damped inverse where the run babbled one (``--forward-model``), and by the
-URDF pseudoinverse in the same loop (``--limit-method``: how all three plan around joints blocked at a limit), so a
+learned map G, where the run babbled a forward model A (``--forward-model``, or a hand's small one to plan with)
+by G planning around blocked joints with A ("G+A", as a hand's training evaluations do) and by A's damped inverse,
+and by the URDF pseudoinverse in the same loop (``--limit-method``: how they all plan around joints blocked at a
+limit), so a
 target that the exact Jacobian does not reach from there either is told apart from the map's own misses. It
 prints, per start and controller, how many of each finger's 18 targets end within 0.01 mm, and the worst error;
 then each controller's map: the mean ‖J G − I‖_F over the training run's probe postures (a Sobol sample of the
@@ -30,24 +32,6 @@ PROG = "starts.py"
 TOL_MM = 0.01
 
 
-def forward_net(ckpt: dict, hand):
-    """The forward model Δx ≈ A(θ)Δθ of a URDF run that babbled one, or None."""
-    from cortex_ik.direct import DirectNet
-
-    state = ckpt.get("forward_net")
-    if not isinstance(state, dict):
-        return None
-    args = {k: v for k, v in ckpt["net_args"].items() if k != "shared_context"}
-    net = DirectNet(hand.lower, hand.upper, joint_mask=hand.joint_mask,
-                    output_mask=torch.ones(hand.n_fingers, 3, dtype=torch.bool), n_space=hand.width,
-                    shared_context=True, dtype=hand.lower.dtype, **args)
-    try:
-        net.load_state_dict({k: v.to(hand.lower.dtype) if v.is_floating_point() else v for k, v in state.items()})
-    except RuntimeError as exc:
-        raise ValueError(f"checkpoint: forward-model weights do not fit ({str(exc).splitlines()[0]})") from exc
-    return net.requires_grad_(False)
-
-
 def starts(hand, q0: torch.Tensor, n_random: int, seed: int) -> list[tuple[str, torch.Tensor]]:
     """(name, (F, W) posture) pairs: the checkpoint's start, mid-range, and ``n_random`` seeded random postures."""
     gen = torch.Generator().manual_seed(seed)
@@ -60,7 +44,7 @@ def starts(hand, q0: torch.Tensor, n_random: int, seed: int) -> list[tuple[str, 
 
 def measure(path: Path, n_random: int, seed: int, limit_method: str = "project") -> dict:
     from cortex_ik import protocol
-    from cortex_ik.checkpoint import hand_and_net, plant_kind
+    from cortex_ik.checkpoint import hand_and_net, hand_forward_net, plant_kind
     from cortex_ik.controllers import ForwardModelController
     from cortex_ik.reach import DirectController, PinvController, reach
     from cortex_ik.training import Evaluator
@@ -71,9 +55,11 @@ def measure(path: Path, n_random: int, seed: int, limit_method: str = "project")
     hand, net, q0 = hand_and_net(ckpt)
     net.requires_grad_(False)
     controllers = [("G", DirectController(net))]
-    fnet = forward_net(ckpt, hand)
+    fnet = hand_forward_net(ckpt, hand, dtype=hand.lower.dtype)
     if fnet is not None:
-        controllers.append(("forward", ForwardModelController(fnet)))
+        fnet.requires_grad_(False)
+        # G whose limit-aware plan uses the forward model (a hand's training evaluations), and A's own inverse
+        controllers += [("G+A", DirectController(net, fnet)), ("forward", ForwardModelController(fnet))]
     controllers.append(("pinv", PinvController(hand)))
     rows = []
     for name, start in starts(hand, q0, n_random, seed):
@@ -92,7 +78,7 @@ def measure(path: Path, n_random: int, seed: int, limit_method: str = "project")
     maps = []
     for cname, ctrl in controllers:
         with torch.no_grad():
-            inverse = evaluator.inverse_errors(net, None if cname == "G" else ctrl)  # (F,)
+            inverse = evaluator.inverse_errors(net, None if cname in ("G", "G+A") else ctrl)  # (F,)
             open_loop = reach(hand, ctrl, evaluator.targets, q0, open_loop=True,
                               limit_method=limit_method).error_mm.mean(0)  # (F,)
         maps.append({"controller": cname, "inverse_error": dict(zip(hand.tips, map(float, inverse), strict=True)),
