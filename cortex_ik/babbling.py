@@ -303,7 +303,7 @@ class LeastSquaresLearner:
         diag = torch.diagonal(self.gram, dim1=-2, dim2=-1)  # (*F, g, X)
         scale = diag.sum(-1) / self._n_real if self._padded else diag.mean(-1)
         scale = scale.clamp_min(torch.finfo(self.gram.dtype).tiny)
-        if self._work is None or self._work.shape != self.gram.shape:
+        if self._work is None:
             self._work = torch.empty_like(self.gram)  # kept: a fresh matrix this size costs more than the copy
         a = self._work.copy_(self.gram)
         a.diagonal(dim1=-2, dim2=-1).add_((self.ridge * scale)[..., None])  # ΦᵀΦ + ridge·scale·I

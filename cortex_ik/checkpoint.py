@@ -450,11 +450,14 @@ def _forward_net(ckpt: dict, lower, upper, mask, n_space: int, *, device=None, d
     return net
 
 
-def limit_plan(ckpt: dict) -> dict:
+def limit_plan(ckpt: dict | None) -> dict:
     """How a run's evaluations planned around joints blocked at a limit: ``{"limit_method", "limit_model"}``
-    (:class:`~cortex_ik.training.BabbleConfig`; runs saved before these fields projected with G's own model)."""
-    config = ckpt.get("config") or {}
-    return {"limit_method": config.get("limit_method") or "project", "limit_model": config.get("limit_model") or "map"}
+    (:class:`~cortex_ik.training.BabbleConfig`; runs saved before these fields, and no checkpoint at all, project
+    with G's own model)."""
+    from cortex_ik.training import SAVED_BEFORE_LIMIT_PLAN
+
+    config = (ckpt or {}).get("config") or {}
+    return {k: config.get(k) or default for k, default in SAVED_BEFORE_LIMIT_PLAN.items()}
 
 
 def hand_forward_net(ckpt: dict, hand, *, device=None, dtype=None):

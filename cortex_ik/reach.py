@@ -152,6 +152,14 @@ def _controller_error(controller) -> ValueError:
     return ValueError(f"controller: {name!r} produced NaN/inf joint rotations (a network with non-finite weights?)")
 
 
+def _check_loop_args(plant, controller) -> None:
+    """A :func:`reach`-style call's plant and controller, or a ``ValueError`` naming the wrong one."""
+    if not (hasattr(plant, "fk") and hasattr(plant, "chain_shape")):
+        raise ValueError(f"finger: expected a Finger or Hand, got {type(plant).__name__}")
+    if not callable(controller):
+        raise ValueError(f"controller: expected a callable q -> G(q), got {type(controller).__name__}")
+
+
 def _check_controller_output(gain, q: torch.Tensor) -> None:
     want = (*q.shape, 3)
     if not isinstance(gain, torch.Tensor) or tuple(gain.shape) != want:
@@ -415,10 +423,8 @@ def rollout(plant, controller, target: torch.Tensor, q: torch.Tensor, settings: 
                     keep = live.nonzero()[:, 0]
                     rows, q, x, target, active = rows[keep], q[keep], x[keep], target[keep], active[keep]
                     steps, peak = steps[keep], peak[keep]
-                    if mixed:
-                        open_items = open_items[keep]
-                    if mixed or open_loop:
-                        direction = direction[keep]
+                    if mixed:  # (a loop all open never sets items aside: none of them settles)
+                        open_items, direction = open_items[keep], direction[keep]
                 if n_live == 0:
                     break
             elif not bool(active.any()):
@@ -461,10 +467,7 @@ def reach(plant, controller, target, q0=None, *, settings: ReachSettings | None 
         ValueError: a non-finite or wrongly shaped target or q0, a bad option, a controller that returns
             the wrong shape, or one whose output drove the finger to NaN/inf.
     """
-    if not (hasattr(plant, "fk") and hasattr(plant, "chain_shape")):
-        raise ValueError(f"finger: expected a Finger or Hand, got {type(plant).__name__}")
-    if not callable(controller):
-        raise ValueError(f"controller: expected a callable q -> G(q), got {type(controller).__name__}")
+    _check_loop_args(plant, controller)
     settings = (settings or ReachSettings()).with_options(**options)
     perturbations = list(perturbations)
     target, q, _ = check_targets(plant, target, q0)
@@ -512,10 +515,7 @@ def reach_errors(plant, controller, target, q0=None, *, settings: ReachSettings 
     Raises:
         ValueError: as :func:`reach`.
     """
-    if not (hasattr(plant, "fk") and hasattr(plant, "chain_shape")):
-        raise ValueError(f"finger: expected a Finger or Hand, got {type(plant).__name__}")
-    if not callable(controller):
-        raise ValueError(f"controller: expected a callable q -> G(q), got {type(controller).__name__}")
+    _check_loop_args(plant, controller)
     settings = settings or ReachSettings()
     target, q, _ = check_targets(plant, target, q0)
     batch = target.shape[0]

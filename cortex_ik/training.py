@@ -34,7 +34,7 @@ from cortex_ik.kinematics import DEFAULT_URDF, RobotModel
 from cortex_ik.reach import REACHED_TOL_MM, DirectController, ReachSettings, reach_errors
 
 __all__ = ["BabbleConfig", "DivergenceError", "Evaluator", "Trainer", "phase_summary", "PAPER_PHASES_MM",
-           "available_cores"]
+           "available_cores", "solver_threads"]
 
 #: Gentili et al. (2011), Fig. 2: reach error mean ± SD (mm) in the early, middle and late phases.
 PAPER_PHASES_MM = {"early": (4.17, 2.34), "middle": (0.40, 0.47), "late": (0.40, 0.39)}
@@ -44,6 +44,9 @@ _DTYPES = {"float32": torch.float32, "float64": torch.float64}
 LIMIT_MODELS = ("map", "forward")
 #: Gaussian units of a forward model babbled only for the limit-aware plan (:attr:`BabbleConfig.forward_basis`).
 FORWARD_PLAN_BASIS = 16
+#: The limit-aware plan of a run saved before :attr:`BabbleConfig.limit_method` and ``limit_model`` existed: G's own
+#: forward model, by projection.
+SAVED_BEFORE_LIMIT_PLAN = {"limit_method": "project", "limit_model": "map"}
 
 
 @dataclass
@@ -173,9 +176,7 @@ class BabbleConfig:
             raise ValueError(f"config: unknown field(s) {', '.join(map(str, unknown))}")
         if isinstance(data.get("tips"), list):
             data["tips"] = tuple(data["tips"])
-        # Runs saved before these fields existed planned with G's own forward model, by projection.
-        data.setdefault("limit_method", "project")
-        data.setdefault("limit_model", "map")
+        data = {**SAVED_BEFORE_LIMIT_PLAN, **data}
         cfg = cls(**data)
         cfg.validate()
         return cfg
@@ -187,6 +188,13 @@ def available_cores() -> int:
         return len(os.sched_getaffinity(0))
     except AttributeError:  # not on Linux
         return os.cpu_count() or 1
+
+
+def solver_threads(requested: int | None) -> int:
+    """The scripts' ``--solver-threads``: ``requested`` (a positive integer), or every core if None."""
+    n = available_cores() if requested is None else requested
+    check_int("--solver-threads", n)
+    return n
 
 
 class DivergenceError(RuntimeError):
@@ -448,12 +456,11 @@ class Trainer:
         self.evaluator = PlantEvaluator(self.plant, after_s=cfg.after_s)
         self._init_schedule()
 
-    def controller(self) -> DirectController | None:
-        """The evaluations' controller when it is not the plain network's: with ``limit_model="forward"``, G whose
-        limit-aware plan uses the babbled forward model (solved into it now). None: :class:`DirectController` of
-        :attr:`net`."""
+    def controller(self) -> DirectController:
+        """The evaluations' controller: :attr:`net`'s :class:`DirectController`; with ``limit_model="forward"`` its
+        limit-aware plan uses the babbled forward model (solved into it now)."""
         if self.config.limit_model != "forward":
-            return None
+            return DirectController(self.net)
         self.forward_learner.sync()
         return DirectController(self.net, self.forward_net)
 

@@ -67,7 +67,7 @@ from cortex_ik.hand import SHADOW_HAND_URDF  # noqa: E402
 from cortex_ik.ik import DirectIK  # noqa: E402
 from cortex_ik.kinematics import Finger, robot_file  # noqa: E402
 from cortex_ik.reach import DLSController, PinvController, reach  # noqa: E402
-from cortex_ik.training import BabbleConfig, Trainer, available_cores  # noqa: E402
+from cortex_ik.training import BabbleConfig, Trainer, solver_threads  # noqa: E402
 
 PROG = "bench.py"
 THRESHOLDS_MM = (0.4, 0.1, 0.01)
@@ -289,14 +289,6 @@ def _threshold_points(curve: list[dict], thr: float) -> tuple[dict | None, dict 
     return first, stays
 
 
-def solver_threads(args) -> int:
-    """The training runs' solver threads: ``--solver-threads``, or every core (as train/babble.py)."""
-    n = available_cores() if args.solver_threads is None else args.solver_threads
-    if n < 1:
-        raise ValueError(f"--solver-threads: expected a positive integer, got {n}")
-    return n
-
-
 def timed_run(trainer: Trainer, err_of: Callable[[dict], float]) -> tuple[list[dict], float, float]:
     """Run ``trainer``; (one curve point per evaluation, wall seconds, of them seconds in evaluations).
 
@@ -333,7 +325,7 @@ def training_runs(args, device, dtype) -> tuple[list[dict], Trainer]:
                            batch=batch, shared_context=shared, seed=args.seed, device=str(device),
                            dtype="float64" if dtype == torch.float64 else "float32")
         trainer = Trainer(cfg)
-        trainer.set_solver_threads(solver_threads(args))
+        trainer.set_solver_threads(solver_threads(args.solver_threads))
         curve, wall, eval_s = timed_run(trainer, lambda rec: float(rec["reach_error_mm"].mean()))
         row = {"learner": learner_name, "context": "shared" if shared else "per-(i,j)", "batch": batch,
                "movements": cfg.movements, "wall_s": wall, "eval_s": eval_s,
@@ -533,7 +525,7 @@ def hand_training(args, device, dtype):
     cfg = BabbleConfig(urdf=str(args.hand), tips=tips, movements=args.movements, eval_points=args.eval_points,
                        seed=args.seed, device=str(device), dtype="float64" if dtype == torch.float64 else "float32")
     trainer = Trainer(cfg)
-    trainer.set_solver_threads(solver_threads(args))
+    trainer.set_solver_threads(solver_threads(args.solver_threads))
     # the worst finger's mean over its targets
     curve, wall, _ = timed_run(trainer, lambda rec: float(rec["reach_error_mm"].mean(0).max()))
     summary = trainer.summary()

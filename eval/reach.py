@@ -184,8 +184,7 @@ def load_plant_and_controller(args, ckpt: dict | None = None) -> tuple[Hand, obj
         hand, net, q0 = hand_and_net(ckpt, urdf=args.urdf)
         net.eval().requires_grad_(False)
     if args.controller == "direct":
-        plan = limit_plan(ckpt) if ckpt is not None else {"limit_model": "map"}
-        forward = hand_forward_net(ckpt, hand) if plan["limit_model"] == "forward" and ckpt is not None else None
+        forward = hand_forward_net(ckpt, hand) if limit_plan(ckpt)["limit_model"] == "forward" else None
         controller = DirectController(net, forward)  # planning around limits as the run's evaluations did
     elif args.controller == "pinv":
         controller = PinvController(hand)
@@ -265,8 +264,8 @@ def main(argv: list[str] | None = None) -> int:
     rows = torch.arange(targets.shape[0])
     frames[rows, torch.tensor(fingers)] = targets.to(frames)
     with torch.no_grad():
-        method = limit_plan(ckpt)["limit_method"] if ckpt is not None else "project"
-        result = reach(hand, controller, frames, q0, perturbations=perturbations, limit_method=method)
+        result = reach(hand, controller, frames, q0, perturbations=perturbations,
+                       limit_method=limit_plan(ckpt)["limit_method"])
     atomic_write_bytes(args.out, result_csv(targets, hand, fingers, result).encode())
     index = torch.tensor(fingers)
     err, n_reached = result.error_mm[rows, index], int(result.reached[rows, index].sum())

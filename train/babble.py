@@ -39,7 +39,7 @@ from cortex_ik.training import (  # noqa: E402
     BabbleConfig,
     DivergenceError,
     Trainer,
-    available_cores,
+    solver_threads,
 )
 
 PROG = "babble.py"
@@ -202,12 +202,10 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     if args.threads < 1:
         raise ValueError(f"--threads: expected a positive integer, got {args.threads}")
-    solver_threads = available_cores() if args.solver_threads is None else args.solver_threads
-    if solver_threads < 1:
-        raise ValueError(f"--solver-threads: expected a positive integer, got {solver_threads}")
+    threads = solver_threads(args.solver_threads)
     torch.set_num_threads(args.threads)
     trainer, out, ckpt = _prepare(args, argv)
-    trainer.set_solver_threads(solver_threads)
+    trainer.set_solver_threads(threads)
     cfg = trainer.config
     resumed_from = trainer.movements if ckpt is not None else None
     if ckpt is not None:
@@ -220,7 +218,7 @@ def main(argv: list[str] | None = None) -> int:
 
     from cortex_ik.figures import center_out_3d, hand_figure, save_figure, stick_points
     from cortex_ik.logging import RunLogger
-    from cortex_ik.reach import DirectController, reach
+    from cortex_ik.reach import reach
 
     out.mkdir(parents=True, exist_ok=True)
     ckpt_path = out / CHECKPOINT
@@ -230,7 +228,6 @@ def main(argv: list[str] | None = None) -> int:
 
     def checkpoint(tr: Trainer, metrics: dict | None = None) -> None:
         writer.save(tr, metrics=metrics)
-        timing["checkpoint_s"] = writer.blocked_s
         timing["checkpoints"] += 1
 
     # On resume, drop events logged after the checkpoint's evaluation (they are logged again, identically).
@@ -272,12 +269,11 @@ def main(argv: list[str] | None = None) -> int:
     hand, ev = trainer.hand, trainer.evaluator
     with torch.no_grad():
         if trainer.plant is None:
-            final = reach(hand, trainer.controller() or DirectController(trainer.net), ev.targets, ev.q0,
-                          settings=ev.settings)
+            final = reach(hand, trainer.controller(), ev.targets, ev.q0, settings=ev.settings)
         else:
             from cortex_ik.plant_reach import reach_plant
 
-            final = reach_plant(ev.plant, DirectController(trainer.net), ev.targets, settings=ev.settings,
+            final = reach_plant(ev.plant, trainer.controller(), ev.targets, settings=ev.settings,
                                 start_state=ev.start_state)
             summary["timing"].update(_physics_timing(trainer, counted, time.perf_counter() - t0))
     title = f"Centre-out reaching after {trainer.movements} babbling movements"
