@@ -315,40 +315,48 @@ class LeastSquaresLearner:
         return torch.diagonal(sol, dim1=-3, dim2=-1).transpose(-1, -2)  # (*F, n, X): output i from group i
 
     def state_dict(self) -> dict:
-        """The normal equations; ΦᵀΦ is symmetric, so only its upper triangle is kept (``gram_triu``: half the bytes
-        of the largest thing in a checkpoint)."""
-        rows, cols = self._triu()
-        state = {"gram_triu": self.gram[..., rows, cols], "moment": self.moment.clone()}  # indexing copies
+        """The normal equations; ΦᵀΦ is symmetric, so only one triangle is kept (half the bytes of the largest thing
+        in a checkpoint): the lower one (``gram_tril``), the one the Cholesky solve reads. The accumulated products
+        need not be symmetric to the last bit (that depends on the BLAS kernel), so keeping the triangle the solve
+        reads is what makes a resumed run's solutions bit for bit those of the run that went on."""
+        rows, cols = self._tril()
+        state = {"gram_tril": self.gram[..., rows, cols], "moment": self.moment.clone()}  # indexing copies
         if self.context_optimizer is not None:
             state["context_optimizer"] = self.context_optimizer.state_dict()
         return state
 
     @staticmethod
     def saved_gram(state: dict) -> torch.Tensor | None:
-        """The full ΦᵀΦ of a saved :meth:`state_dict` (either layout), or None if it holds none."""
+        """The full ΦᵀΦ of a saved :meth:`state_dict` (any layout), or None if it holds none."""
         if "gram" in state:
             return state["gram"]
-        packed = state.get("gram_triu")
-        if packed is None:
+        key = next((k for k in ("gram_tril", "gram_triu") if k in state), None)
+        if key is None:
             return None
+        packed = state[key]
         m = packed.shape[-1]
         n = int(round((math.sqrt(8 * m + 1) - 1) / 2))
-        rows, cols = torch.triu_indices(n, n)
         gram = packed.new_zeros(*packed.shape[:-1], n, n)
-        gram[..., rows, cols] = packed
-        gram[..., cols, rows] = packed
+        LeastSquaresLearner._unpack(gram, packed, key)
         return gram
 
-    def _triu(self) -> tuple[torch.Tensor, torch.Tensor]:
+    @staticmethod
+    def _unpack(gram: torch.Tensor, packed: torch.Tensor, key: str) -> None:
+        """Fill both triangles of ``gram`` from a packed ``gram_tril`` or ``gram_triu`` (the layout before
+        2026-12-21), the saved one written last so that it holds the diagonal and its own side exactly."""
+        n = gram.shape[-1]
+        rows, cols = (torch.tril_indices if key == "gram_tril" else torch.triu_indices)(n, n, device=gram.device)
+        gram[..., cols, rows] = packed
+        gram[..., rows, cols] = packed
+
+    def _tril(self) -> tuple[torch.Tensor, torch.Tensor]:
         n = self.gram.shape[-1]
-        return tuple(torch.triu_indices(n, n, device=self.gram.device))
+        return tuple(torch.tril_indices(n, n, device=self.gram.device))
 
     def load_state_dict(self, state: dict) -> None:
-        if "gram_triu" in state:
-            rows, cols = self._triu()
-            packed = state["gram_triu"].to(self.gram)
-            self.gram[..., rows, cols] = packed
-            self.gram[..., cols, rows] = packed
+        key = next((k for k in ("gram_tril", "gram_triu") if k in state), None)
+        if key is not None:
+            self._unpack(self.gram, state[key].to(self.gram), key)
         else:  # checkpoints before the packed layout
             self.gram.copy_(state["gram"])
         self.moment.copy_(state["moment"])

@@ -144,3 +144,29 @@ def test_solver_threads_are_the_learners_own_and_restored(finger64):
     assert trainer.learner.threads == 2
     with pytest.raises(ValueError, match="^threads: expected a positive integer"):
         trainer.set_solver_threads(-1)
+
+
+def test_saved_normal_equations_resume_the_solve_bit_for_bit_even_if_not_exactly_symmetric(finger64):
+    """The products the learner accumulates need not be symmetric to the last bit (that depends on the BLAS
+    kernel); the saved triangle is the one the Cholesky solve reads, so a loaded learner solves exactly as the
+    original does, and the older upper-triangle layout still loads as a symmetric matrix."""
+    q, dq, dx = Babbler(finger64, 200, generator=torch.Generator().manual_seed(7)).cycle()
+
+    def learner():
+        net = DirectNet(finger64.lower, finger64.upper, n_basis=8, dtype=torch.float64,
+                        generator=torch.Generator().manual_seed(2))
+        return LeastSquaresLearner(net)
+
+    original = learner()
+    original.step(q, dq, dx, solve=False)
+    gram = original.gram
+    noise = torch.triu(torch.rand(gram.shape, generator=torch.Generator().manual_seed(1), dtype=gram.dtype), 1)
+    gram.add_(noise * 1e-12 * gram.abs().max())  # the upper triangle a last bit off
+    assert not torch.equal(gram, gram.transpose(-1, -2))
+    loaded = learner()
+    loaded.load_state_dict(original.state_dict())
+    assert torch.equal(loaded.solve(), original.solve())
+    rows, cols = torch.triu_indices(gram.shape[-1], gram.shape[-1])
+    upper = {"gram_triu": gram[..., rows, cols], "moment": original.moment}
+    full = LeastSquaresLearner.saved_gram(upper)
+    assert torch.equal(full, full.transpose(-1, -2)) and torch.equal(full.triu(), gram.triu())
