@@ -64,8 +64,10 @@ GRADIENTS = ("unrolled", "implicit")
 
 
 #: Default ``tol`` of :class:`DirectIK`, metres: a solve without autograd stops once every fingertip is this close.
-#: A thousandth of the 0.01 mm the benchmarks count as solved, and Gauss–Newton's next step would square it anyway.
-SOLVE_TOL_M = 1e-8
+#: A tenth of the 0.01 mm the benchmarks count as solved (1 µm); the step that crosses it usually lands far below it,
+#: since Gauss–Newton squares the error. Until 2026-12-21 it was 1e-8 m, which cost the Shadow hand a third exact
+#: step on about a fifth of its fingers (mostly the thumb) for errors no benchmark counts; pass ``tol=1e-8`` for it.
+SOLVE_TOL_M = 1e-6
 #: Once this share of a hand batch's fingertips is within ``tol``, the remaining polish steps run finger by finger
 #: on the fingers left (without autograd).
 STRAGGLER_SHARE = 0.75
@@ -91,6 +93,25 @@ def _gather(out: torch.Tensor, rows: torch.Tensor | None, q: torch.Tensor) -> to
 def _any_finger(mask: torch.Tensor) -> torch.Tensor:
     """(B,) whether any finger of each frame is marked in a (B, *C) mask."""
     return mask.reshape(mask.shape[0], -1).any(1)
+
+
+def _settled(plant, q: torch.Tensor, moved: torch.Tensor, jac: torch.Tensor, err: torch.Tensor,
+             tol: float) -> torch.Tensor | None:
+    """(b, *C) the fingers that a Gauss–Newton step from ``q`` (Jacobian ``jac``, error ``err`` there) to ``moved``
+    provably put within ``tol``/2 of their targets, without evaluating the new tip: the linearised error left,
+    ‖err − J Δq‖, plus the chain's bound on the second-order term, κ ‖Δq‖₁² (:meth:`ChainGeometry.curvature`).
+    Such a finger would pass the tip test at ``moved``, so skipping the test changes no answer. None if the plant
+    has no chain geometry."""
+    geometry = getattr(plant, "geometry", None)
+    if geometry is None:
+        return None
+    dq = moved - q
+    left = err - (jac @ dq[..., None])[..., 0]
+    weight = geometry.curvature()  # (F, n)
+    if dq.ndim == 2:  # a finger: (b, n)
+        weight = weight[0]
+    reach = (left * left).sum(-1).sqrt() + 0.5 * (dq.abs() * weight).sum(-1).square()
+    return reach <= 0.5 * tol
 
 
 def _shrink(left: torch.Tensor, out: torch.Tensor, rows: torch.Tensor | None, q: torch.Tensor, *tensors):
@@ -365,13 +386,22 @@ class DirectIK(nn.Module):
                 continue
             n = finger.n_joints
             q, t = out[idx, f, :n], target[idx, f]
-            for _ in range(steps):
+            settled = None
+            for step in range(steps):
+                if settled is not None and bool(settled.all()):
+                    break
                 x, jac = finger._fk_and_jacobian(q)
                 err = t - x
                 finished = (err * err).sum(-1) <= tol * tol
+                if settled is not None:
+                    finished = finished | settled
                 if bool(finished.all()):
                     break
-                q = self._polish(q, jac, err, finished, plant=finger)
+                moved = self._polish(q, jac, err, finished, plant=finger)
+                if step + 1 < steps:
+                    settled = _settled(finger, q, moved, jac, err, tol)
+                    settled = None if settled is None else settled | finished
+                q = moved
             out[idx, f, :n] = q
         return out
 
@@ -406,12 +436,24 @@ class DirectIK(nn.Module):
             q = self.plant.clamp(q + dq)
         q = _gather(out, rows, q)
         out, rows, t = q, None, target
+        settled = None  # (b, *C) fingers the last step provably put within tol/2 (untaped only)
         for step in range(self.polish_steps):
+            if settled is not None:  # frames whose every finger has settled need no tip test
+                if self._hand and self.plant.n_fingers > 1 and \
+                        int(settled.sum()) >= STRAGGLER_SHARE * settled.numel():
+                    return self._stragglers(_gather(out, rows, q), rows, settled, target, self.polish_steps - step,
+                                            tol)
+                shrunk = _shrink(~settled, out, rows, q, t, settled)
+                if shrunk is None:
+                    break
+                out, rows, q, t, settled = shrunk
             x, jac = self.plant._fk_and_jacobian(q)  # (b, *C, 3), (b, *C, 3, n)
             err = t - x
             done = None
             if tol:
                 done = (err * err).sum(-1) <= tol * tol
+                if settled is not None:
+                    done = done | settled
                 if untaped and self._hand and self.plant.n_fingers > 1 and \
                         int(done.sum()) >= STRAGGLER_SHARE * done.numel():
                     return self._stragglers(_gather(out, rows, q), rows, done, target, self.polish_steps - step, tol)
@@ -420,7 +462,11 @@ class DirectIK(nn.Module):
                     if shrunk is None:
                         break
                     out, rows, q, t, err, done, jac = shrunk
-            q = self._polish(q, jac, err, done)
+            moved = self._polish(q, jac, err, done)
+            if tol and untaped and step + 1 < self.polish_steps:
+                settled = _settled(self.plant, q, moved, jac, err, tol)
+                settled = None if settled is None else settled | done
+            q = moved
         return _gather(out, rows, q)
 
     def _fusable(self, q: torch.Tensor) -> bool:

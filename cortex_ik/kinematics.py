@@ -338,6 +338,26 @@ class ChainGeometry(nn.Module):
         else:
             self.mimic_map_t = self.mimic_offset = None
 
+    def curvature(self) -> torch.Tensor:
+        """(F, n) weights w of each chain's bound on its second-order term: for every posture q and move d of the
+        actuated angles, ‖p(q + d) − p(q) − J(q) d‖ ≤ ½ (Σₐ wₐ |dₐ|)², metres (w in √m/rad).
+
+        A revolute chain's second derivatives ∂²p/∂θᵢ∂θⱼ = ωᵢ × (ωⱼ × (p − oⱼ)) (i ≤ j) are at most rⱼ long, rⱼ
+        the length of the chain beyond joint j (the sum of its offsets' lengths), and r_max(i,j) ≤ √(rᵢ rⱼ), so
+        Taylor's remainder is at most ½ (Σⱼ √rⱼ |Δθⱼ|)²; through a mimic map Δθ = M d, wₐ = Σⱼ |Mⱼₐ| √rⱼ. Read
+        from the current offsets (Tool and Growth edit them in place). A padded joint's weight is 0.
+        """
+        key = (self.pos._version, self.pos.data_ptr(), self.pos.device, self.pos.dtype)
+        cached = getattr(self, "_curvature", None)
+        if cached is None or cached[0] != key:
+            link = self.pos[:, 1:].norm(dim=-1)  # (F, n_path): the offset after each path joint, the tip's last
+            beyond = link.flip(-1).cumsum(-1).flip(-1)  # (F, n_path) r_j
+            weight = beyond.sqrt() * (self.axis.norm(dim=-1) > 0)  # padded joints have a zero axis
+            if self.mimic_map_t is not None:
+                weight = (self.mimic_map_t.abs() * weight[:, None, :]).sum(-1)  # (F, n)
+            cached = self._curvature = (key, weight)
+        return cached[1]
+
     def _path_angles(self, q: torch.Tensor) -> torch.Tensor:
         """(F, N, n) actuated → (F, N, n_path) path angles: q_path = M q + b (the identity without mimics)."""
         if self.mimic_map_t is None:

@@ -451,9 +451,10 @@ def gradient_bench(args, finger: Finger, net: DirectNet, device) -> list[dict]:
             mem = None if args.no_memory else peak_bytes(jac, device)
             fingertip_jac = finger.jacobian(q)
             inv_err = (fingertip_jac @ dqdx - eye).norm(dim=(-2, -1))
-            with torch.no_grad():
-                eps = 1e-6 if targets.dtype == torch.float64 else 1e-3
-                fd = torch.stack([(layer(targets + eps * e) - layer(targets - eps * e)) / (2 * eps) for e in eye], -1)
+            # differences of the function the gradient is of: with autograd on, every step runs (no early exit)
+            eps = 1e-6 if targets.dtype == torch.float64 else 1e-3
+            fd = torch.stack([(layer(targets + eps * e) - layer(targets - eps * e)).detach() / (2 * eps)
+                              for e in eye], -1)
             fd_err = (dqdx - fd).norm(dim=(-2, -1)) / fd.norm(dim=(-2, -1)).clamp_min(1e-30)
             out = layer(targets)
             grads = torch.autograd.grad(out.square().sum(), list(net.parameters()), allow_unused=True)

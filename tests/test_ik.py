@@ -84,7 +84,7 @@ def test_polish_steps_make_a_more_exact_hybrid(model):
     targets = near_start(finger, 300, seed=4)
     with torch.no_grad():
         pure = error_mm(finger, DirectIK(finger, net, solve_steps=4, polish_steps=0)(targets), targets)
-        hybrid = error_mm(finger, DirectIK(finger, net, solve_steps=4, polish_steps=2)(targets), targets)
+        hybrid = error_mm(finger, DirectIK(finger, net, solve_steps=4, polish_steps=2, tol=0.0)(targets), targets)
     assert float(hybrid.median()) < 1e-6 < float(pure.median())
 
 

@@ -106,8 +106,9 @@ def test_untaped_solve_stops_per_finger_within_tol_and_matches_the_taped_answer(
         converged = full <= 1e-9  # where the full run converged, the early exit stopped within tol
         assert bool(converged.float().mean() > 0.9)
         assert float(err[converged].max()) <= shadow_layer.tol
-        # the exit only skips steps that move a tip by less than tol
-        assert float((untaped - taped).abs().max()) < 1e-5
+        # the exit only skips steps that move a tip by less than tol: with a small one, the answers nearly agree
+        close = solve(shadow_layer, target, fused=fused, tol=1e-8)
+        assert float((close - taped).abs().max()) < 1e-5
     # tol = 0 runs every step: the untaped answer is the taped one
     torch.testing.assert_close(solve(shadow_layer, target, tol=0.0), taped, rtol=0, atol=1e-12)
 
@@ -289,3 +290,49 @@ def test_an_empty_batch_gives_an_empty_answer(shadow_layer, mode):
         with torch.set_grad_enabled(grad):
             q = shadow_layer(empty, mode=mode)
         assert q.shape == (0, shadow_layer.n_joints) and q.dtype == torch.float64
+
+
+@pytest.mark.parametrize("name", ["finger_layer", "shadow_layer", "toy_layer"])
+def test_the_curvature_bound_holds_for_any_posture_and_move(name, request):
+    """‖p(q + d) − p(q) − J d‖ ≤ ½ (Σ w |d|)² (ChainGeometry.curvature), mimic and padded joints included, for moves
+    from tiny to a radian; and it is not vacuous: within 20× of the worst case found."""
+    plant = request.getfixturevalue(name).plant
+    gen = torch.Generator().manual_seed(4)
+    lo, hi = plant.lower, plant.upper
+    shape = (2000, *lo.shape)
+    q = lo + (hi - lo) * torch.rand(shape, generator=gen, dtype=lo.dtype)
+    scale = 10.0 ** (-4 * torch.rand(shape[0], *([1] * lo.ndim), generator=gen, dtype=lo.dtype))
+    d = (2 * torch.rand(shape, generator=gen, dtype=lo.dtype) - 1) * scale
+    mask = getattr(plant, "joint_mask", None)
+    if mask is not None:
+        q, d = q * mask, d * mask
+    x, jac = plant._fk_and_jacobian(q)
+    rest = (plant._fk(q + d) - x - (jac @ d[..., None])[..., 0]).norm(dim=-1)
+    weight = plant.geometry.curvature()
+    bound = 0.5 * (d.abs() * (weight if mask is not None else weight[0])).sum(-1).square()
+    assert bool((rest <= bound * (1 + 1e-9) + 1e-15).all())
+    assert float((rest / bound).max()) > 0.05
+
+
+def test_a_step_that_provably_converged_skips_its_tip_test_and_changes_no_answer(shadow_layer, monkeypatch):
+    """The torch solve ends a frame whose every finger the last Gauss–Newton step put within tol/2 by the bound,
+    without evaluating it again: fewer Jacobians, bit for bit the same answers as testing every tip."""
+    import cortex_ik.ik as ik
+
+    target = frames(shadow_layer, 4 * _fused.FUSED_MAX_BATCH, seed=12, radius=0.1)
+    rows = []
+    original = Hand._fk_and_jacobian
+
+    def count(self, q):
+        rows.append(q.shape[0])
+        return original(self, q)
+
+    monkeypatch.setattr(Hand, "_fk_and_jacobian", count)
+    bounded = solve(shadow_layer, target, polish_steps=6)
+    with_bound = sum(rows)
+    rows.clear()
+    monkeypatch.setattr(ik, "_settled", lambda *args: None)  # test every tip, as before the bound
+    tested = solve(shadow_layer, target, polish_steps=6)
+    assert with_bound < sum(rows)
+    torch.testing.assert_close(bounded, tested, rtol=0, atol=0)
+    assert bool((tip_error(shadow_layer, bounded, target) <= shadow_layer.tol).all())
