@@ -31,7 +31,8 @@ One run prints a table per section and writes them all to a JSON file (``--secti
    checkpoint's dtype: ``DirectIK.from_checkpoint`` at its defaults (``--hand-checkpoint``, else the hand of
    section 6) against mink's differential IK on ``robots/shadow_hand.xml`` (position-only site tasks, daqp,
    iterated until every fingertip is within 1e-5 m or 20 iterations). Frames/s is the median of ``--repeats``
-   passes; both answers' errors are recomputed with the URDF hand's FK.
+   passes, the solvers' passes taken in turn (as section 6's fast DirectIK rows are), so that they share the
+   machine's drift; both answers' errors are recomputed with the URDF hand's FK.
 
 dex-retargeting and mink are optional extras (``pip install -e ".[bench]"``): without them the bench says so and
 skips their rows.
@@ -100,7 +101,8 @@ def parse_args(argv=None) -> argparse.Namespace:
     p.add_argument("--movements", type=int, default=BabbleConfig.movements, help="babbling movements per training")
     p.add_argument("--eval-points", type=int, default=BabbleConfig.eval_points)
     p.add_argument("--cycles", type=int, default=20, help="babbling cycles per throughput measurement")
-    p.add_argument("--repeats", type=int, default=3, help="timed repeats of each fast IK method and stream")
+    p.add_argument("--repeats", type=int, default=5,
+                   help="timed repeats of each fast IK method and stream (the hand and stream rows in turn)")
     p.add_argument("--grad-batch", type=int, default=256, help="targets in the gradient comparison")
     p.add_argument("--checkpoint", type=Path, default=None,
                    help="IK with this model (default: the default training run of section 2)")
@@ -185,6 +187,25 @@ def timed(fn, device: torch.device, repeats: int = 1, warmup: int = 0):
         _sync(device)
         times.append(time.perf_counter() - t0)
     return statistics.median(times), out
+
+
+def timed_together(fns: dict, device: torch.device, repeats: int) -> dict:
+    """{name: (median seconds, last result)} of ``repeats`` rounds that call every function once each, in turn,
+    after one untimed call each: on a shared machine whose speed drifts, methods timed side by side share the drift
+    (timed one after the other, the hand's defaults measured 0.83× the 4 + 2 hybrid; interleaved, in the same hour,
+    0.96–1.05×)."""
+    for fn in fns.values():
+        fn()
+    times = {name: [] for name in fns}
+    outs = {}
+    for _ in range(repeats):
+        for name, fn in fns.items():
+            _sync(device)
+            t0 = time.perf_counter()
+            outs[name] = fn()
+            _sync(device)
+            times[name].append(time.perf_counter() - t0)
+    return {name: (statistics.median(times[name]), outs[name]) for name in fns}
 
 
 def peak_bytes(fn, device: torch.device) -> int:
@@ -618,9 +639,11 @@ def hand_ik_bench(args, hand, net, q0: torch.Tensor, device) -> dict:
                frames, args.repeats),
               ("DirectIK movement (GO-gated)", DirectIK(hand, net, q0=start, mode="movement"), few, 1)]
     rows = []
+    together = timed_together({name: (lambda layer=layer, batch=batch: layer(batch))
+                               for name, layer, batch, repeats in layers if repeats > 1}, device, args.repeats)
     for name, layer, batch, repeats in layers:
-        seconds, q = timed(lambda layer=layer, batch=batch: layer(batch), device, repeats=repeats,
-                           warmup=1 if repeats > 1 else 0)
+        seconds, q = together[name] if name in together else timed(lambda layer=layer, batch=batch: layer(batch),
+                                                                   device, repeats=repeats)
         err = (hand.fk(hand.unpack(q.to(frames))) - batch.to(frames)).norm(dim=-1) * 1000.0
         rows.append({"method": name, "frames": batch.shape[0], "seconds": seconds,
                      "frames_per_s": batch.shape[0] / seconds, **_error_stats(err)})
@@ -792,7 +815,7 @@ class MinkStream:
 
 def stream_bench(layer: DirectIK, n: int, seed: int, repeats: int, mjcf: Path = SHADOW_HAND_MJCF) -> dict:
     """Streaming rows, DirectIK at the layer's settings and mink on ``mjcf`` (see the module docstring, 7)."""
-    hand, cpu = layer.hand, torch.device("cpu")
+    hand = layer.hand
     target = stream_frames(hand, layer.q0, n, seed)  # (n, F, 3)
     rows = []
 
@@ -802,19 +825,20 @@ def stream_bench(layer: DirectIK, n: int, seed: int, repeats: int, mjcf: Path = 
                 **_error_stats(err)}
 
     frames = [target[k:k + 1].clone() for k in range(n)]  # (1, F, 3) each, as a stream delivers them
-    directik_stream(layer, frames[:3])  # warm up
-    seconds, q = timed(lambda: directik_stream(layer, frames), layer.q0.device, repeats=repeats)
-    rows.append(row(f"DirectIK defaults ({layer.solve_steps} DIRECT + {layer.polish_steps} GN, tol {layer.tol:g} m)",
-                    seconds, q, iterations_per_frame=None, max_iterations=None))
-    default_tol = layer.tol
-    try:  # the same layer stopped as mink is: once every tip is within MINK_TOL_M
-        layer.tol = MINK_TOL_M
-        directik_stream(layer, frames[:3])
-        seconds, q = timed(lambda: directik_stream(layer, frames), layer.q0.device, repeats=repeats)
-    finally:
-        layer.tol = default_tol
-    rows.append(row(f"DirectIK, tol {MINK_TOL_M:g} m (mink's stopping rule)", seconds, q,
-                    iterations_per_frame=None, max_iterations=None))
+
+    def directik_at(tol: float):
+        def run():
+            saved, layer.tol = layer.tol, tol
+            try:
+                return directik_stream(layer, frames)
+            finally:
+                layer.tol = saved
+        return run
+
+    default_name = f"DirectIK defaults ({layer.solve_steps} DIRECT + {layer.polish_steps} GN, tol {layer.tol:g} m)"
+    mink_name = f"mink solve_ik (daqp), to {MINK_TOL_M:g} m or {MINK_MAX_ITERATIONS} iterations"
+    fns = {default_name: directik_at(layer.tol),  # the same layer stopped as mink is: once every tip is within it
+           f"DirectIK, tol {MINK_TOL_M:g} m (mink's stopping rule)": directik_at(MINK_TOL_M)}
     note = None
     try:
         import mink
@@ -829,11 +853,15 @@ def stream_bench(layer: DirectIK, n: int, seed: int, repeats: int, mjcf: Path = 
         if model is not None:
             solver = MinkStream(mink, model, hand, layer.q0)
             world = solver.to_world(target)
-            solver(world[:3])  # warm up
-            seconds, (q, iterations) = timed(lambda: solver(world), cpu, repeats=repeats)
-            rows.append(row(f"mink solve_ik (daqp), to {MINK_TOL_M:g} m or {MINK_MAX_ITERATIONS} iterations",
-                            seconds, torch.from_numpy(q), iterations_per_frame=float(iterations.mean()),
+            fns[mink_name] = lambda: solver(world)
+    timed_rows = timed_together(fns, layer.q0.device, repeats)  # the three side by side, in turn
+    for name, (seconds, out) in timed_rows.items():
+        if name == mink_name:
+            q, iterations = out
+            rows.append(row(name, seconds, torch.from_numpy(q), iterations_per_frame=float(iterations.mean()),
                             max_iterations=int(iterations.max())))
+        else:
+            rows.append(row(name, seconds, out, iterations_per_frame=None, max_iterations=None))
     for r in rows:
         r["x_directik"] = r["frames_per_s"] / rows[0]["frames_per_s"]
     return {"frames": n, "rows": rows, "mink_note": note}
