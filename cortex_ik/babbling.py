@@ -330,7 +330,7 @@ class LeastSquaresLearner:
         """The full ΦᵀΦ of a saved :meth:`state_dict` (any layout), or None if it holds none."""
         if "gram" in state:
             return state["gram"]
-        key = next((k for k in ("gram_tril", "gram_triu") if k in state), None)
+        key = LeastSquaresLearner._packed_key(state)
         if key is None:
             return None
         packed = state[key]
@@ -339,6 +339,12 @@ class LeastSquaresLearner:
         gram = packed.new_zeros(*packed.shape[:-1], n, n)
         LeastSquaresLearner._unpack(gram, packed, key)
         return gram
+
+    @staticmethod
+    def _packed_key(state: dict) -> str | None:
+        """The key of a saved state's packed ΦᵀΦ: ``gram_tril``, or ``gram_triu`` (before 2026-12-21); None if
+        neither (the full ``gram`` of older checkpoints)."""
+        return next((k for k in ("gram_tril", "gram_triu") if k in state), None)
 
     @staticmethod
     def _unpack(gram: torch.Tensor, packed: torch.Tensor, key: str) -> None:
@@ -354,7 +360,7 @@ class LeastSquaresLearner:
         return tuple(torch.tril_indices(n, n, device=self.gram.device))
 
     def load_state_dict(self, state: dict) -> None:
-        key = next((k for k in ("gram_tril", "gram_triu") if k in state), None)
+        key = self._packed_key(state)
         if key is not None:
             self._unpack(self.gram, state[key].to(self.gram), key)
         else:  # checkpoints before the packed layout

@@ -95,13 +95,13 @@ def _any_finger(mask: torch.Tensor) -> torch.Tensor:
     return mask.reshape(mask.shape[0], -1).any(1)
 
 
-def _settled(plant, q: torch.Tensor, moved: torch.Tensor, jac: torch.Tensor, err: torch.Tensor,
-             tol: float) -> torch.Tensor | None:
-    """(b, *C) the fingers that a Gauss–Newton step from ``q`` (Jacobian ``jac``, error ``err`` there) to ``moved``
-    provably put within ``tol``/2 of their targets, without evaluating the new tip: the linearised error left,
-    ‖err − J Δq‖, plus the chain's bound on the second-order term, κ ‖Δq‖₁² (:meth:`ChainGeometry.curvature`).
-    Such a finger would pass the tip test at ``moved``, so skipping the test changes no answer. None if the plant
-    has no chain geometry."""
+def _settled(plant, q: torch.Tensor, moved: torch.Tensor, jac: torch.Tensor, err: torch.Tensor, tol: float,
+             done: torch.Tensor) -> torch.Tensor | None:
+    """(b, *C) the fingers that need no tip test after a Gauss–Newton step from ``q`` (Jacobian ``jac``, error
+    ``err`` there) to ``moved``: those already ``done`` (within ``tol``, not moved) and those the step provably put
+    within ``tol``/2 of their targets, by the linearised error left, ‖err − J Δq‖, plus the chain's bound on the
+    second-order term, ½ (Σₐ wₐ |Δqₐ|)² (:meth:`ChainGeometry.curvature`). Either would pass the tip test at
+    ``moved``, so skipping it changes no answer. None if the plant has no chain geometry."""
     geometry = getattr(plant, "geometry", None)
     if geometry is None:
         return None
@@ -111,7 +111,7 @@ def _settled(plant, q: torch.Tensor, moved: torch.Tensor, jac: torch.Tensor, err
     if dq.ndim == 2:  # a finger: (b, n)
         weight = weight[0]
     reach = (left * left).sum(-1).sqrt() + 0.5 * (dq.abs() * weight).sum(-1).square()
-    return reach <= 0.5 * tol
+    return (reach <= 0.5 * tol) | done
 
 
 def _shrink(left: torch.Tensor, out: torch.Tensor, rows: torch.Tensor | None, q: torch.Tensor, *tensors):
@@ -369,6 +369,12 @@ class DirectIK(nn.Module):
             dq = dq.masked_fill(done[..., None], 0.0)
         return plant.clamp(q + dq)
 
+    def _few_left(self, finished: torch.Tensor) -> bool:
+        """Whether a hand batch's remaining polish steps should run finger by finger (:meth:`_stragglers`): at
+        least :data:`STRAGGLER_SHARE` of its fingertips are ``finished`` ((b, F) bool; one host sync)."""
+        return self._hand and self.plant.n_fingers > 1 and \
+            int(finished.sum()) >= STRAGGLER_SHARE * finished.numel()
+
     def _stragglers(self, out: torch.Tensor, rows: torch.Tensor | None, done: torch.Tensor, target: torch.Tensor,
                     steps: int, tol: float) -> torch.Tensor:
         """The last ``steps`` polish steps of a hand batch in which few fingers are left: finger by finger, on the
@@ -399,8 +405,7 @@ class DirectIK(nn.Module):
                     break
                 moved = self._polish(q, jac, err, finished, plant=finger)
                 if step + 1 < steps:
-                    settled = _settled(finger, q, moved, jac, err, tol)
-                    settled = None if settled is None else settled | finished
+                    settled = _settled(finger, q, moved, jac, err, tol, finished)
                 q = moved
             out[idx, f, :n] = q
         return out
@@ -439,8 +444,7 @@ class DirectIK(nn.Module):
         settled = None  # (b, *C) fingers the last step provably put within tol/2 (untaped only)
         for step in range(self.polish_steps):
             if settled is not None:  # frames whose every finger has settled need no tip test
-                if self._hand and self.plant.n_fingers > 1 and \
-                        int(settled.sum()) >= STRAGGLER_SHARE * settled.numel():
+                if self._few_left(settled):
                     return self._stragglers(_gather(out, rows, q), rows, settled, target, self.polish_steps - step,
                                             tol)
                 shrunk = _shrink(~settled, out, rows, q, t, settled)
@@ -454,8 +458,7 @@ class DirectIK(nn.Module):
                 done = (err * err).sum(-1) <= tol * tol
                 if settled is not None:
                     done = done | settled
-                if untaped and self._hand and self.plant.n_fingers > 1 and \
-                        int(done.sum()) >= STRAGGLER_SHARE * done.numel():
+                if untaped and self._few_left(done):
                     return self._stragglers(_gather(out, rows, q), rows, done, target, self.polish_steps - step, tol)
                 if untaped:
                     shrunk = _shrink(~done, out, rows, q, t, err, done, jac)
@@ -464,8 +467,7 @@ class DirectIK(nn.Module):
                     out, rows, q, t, err, done, jac = shrunk
             moved = self._polish(q, jac, err, done)
             if tol and untaped and step + 1 < self.polish_steps:
-                settled = _settled(self.plant, q, moved, jac, err, tol)
-                settled = None if settled is None else settled | done
+                settled = _settled(self.plant, q, moved, jac, err, tol, done)
             q = moved
         return _gather(out, rows, q)
 
