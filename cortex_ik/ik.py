@@ -53,7 +53,7 @@ from cortex_ik._fused import FUSED_MAX_BATCH, FusedSolve
 from cortex_ik._validate import as_float_tensor, check_finite, check_int, check_positive
 from cortex_ik.controllers import damped_step
 from cortex_ik.direct import DirectNet
-from cortex_ik.reach import ReachSettings, check_targets, rollout
+from cortex_ik.reach import ReachSettings, _nearest_postures, check_targets, posture_memory, rollout
 
 __all__ = ["DirectIK", "MODES", "GRADIENTS", "SOLVE_TOL_M", "HANDOFF_M", "RESTARTS", "RESTART_TOL_M", "RESTART_TABLE"]
 
@@ -81,8 +81,6 @@ RESTARTS = 2
 RESTART_TOL_M = 1e-5
 #: Postures per finger in the table the restarts start from (a scrambled Sobol sample of each finger's joint box).
 RESTART_TABLE = 2048
-_RESTART_SEED = 2011
-_RESTART_CHUNK = 256  # targets per nearest-neighbour search (a (F, chunk, table) distance matrix)
 
 
 def _gather(out: torch.Tensor, rows: torch.Tensor | None, q: torch.Tensor) -> torch.Tensor:
@@ -548,30 +546,18 @@ class DirectIK(nn.Module):
         return torch.from_numpy(np.ascontiguousarray(out, dtype=q_np.dtype)).reshape(shape)
 
     def _restart_table(self) -> tuple[torch.Tensor, torch.Tensor]:
-        """(M, *C, W) postures spread over every finger's joint box and their (M, *C, 3) fingertips, built once (for
-        the plant's current device and dtype)."""
+        """(M, *C, W) postures spread over every finger's joint box and their (M, *C, 3) fingertips
+        (:func:`cortex_ik.reach.posture_memory`), built once (for the plant's current device and dtype)."""
         lower, upper = self.plant.lower, self.plant.upper
         key = (lower.device, lower.dtype, lower.data_ptr(), lower._version, upper._version)
         if self._restart_cache is None or self._restart_cache[0] != key:
-            with torch.no_grad():
-                u = torch.quasirandom.SobolEngine(lower.numel(), scramble=True, seed=_RESTART_SEED).draw(
-                    RESTART_TABLE, dtype=torch.float64).to(dtype=lower.dtype, device=lower.device)
-                postures = lower + (upper - lower) * u.reshape(RESTART_TABLE, *lower.shape)
-                self._restart_cache = (key, postures, self.plant._fk(postures))
+            self._restart_cache = (key, *posture_memory(self.plant, RESTART_TABLE))
         return self._restart_cache[1], self._restart_cache[2]
 
     def _seeds(self, target: torch.Tensor) -> torch.Tensor:
         """(restarts, b, *C, W): for each finger of each (b, *C, 3) target, the table postures whose fingertips are
         nearest it, nearest first."""
-        postures, tips = self._restart_table()
-        m, n_f = postures.shape[0], math.prod(self.plant.chain_shape)
-        postures, tips = postures.reshape(m, n_f, -1), tips.reshape(m, n_f, 3).transpose(0, 1)  # (M, F, W), (F, M, 3)
-        t = target.reshape(-1, n_f, 3).transpose(0, 1)  # (F, b, 3)
-        k = min(self.restarts, m)
-        index = torch.cat([torch.cdist(t[:, i:i + _RESTART_CHUNK], tips).topk(k, dim=-1, largest=False).indices
-                           for i in range(0, t.shape[1], _RESTART_CHUNK)], dim=1).permute(2, 1, 0)  # (k, b, F)
-        seeds = postures[index, torch.arange(n_f, device=postures.device)]  # (k, b, F, W)
-        return seeds.reshape(k, *target.shape[:-1], postures.shape[-1])
+        return _nearest_postures(self._restart_table(), target, self.restarts)
 
     def _restart(self, q: torch.Tensor, target: torch.Tensor, run=None) -> torch.Tensor:
         """``q`` (B, *C, W) with each finger that misses its target (see ``restarts``) solved again from the table

@@ -31,7 +31,14 @@ from dataclasses import dataclass, fields, replace
 
 import torch
 
-from cortex_ik._validate import NonFiniteError, as_float_tensor, check_finite, check_last_dim, check_positive
+from cortex_ik._validate import (
+    NonFiniteError,
+    as_float_tensor,
+    check_finite,
+    check_int,
+    check_last_dim,
+    check_positive,
+)
 from cortex_ik.controllers import DLS_DAMPING_M, DirectController, DLSController, PinvController
 from cortex_ik.limits import METHODS as LIMIT_METHODS
 from cortex_ik.limits import LimitAware
@@ -50,6 +57,8 @@ __all__ = [
     "REACHED_TOL_MM",
     "GO_GAIN",
     "GO_RISE",
+    "POSTURE_MEMORY",
+    "posture_memory",
 ]
 
 #: A target counts as reached when the final fingertip error is within this many millimetres.
@@ -59,6 +68,10 @@ REACHED_TOL_MM = 0.1
 #: profile single-peaked, movements settle in 0.66–0.77 s, errors ≤ 0.001 mm.
 GO_GAIN = 40.0
 GO_RISE = 0.2
+#: Postures per finger in the posture memory corrective submovements start from (:func:`posture_memory`).
+POSTURE_MEMORY = 2048
+_MEMORY_SEED = 2011
+_NEAREST_CHUNK = 256  # targets per nearest-neighbour search (a (F, chunk, M) distance matrix)
 
 
 def go_signal(t: torch.Tensor | float, *, g0: float = GO_GAIN, beta: float = GO_RISE):
@@ -125,6 +138,7 @@ class ReachResult:
         reached: (B, *C) bool, ``error_mm <= tol_mm``.
         steps: (B, *C) integration steps until the finger settled (or the maximum).
         peak_joint_speed: (B, *C) largest absolute joint angular velocity over the movement, rad/s.
+        submovements: (B, *C) corrective submovements each finger made (``reach(..., submovements=N)``; 0 if none).
     """
 
     t: torch.Tensor
@@ -135,6 +149,7 @@ class ReachResult:
     reached: torch.Tensor
     steps: torch.Tensor
     peak_joint_speed: torch.Tensor
+    submovements: torch.Tensor | None = None
 
     @property
     def final_q(self) -> torch.Tensor:
@@ -437,8 +452,88 @@ def rollout(plant, controller, target: torch.Tensor, q: torch.Tensor, settings: 
     return qs, xs, steps, peak, target
 
 
+def posture_memory(plant, size: int = POSTURE_MEMORY) -> tuple[torch.Tensor, torch.Tensor]:
+    """A memory of postures and where they put the fingertips: (M, *C, n) postures spread over every finger's joint
+    box (a scrambled Sobol sample, seeded, the same on every call) and their (M, *C, 3) fingertips, metres.
+
+    Babbling visits postures like these and sees where the fingertip goes; :func:`reach`'s corrective submovements
+    start from the remembered posture whose fingertip lay nearest the target. :class:`cortex_ik.ik.DirectIK`'s
+    restarts start from the same table.
+    """
+    check_int("size", size)
+    lower, upper = plant.lower, plant.upper
+    with torch.no_grad():
+        u = torch.quasirandom.SobolEngine(lower.numel(), scramble=True, seed=_MEMORY_SEED).draw(
+            size, dtype=torch.float64).to(dtype=lower.dtype, device=lower.device)
+        postures = lower + (upper - lower) * u.reshape(size, *lower.shape)
+        return postures, plant._fk(postures)
+
+
+def _nearest_postures(memory, target: torch.Tensor, k: int) -> torch.Tensor:
+    """(k, b, *C, n): for each finger of each (b, *C, 3) target, the ``k`` remembered postures whose fingertips lie
+    nearest it, nearest first."""
+    postures, tips = memory
+    m, item = postures.shape[0], target.shape[1:-1]
+    n_f = math.prod(item)
+    postures, tips = postures.reshape(m, n_f, -1), tips.reshape(m, n_f, 3).transpose(0, 1)  # (M, F, n), (F, M, 3)
+    t = target.reshape(-1, n_f, 3).transpose(0, 1)  # (F, b, 3)
+    index = torch.cat([torch.cdist(t[:, i:i + _NEAREST_CHUNK], tips).topk(min(k, m), dim=-1, largest=False).indices
+                       for i in range(0, t.shape[1], _NEAREST_CHUNK)], dim=1).permute(2, 1, 0)  # (k, b, F)
+    return postures[index, torch.arange(n_f, device=postures.device)].reshape(index.shape[0], *target.shape[:-1], -1)
+
+
+def _posture_move(q_from: torch.Tensor, q_to: torch.Tensor, settings: ReachSettings) -> list[torch.Tensor]:
+    """The postures of a GO-gated movement in joint space from ``q_from`` to ``q_to`` (VITE's own, joint-space form),
+    ``settings.open_loop_duration`` long: θ(t) = θ₀ + (θ₁ − θ₀) s(t), s the normalised integral of the GO signal, so
+    the speed is bell-shaped and every posture lies on the segment (inside the joint box, which is convex)."""
+    n = settings.n_steps(True)
+    times = torch.arange(1, n + 1, dtype=q_from.dtype, device=q_from.device) * settings.dt
+    g = go_signal(torch.cat([times.new_zeros(1), times]), g0=settings.g0, beta=settings.beta)
+    s = torch.cumsum(g[:-1], 0) / g[:-1].sum()  # s(t_k), 0 < s ≤ 1, s(end) = 1
+    delta = q_to - q_from
+    return [q_from + delta * s[k] for k in range(n - 1)] + [q_to.clone()]
+
+
+def _corrective(plant, controller, target, q, steps, peak, settings: ReachSettings, submovements: int,
+                qs: list, xs: list):
+    """Up to ``submovements`` corrective submovements of each finger the movement left farther than ``tol_mm`` from
+    its target (:func:`reach`); returns the final ``(q, steps, peak, made)``, appending the trajectory to qs, xs."""
+    memory = posture_memory(plant)
+    x = plant._fk(q)
+    made = torch.zeros_like(steps)
+    seeds = None
+    for k in range(submovements):
+        miss = (target - x).norm(dim=-1) * 1000.0 > settings.tol_mm  # (B, *C)
+        rows = miss.reshape(miss.shape[0], -1).any(-1).nonzero()[:, 0]
+        if rows.numel() == 0:
+            break
+        if seeds is None:  # the nearest remembered postures of every target, the k-th for the k-th submovement
+            seeds = _nearest_postures(memory, target, submovements)
+        if k >= seeds.shape[0]:
+            break
+        m = miss[rows][..., None]  # (b, *C, 1)
+        start, goal = q[rows], torch.where(m, seeds[k][rows], q[rows])
+        path = _posture_move(start, goal, settings)
+        sub_q, _, sub_steps, sub_peak, _ = rollout(plant, controller, target[rows], goal, settings)
+        # A finger within tol_mm already holds still: its slots keep their posture, bit for bit.
+        for frame in path + sub_q[1:]:
+            q = q.index_copy(0, rows, torch.where(m, frame, q[rows]))
+            qs.append(q)
+            xs.append(plant._fk(q))
+        x = xs[-1]
+        miss_rows = m[..., 0]
+        moved = torch.stack([start, *path])
+        move_peak = (moved[1:] - moved[:-1]).abs().amax(-1).amax(0) / settings.dt  # (b, *C)
+        steps = steps.index_copy(0, rows, steps[rows] + torch.where(miss_rows, len(path) + sub_steps, 0))
+        peak = peak.index_copy(0, rows, torch.where(miss_rows, torch.maximum(peak[rows],
+                                                                             torch.maximum(move_peak, sub_peak)),
+                                                    peak[rows]))
+        made = made.index_copy(0, rows, made[rows] + miss_rows.to(made.dtype))
+    return q, steps, peak, made
+
+
 def reach(plant, controller, target, q0=None, *, settings: ReachSettings | None = None, open_loop: bool = False,
-          perturbations=(), **options) -> ReachResult:
+          perturbations=(), submovements: int = 0, **options) -> ReachResult:
     """Reach a batch of targets with a GO-gated controller (see the module docstring).
 
     Args:
@@ -454,6 +549,12 @@ def reach(plant, controller, target, q0=None, *, settings: ReachSettings | None 
         open_loop: plan the spatial direction once at the start; no visual feedback.
         perturbations: :mod:`cortex_ik.perturb` objects (a clamped joint, a tool, delayed or noisy vision, a target
             jump...); the controller is not re-learned. With a tool, ``x`` and the error are the tool end's.
+        submovements: corrective submovements (closed loop only, without perturbations; default 0). A finger whose
+            movement ends farther than ``tol_mm`` from its target (stopped against a joint limit short of a
+            reachable target, or crawling where the map's gain is small) moves again: in joint space to the
+            remembered posture whose fingertip lay nearest the target (:func:`posture_memory`; the next nearest at
+            the next submovement), then closes the loop from there. The finger ends where its last movement put it;
+            fingers within ``tol_mm`` hold still, bit for bit. The trajectory goes on through the submovements.
         **options: fields of :class:`ReachSettings` to replace (``dt=0.002``, ``limit_aware=False``, ...).
             With ``limit_aware`` (default) the controller is wrapped in :class:`cortex_ik.limits.LimitAware`, so
             joints blocked at a limit do not stall the others; away from the limits the movement is bit for bit
@@ -470,6 +571,11 @@ def reach(plant, controller, target, q0=None, *, settings: ReachSettings | None 
     _check_loop_args(plant, controller)
     settings = (settings or ReachSettings()).with_options(**options)
     perturbations = list(perturbations)
+    if isinstance(submovements, bool) or not isinstance(submovements, int) or submovements < 0:
+        raise ValueError(f"submovements: expected an integer >= 0, got {submovements!r}")
+    if submovements and (open_loop or perturbations):
+        why = "an open-loop reach has no feedback to see a miss" if open_loop else "perturbations act on one movement"
+        raise ValueError(f"submovements: expected 0 here ({why}), got {submovements}")
     target, q, _ = check_targets(plant, target, q0)
     if perturbations:
         from cortex_ik.perturb import apply_plant_changes
@@ -478,6 +584,10 @@ def reach(plant, controller, target, q0=None, *, settings: ReachSettings | None 
     try:
         qs, xs, steps, peak, target = rollout(plant, controller, target, q, settings, open_loop=open_loop,
                                               perturbations=perturbations)
+        made = torch.zeros_like(steps)
+        if submovements:
+            _, steps, peak, made = _corrective(plant, controller, target, qs[-1], steps, peak, settings,
+                                               submovements, qs, xs)
     except NonFiniteError as exc:  # q0 and the target are finite, so the controller's output was not
         raise _controller_error(controller) from exc
     x = xs[-1]
@@ -494,6 +604,7 @@ def reach(plant, controller, target, q0=None, *, settings: ReachSettings | None 
         reached=error_mm <= settings.tol_mm,
         steps=steps,
         peak_joint_speed=peak,
+        submovements=made,
     )
 
 

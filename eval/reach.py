@@ -97,6 +97,10 @@ def build_parser() -> ArgumentParser:
     p.add_argument("--tip", default=None, help="tip link(s) without a checkpoint, comma-separated (default: the "
                                                "Shadow fingertips the URDF has)")
     p.add_argument("--base", default=None, help="base link without a checkpoint (default: as train/babble.py)")
+    p.add_argument("--submovements", type=int, default=0, metavar="N",
+                   help="URDF runs: corrective submovements after a reach that ends farther than 0.1 mm: to the "
+                        "remembered posture whose fingertip lay nearest the target, then the loop again (default 0; "
+                        "adds a submovements column)")
     g = p.add_argument_group("command plants (a checkpoint of train/babble.py --mjcf or --plant)")
     g.add_argument("--mjcf", type=Path, default=None, help="the MJCF (default: the checkpoint's, hash-checked)")
     g.add_argument("--plant", type=Path, default=None, help="the plant file (default: the checkpoint's, hash-checked)")
@@ -219,11 +223,14 @@ def row_fingers(args, hand: Hand, n_rows: int) -> list[int]:
     return out
 
 
-def result_csv(targets: torch.Tensor, hand: Hand, fingers: list[int], result) -> str:
-    """The output table as CSV text (floats written exactly, ``repr``-style)."""
+def result_csv(targets: torch.Tensor, hand: Hand, fingers: list[int], result, submovements: bool = False) -> str:
+    """The output table as CSV text (floats written exactly, ``repr``-style); ``submovements``: a last column with
+    the corrective submovements each row's finger made."""
     hand_rows = hand.n_fingers > 1
     header = (["tip"] if hand_rows else []) + ["x", "y", "z", *hand.joint_names, "tip_x", "tip_y", "tip_z",
                                                 "error_mm", "reached", "steps", "peak_joint_speed"]
+    made = result.submovements.cpu() if submovements else None
+    header += ["submovements"] if submovements else []
     buf = io.StringIO()
     buf.write(",".join(header) + "\n")
     q = hand.pack(result.final_q).double().cpu()  # (B, n)
@@ -233,17 +240,22 @@ def result_csv(targets: torch.Tensor, hand: Hand, fingers: list[int], result) ->
         cells = [*targets[b].tolist(), *q[b].tolist(), *tip[b, f].tolist(), float(err[b, f])]
         row = ([hand.tips[f]] if hand_rows else []) + [repr(float(v)) for v in cells]
         row += ["true" if bool(reached[b, f]) else "false", str(int(steps[b, f])), repr(float(peak[b, f]))]
+        row += [str(int(made[b, f]))] if made is not None else []
         buf.write(",".join(row) + "\n")
     return buf.getvalue()
 
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
+    if args.submovements < 0:
+        raise ValueError(f"--submovements: expected an integer >= 0, got {args.submovements}")
     if args.out.is_dir():
         raise ValueError(f"--out: {str(args.out)!r} is a folder; expected a CSV file name")
     targets = read_csv_columns(args.targets, TARGET_COLUMNS, name="--targets")  # (B, 3) float64, finite
     ckpt = load_checkpoint(args.checkpoint) if args.checkpoint is not None else None
     if ckpt is not None and plant_kind(ckpt) != "urdf":
+        if args.submovements:
+            raise ValueError("--submovements: only for a URDF run (a command plant's reach makes none)")
         return plant_main(args, ckpt, targets)
     args.controller = args.controller or "direct"
     for flag in ("mjcf", "plant", "trace"):
@@ -256,6 +268,8 @@ def main(argv: list[str] | None = None) -> int:
     fingers = row_fingers(args, hand, targets.shape[0])
     q0 = start_posture(args, hand, q0)
     perturbations = perturbations_from(args, hand)
+    if args.submovements and perturbations:
+        raise ValueError("--submovements: expected 0 with a perturbation (it acts on one movement)")
     # Each row's finger reaches its target; the others are given their own start fingertip and stay put.
     seen = hand
     for p in perturbations:
@@ -265,8 +279,8 @@ def main(argv: list[str] | None = None) -> int:
     frames[rows, torch.tensor(fingers)] = targets.to(frames)
     with torch.no_grad():
         result = reach(hand, controller, frames, q0, perturbations=perturbations,
-                       limit_method=limit_plan(ckpt)["limit_method"])
-    atomic_write_bytes(args.out, result_csv(targets, hand, fingers, result).encode())
+                       limit_method=limit_plan(ckpt)["limit_method"], submovements=args.submovements)
+    atomic_write_bytes(args.out, result_csv(targets, hand, fingers, result, bool(args.submovements)).encode())
     index = torch.tensor(fingers)
     err, n_reached = result.error_mm[rows, index], int(result.reached[rows, index].sum())
     print(f"{PROG}: {n_reached}/{targets.shape[0]} targets reached ({controller.name}); "

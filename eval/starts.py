@@ -15,6 +15,10 @@ prints, per start and controller, how many of each finger's 18 targets end withi
 then each controller's map: the mean ‖J G − I‖_F over the training run's probe postures (a Sobol sample of the
 central 80 % of every joint's range, :class:`cortex_ik.training.Evaluator`) and the open-loop error from the
 checkpoint's start (the direction planned once, no feedback), per finger.
+
+``--submovements N`` lets each reach make up to N corrective submovements (:func:`cortex_ik.reach.reach`): a
+finger that ends farther than 0.01 mm from its target moves in joint space to the remembered posture whose
+fingertip lay nearest the target, then closes the loop again from there. The table then also counts them.
 """
 
 from __future__ import annotations
@@ -42,7 +46,7 @@ def starts(hand, q0: torch.Tensor, n_random: int, seed: int) -> list[tuple[str, 
     return out
 
 
-def measure(path: Path, n_random: int, seed: int, limit_method: str = "project") -> dict:
+def measure(path: Path, n_random: int, seed: int, limit_method: str = "project", submovements: int = 0) -> dict:
     from cortex_ik import protocol
     from cortex_ik.checkpoint import hand_and_net, hand_forward_net, plant_kind
     from cortex_ik.controllers import ForwardModelController
@@ -70,8 +74,10 @@ def measure(path: Path, n_random: int, seed: int, limit_method: str = "project")
         targets = torch.stack(per, dim=1)  # (18, F, 3)
         for cname, ctrl in controllers:
             with torch.no_grad():
-                err = reach(hand, ctrl, targets, start, limit_method=limit_method).error_mm  # (18, F)
-            rows.append({"start": name, "controller": cname,
+                result = reach(hand, ctrl, targets, start, limit_method=limit_method, submovements=submovements,
+                               tol_mm=TOL_MM)
+            err = result.error_mm  # (18, F)
+            rows.append({"start": name, "controller": cname, "submovements": int(result.submovements.sum()),
                          "within_0_01_mm": {tip: int((err[:, f] <= TOL_MM).sum()) for f, tip in enumerate(hand.tips)},
                          "max_mm": {tip: float(err[:, f].max()) for f, tip in enumerate(hand.tips)}})
     evaluator = Evaluator(hand, q0=q0)
@@ -83,7 +89,8 @@ def measure(path: Path, n_random: int, seed: int, limit_method: str = "project")
                               limit_method=limit_method).error_mm.mean(0)  # (F,)
         maps.append({"controller": cname, "inverse_error": dict(zip(hand.tips, map(float, inverse), strict=True)),
                      "open_loop_mm": dict(zip(hand.tips, map(float, open_loop), strict=True))})
-    return {"checkpoint": str(path), "tips": list(hand.tips), "limit_method": limit_method, "rows": rows,
+    return {"checkpoint": str(path), "tips": list(hand.tips), "limit_method": limit_method,
+            "submovements": submovements, "rows": rows,
             "maps": maps}
 
 
@@ -94,16 +101,20 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--seed", type=int, default=0)
     p.add_argument("--limit-method", choices=LIMIT_METHODS, default="project",
                    help="how the loop plans around joints blocked at a limit (cortex_ik.limits; default project)")
+    p.add_argument("--submovements", type=int, default=0, metavar="N",
+                   help="corrective submovements a reach may make after it ends farther than 0.01 mm (default 0)")
     p.add_argument("--json", type=Path, default=None)
     args = p.parse_args(argv)
-    if args.random < 0:
-        raise ValueError(f"--random: expected an integer >= 0, got {args.random}")
-    result = measure(args.checkpoint, args.random, args.seed, args.limit_method)
+    for name in ("random", "submovements"):
+        if getattr(args, name) < 0:
+            raise ValueError(f"--{name}: expected an integer >= 0, got {getattr(args, name)}")
+    result = measure(args.checkpoint, args.random, args.seed, args.limit_method, args.submovements)
     tips = result["tips"]
     print(f"{'start':<10} {'controller':<8} " + " ".join(f"{t[-12:]:>12}" for t in tips) + "   (of 18 within 0.01 mm)")
     for r in result["rows"]:
         print(f"{r['start']:<10} {r['controller']:<8} " + " ".join(f"{r['within_0_01_mm'][t]:>12}" for t in tips)
-              + f"   max {max(r['max_mm'].values()):.3g} mm")
+              + f"   max {max(r['max_mm'].values()):.3g} mm"
+              + (f", {r['submovements']} submovements" if args.submovements else ""))
     print(f"\n{'map':<19} " + " ".join(f"{t[-12:]:>12}" for t in tips) + "   (‖JG − I‖ over the probe / open loop, mm)")
     for m in result["maps"]:
         print(f"{m['controller']:<19} " + " ".join(f"{m['inverse_error'][t]:>5.3f} /{m['open_loop_mm'][t]:>5.3f}"

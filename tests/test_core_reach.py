@@ -130,3 +130,81 @@ def test_reach_errors_rejects_bad_input(finger64, targets):
     nan = lambda q: torch.full((*q.shape, 3), float("nan"), dtype=q.dtype)  # noqa: E731
     with pytest.raises(ValueError, match="NaN/inf"):
         reach_errors(finger64, nan, targets)
+
+
+# --- Corrective submovements -------------------------------------------------------------------------------------
+
+#: A start (rad) from which the pseudoinverse loop stops 0.06 mm short of its first posture target, against a limit.
+STALLING_START = [-0.2174, 0.0361, 0.7777, 0.2425]
+
+
+def _stalling(finger64):
+    q0 = torch.tensor(STALLING_START, dtype=torch.float64)
+    return q0, protocol.posture_targets(finger64, q0)
+
+
+def test_a_corrective_submovement_reaches_what_the_movement_stopped_short_of(finger64):
+    q0, targets = _stalling(finger64)
+    ctrl = PinvController(finger64)
+    plain = reach(finger64, ctrl, targets, q0, tol_mm=0.01)
+    fixed = reach(finger64, ctrl, targets, q0, tol_mm=0.01, submovements=2)
+    missed = plain.error_mm > 0.01
+    assert bool(missed.any()), "the start no longer makes the loop stop short: pick another"
+    assert float(fixed.error_mm.max()) <= 0.01
+    assert fixed.submovements.tolist() == missed.to(torch.long).tolist()  # one each: the first was enough
+    # Fingers that reached hold still, bit for bit; the trajectory goes on through the submovement.
+    assert torch.equal(fixed.final_q[~missed], plain.final_q[~missed])
+    assert torch.equal(fixed.q[: len(plain.t)], plain.q)
+    assert len(fixed.t) > len(plain.t) and fixed.q.shape[1:] == plain.q.shape[1:]
+    assert bool((fixed.q >= finger64.lower).all() and (fixed.q <= finger64.upper).all())
+    torch.testing.assert_close(fixed.x, finger64.fk(fixed.q.reshape(-1, 4)).reshape(fixed.x.shape))
+    assert bool((fixed.steps[missed] > plain.steps[missed]).all())
+    assert bool((fixed.peak_joint_speed >= plain.peak_joint_speed).all())
+    # The joint-space move is GO-gated: it starts and ends at rest.
+    speed = (fixed.q[1:, missed] - fixed.q[:-1, missed]).norm(dim=-1)[len(plain.t) - 1:]
+    assert float(speed[0]) < 0.05 * float(speed.max())
+
+
+def test_no_submovement_is_made_when_every_finger_reached(finger64, targets):
+    plain = reach(finger64, PinvController(finger64), targets)
+    again = reach(finger64, PinvController(finger64), targets, submovements=3)
+    assert torch.equal(plain.q, again.q) and torch.equal(plain.error_mm, again.error_mm)
+    assert int(again.submovements.sum()) == 0 and int(plain.submovements.sum()) == 0
+
+
+def test_submovements_on_a_hand_move_only_the_fingers_that_missed():
+    from cortex_ik.hand import SHADOW_HAND_URDF, Hand
+
+    hand = Hand(SHADOW_HAND_URDF, dtype=torch.float64)
+    gen = torch.Generator().manual_seed(0)
+    torch.rand(hand.lower.shape, generator=gen, dtype=torch.float64)
+    start = hand.clamp(hand.lower + torch.rand(hand.lower.shape, generator=gen, dtype=torch.float64)
+                       * (hand.upper - hand.lower))  # eval/starts.py's "random 1", where the thumb stops short
+    targets = torch.stack([protocol.posture_targets(f, start[i, : f.n_joints]) for i, f in enumerate(hand.fingers)],
+                          dim=1)  # (18, F, 3)
+    ctrl = PinvController(hand)
+    plain = reach(hand, ctrl, targets, start, tol_mm=0.01)
+    fixed = reach(hand, ctrl, targets, start, tol_mm=0.01, submovements=2)
+    missed = plain.error_mm > 0.01
+    assert bool(missed.any()) and bool((~missed[missed.any(-1)]).any()), "no item with a hit beside a miss"
+    assert int((fixed.error_mm > 0.01).sum()) < int(missed.sum())
+    moved = fixed.submovements > 0
+    assert bool(moved[missed].all()) and not bool(moved[~missed].any())
+    assert torch.equal(fixed.final_q[~missed], plain.final_q[~missed])
+
+
+@pytest.mark.parametrize("bad, message", [(-1, "expected an integer >= 0"), (True, "expected an integer >= 0"),
+                                          (1.5, "expected an integer >= 0")])
+def test_bad_submovements_are_one_line_errors(finger64, targets, bad, message):
+    with pytest.raises(ValueError, match=f"submovements: {message}"):
+        reach(finger64, PinvController(finger64), targets, submovements=bad)
+
+
+def test_submovements_need_a_closed_loop_without_perturbations(finger64, targets):
+    from cortex_ik.perturb import Clamp
+
+    with pytest.raises(ValueError, match="submovements: expected 0 here .an open-loop reach"):
+        reach(finger64, PinvController(finger64), targets, open_loop=True, submovements=1)
+    with pytest.raises(ValueError, match="submovements: expected 0 here .perturbations"):
+        reach(finger64, PinvController(finger64), targets, perturbations=[Clamp("FFJ3")],
+              submovements=1)

@@ -263,3 +263,22 @@ def test_starts_reaches_from_every_start_with_each_controller(run_dir, tmp_path,
                         "--json", str(out)]) == 0
     assert json.loads(out.read_text())["limit_method"] == "replan"
     assert starts.run_cli(starts.main, "starts.py", ["--checkpoint", str(tmp_path / "none.pt")]) == 2
+    assert starts.run_cli(starts.main, "starts.py", ["--checkpoint", str(run_dir / "checkpoint.pt"),
+                                                     "--submovements", "-1"]) == 2
+    assert "--submovements: expected an integer >= 0" in capsys.readouterr().err
+
+
+def test_starts_with_submovements_never_ends_farther_and_counts_them(run_dir, tmp_path, capsys):
+    starts = load_eval("starts")
+    path = run_dir / "checkpoint.pt"
+    plain = starts.measure(path, 1, 0)
+    fixed = starts.measure(path, 1, 0, submovements=2)
+    assert fixed["submovements"] == 2 and plain["submovements"] == 0
+    for a, b in zip(plain["rows"], fixed["rows"], strict=True):
+        tip = plain["tips"][0]
+        assert (a["start"], a["controller"]) == (b["start"], b["controller"]) and a["submovements"] == 0
+        if a["within_0_01_mm"][tip] == 18:  # nothing to correct: the same reach, bit for bit
+            assert b["submovements"] == 0 and b["max_mm"] == a["max_mm"]
+        else:
+            assert b["submovements"] > 0
+    assert fixed["maps"] == plain["maps"]

@@ -136,6 +136,26 @@ def test_unreachable_target_is_reached_false_with_finite_numbers(checkpoint, tmp
         assert float(rows[1]["error_mm"]) > 1000  # a metre and more away
 
 
+def test_submovements_reach_what_the_movement_stopped_short_of(tmp_path):
+    finger = Finger(dtype=torch.float64)
+    start = torch.tensor([0.2946, -0.1920, 1.1053, 0.2763], dtype=torch.float64)  # the loop stops short from here
+    targets = protocol.posture_targets(finger, start)
+    path = tmp_path / "t.csv"
+    path.write_text("x,y,z\n" + "".join(f"{x!r},{y!r},{z!r}\n" for x, y, z in targets.tolist()))
+    base = ["--targets", str(path), "--controller", "pinv", "--start", ",".join(f"{math.degrees(a)!r}" for a in start)]
+    assert reach_script.cli([*base, "--out", str(tmp_path / "plain.csv")]) == 0
+    assert reach_script.cli([*base, "--out", str(tmp_path / "fixed.csv"), "--submovements", "3"]) == 0
+    plain = check_table(tmp_path / "plain.csv", targets, finger)
+    header, fixed = read_out(tmp_path / "fixed.csv")
+    assert header == [*COLUMNS, "submovements"]
+    missed = [r["reached"] == "false" for r in plain]
+    assert any(missed) and all(r["reached"] == "true" for r in fixed)
+    assert [int(r["submovements"]) > 0 for r in fixed] == missed
+    for a, b in zip(plain, fixed, strict=True):
+        if a["reached"] == "true":  # a finger that reached holds still
+            assert [a[c] for c in COLUMNS] == [b[c] for c in COLUMNS]
+
+
 def test_urdf_override_must_be_the_trained_file(checkpoint, targets_csv, tmp_path):
     out = tmp_path / "o.csv"
     same = tmp_path / "copy.urdf"
@@ -202,6 +222,9 @@ def _bad_inputs(tmp: Path, checkpoint: Path, targets_csv: Path) -> dict:
         "direct without checkpoint": ([*good], "--checkpoint: required"),
         "bad controller": ([*ck, *good, "--controller", "jacobian"], "invalid choice"),
         "unknown option": ([*ck, *good, "--speed", "3"], "unrecognized arguments"),
+        "submovements: negative": ([*ck, *good, "--submovements", "-1"], "--submovements: expected an integer >= 0"),
+        "submovements: perturbed": ([*ck, *good, "--submovements", "1", "--delay", "50"],
+                                    "--submovements: expected 0 with a perturbation"),
     }
 
 
@@ -210,7 +233,7 @@ BAD_NAMES = [
     "not a cortex_ik checkpoint", "checkpoint that runs code", "missing urdf", "missing targets", "empty csv",
     "header only", "missing column", "non-numeric cell", "NaN cell", "inf cell", "short row", "binary targets",
     "start: 3 angles", "start: text", "start: NaN", "start: outside limits", "direct without checkpoint",
-    "bad controller", "unknown option",
+    "bad controller", "unknown option", "submovements: negative", "submovements: perturbed",
 ]
 
 
