@@ -79,14 +79,23 @@ def learned_forward_model(gain: torch.Tensor) -> torch.Tensor:
     """A = G⁺ = (GᵀG)⁻¹Gᵀ, (..., 3, n), of a learned map G (..., n, 3).
 
     A ridge of machine-epsilon size relative to GᵀG keeps a rank-deficient G (an untrained network's G = 0)
-    finite: A = 0, and every plan built on it is then 0 too.
+    finite: A = 0, and every plan built on it is then 0 too. Where the factorisation still meets an exact zero
+    pivot (a finger of fewer than three joints, whose GᵀG has rank < 3, can round to one), that item's A is
+    ``torch.linalg.pinv(G)``, the same G⁺ computed by SVD; every other item is untouched.
     """
     gt = gain.transpose(-1, -2)  # (..., 3, n)
     gtg = gt @ gain  # (..., 3, 3)
     eye = torch.eye(3, dtype=gain.dtype, device=gain.device)
     scale = gtg.diagonal(dim1=-2, dim2=-1).mean(-1)[..., None, None]
     ridge = torch.finfo(gain.dtype).eps * scale + torch.finfo(gain.dtype).tiny
-    return torch.linalg.solve(gtg + ridge * eye, gt)
+    if torch.compiler.is_compiling():
+        return torch.linalg.solve(gtg + ridge * eye, gt)
+    model, info = torch.linalg.solve_ex(gtg + ridge * eye, gt)
+    failed = info != 0  # (...,) one host sync; the eager loop pays one per step anyway
+    if bool(failed.any()):
+        model = model.clone()
+        model[failed] = torch.linalg.pinv(gain[failed])
+    return model
 
 
 class DirectController:

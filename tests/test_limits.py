@@ -194,3 +194,20 @@ def test_the_reaching_loop_and_training_take_the_limit_method(finger64, tmp_path
         BabbleConfig(limit_method="mixed").validate()
     trainer = Trainer(BabbleConfig(movements=200, eval_points=1, n_basis=8, limit_method="replan"))
     assert trainer.evaluator.settings.limit_method == "replan"
+
+
+def test_the_map_forward_model_of_a_one_joint_finger_is_its_pseudoinverse():
+    """G⁺ of a rank-1 G (a 1-joint finger padded to 2 slots, as the Inspire index finger's learned map) whose 3×3
+    normal matrix rounds to an exact zero pivot: the item falls back to pinv, the others are bit for bit the solve."""
+    from cortex_ik.controllers import learned_forward_model
+
+    bad = torch.tensor([[-6.161264624268936, 5.242160873968237, 0.18298717159324895], [0.0, 0.0, 0.0]],
+                       dtype=torch.float64)
+    gt = bad.T
+    ridge = torch.finfo(torch.float64).eps * (gt @ bad).diagonal().mean() + torch.finfo(torch.float64).tiny
+    assert int(torch.linalg.solve_ex(gt @ bad + ridge * torch.eye(3, dtype=torch.float64), gt)[1]) != 0
+    good = torch.randn(3, 3, generator=torch.Generator().manual_seed(0), dtype=torch.float64)[:2]
+    out = learned_forward_model(torch.stack([bad, good]))
+    torch.testing.assert_close(out[0], torch.linalg.pinv(bad), rtol=0, atol=1e-15)
+    assert torch.equal(out[1], learned_forward_model(good[None])[0])
+    assert bool(torch.isfinite(out).all())
