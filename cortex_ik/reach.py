@@ -58,6 +58,7 @@ __all__ = [
     "GO_GAIN",
     "GO_RISE",
     "POSTURE_MEMORY",
+    "SUBMOVEMENT_MARGIN",
     "posture_memory",
 ]
 
@@ -71,6 +72,11 @@ GO_RISE = 0.2
 #: Postures per finger in the posture memory corrective submovements start from (:func:`posture_memory`).
 POSTURE_MEMORY = 2048
 _MEMORY_SEED = 2011
+#: The widening of the second half of the corrective submovements' memory (:func:`posture_memory`): about a quarter of
+#: each joint's values on a limit. A target that needs two joints on their limits (the workspace's edges) is then
+#: reached from a remembered posture already on them, where from inside the box the loop stopped on the same limits
+#: millimetres away (Allegro and LEAP index fingers, eval/starts.py's random start 3).
+SUBMOVEMENT_MARGIN = 0.15
 _NEAREST_CHUNK = 256  # targets per nearest-neighbour search (a (F, chunk, M) distance matrix)
 
 
@@ -452,21 +458,36 @@ def rollout(plant, controller, target: torch.Tensor, q: torch.Tensor, settings: 
     return qs, xs, steps, peak, target
 
 
-def posture_memory(plant, size: int = POSTURE_MEMORY) -> tuple[torch.Tensor, torch.Tensor]:
+def posture_memory(plant, size: int = POSTURE_MEMORY, *, margin: float = 0.0,
+                   seed: int = _MEMORY_SEED) -> tuple[torch.Tensor, torch.Tensor]:
     """A memory of postures and where they put the fingertips: (M, *C, n) postures spread over every finger's joint
     box (a scrambled Sobol sample, seeded, the same on every call) and their (M, *C, 3) fingertips, metres.
 
-    Babbling visits postures like these and sees where the fingertip goes; :func:`reach`'s corrective submovements
-    start from the remembered posture whose fingertip lay nearest the target. :class:`cortex_ik.ik.DirectIK`'s
-    restarts start from the same table.
+    Babbling visits postures like these and sees where the fingertip goes. :class:`cortex_ik.ik.DirectIK`'s
+    restarts start from the default table. ``margin`` > 0 draws over the box widened by that fraction of each range
+    at both ends and clamps to the limits, so a share 2·margin/(1 + 2·margin) of each joint's values lies on a limit
+    (and some postures on two or more limits at once, the edges of the workspace): :func:`reach`'s corrective
+    submovements remember both kinds (:data:`SUBMOVEMENT_MARGIN`).
     """
     check_int("size", size)
+    check_positive("margin", margin, allow_zero=True)
     lower, upper = plant.lower, plant.upper
     with torch.no_grad():
-        u = torch.quasirandom.SobolEngine(lower.numel(), scramble=True, seed=_MEMORY_SEED).draw(
+        u = torch.quasirandom.SobolEngine(lower.numel(), scramble=True, seed=seed).draw(
             size, dtype=torch.float64).to(dtype=lower.dtype, device=lower.device)
-        postures = lower + (upper - lower) * u.reshape(size, *lower.shape)
+        u = u.reshape(size, *lower.shape)
+        if margin:
+            postures = plant.clamp(lower - margin * (upper - lower) + (1 + 2 * margin) * (upper - lower) * u)
+        else:
+            postures = lower + (upper - lower) * u
         return postures, plant._fk(postures)
+
+
+def _submovement_memory(plant) -> tuple[torch.Tensor, torch.Tensor]:
+    """The postures corrective submovements start from: the default table and as many with joints on their limits."""
+    inside = posture_memory(plant)
+    edges = posture_memory(plant, margin=SUBMOVEMENT_MARGIN, seed=_MEMORY_SEED + 1)
+    return torch.cat([inside[0], edges[0]]), torch.cat([inside[1], edges[1]])
 
 
 def _nearest_postures(memory, target: torch.Tensor, k: int) -> torch.Tensor:
@@ -498,7 +519,6 @@ def _corrective(plant, controller, target, q, steps, peak, settings: ReachSettin
                 qs: list, xs: list):
     """Up to ``submovements`` corrective submovements of each finger the movement left farther than ``tol_mm`` from
     its target (:func:`reach`); returns the final ``(q, steps, peak, made)``, appending the trajectory to qs, xs."""
-    memory = posture_memory(plant)
     x = plant._fk(q)
     made = torch.zeros_like(steps)
     seeds = None
@@ -508,7 +528,7 @@ def _corrective(plant, controller, target, q, steps, peak, settings: ReachSettin
         if rows.numel() == 0:
             break
         if seeds is None:  # the nearest remembered postures of every target, the k-th for the k-th submovement
-            seeds = _nearest_postures(memory, target, submovements)
+            seeds = _nearest_postures(_submovement_memory(plant), target, submovements)
         if k >= seeds.shape[0]:
             break
         m = miss[rows][..., None]  # (b, *C, 1)
@@ -552,9 +572,10 @@ def reach(plant, controller, target, q0=None, *, settings: ReachSettings | None 
         submovements: corrective submovements (closed loop only, without perturbations; default 0). A finger whose
             movement ends farther than ``tol_mm`` from its target (stopped against a joint limit short of a
             reachable target, or crawling where the map's gain is small) moves again: in joint space to the
-            remembered posture whose fingertip lay nearest the target (:func:`posture_memory`; the next nearest at
-            the next submovement), then closes the loop from there. The finger ends where its last movement put it;
-            fingers within ``tol_mm`` hold still, bit for bit. The trajectory goes on through the submovements.
+            remembered posture whose fingertip lay nearest the target (:func:`posture_memory`: 2 × 2,048 postures
+            per finger, half of them with joints on their limits; the next nearest at the next submovement), then
+            closes the loop from there. The finger ends where its last movement put it; fingers within ``tol_mm``
+            hold still, bit for bit. The trajectory goes on through the submovements.
         **options: fields of :class:`ReachSettings` to replace (``dt=0.002``, ``limit_aware=False``, ...).
             With ``limit_aware`` (default) the controller is wrapped in :class:`cortex_ik.limits.LimitAware`, so
             joints blocked at a limit do not stall the others; away from the limits the movement is bit for bit

@@ -208,3 +208,23 @@ def test_submovements_need_a_closed_loop_without_perturbations(finger64, targets
     with pytest.raises(ValueError, match="submovements: expected 0 here .perturbations"):
         reach(finger64, PinvController(finger64), targets, perturbations=[Clamp("FFJ3")],
               submovements=1)
+
+
+def test_posture_memory_inside_and_on_the_limits(finger64):
+    from cortex_ik.reach import posture_memory
+
+    inside, tips = posture_memory(finger64, 512)
+    again, _ = posture_memory(finger64, 512)
+    assert torch.equal(inside, again)  # seeded: the same table every call
+    assert inside.shape == (512, 4) and tips.shape == (512, 3)
+    torch.testing.assert_close(tips, finger64.fk(inside))
+    on_limit = (inside == finger64.lower) | (inside == finger64.upper)
+    assert not bool(on_limit.any()) and bool((inside > finger64.lower).all() and (inside < finger64.upper).all())
+    edges, _ = posture_memory(finger64, 512, margin=0.15, seed=7)
+    on_limit = (edges == finger64.lower) | (edges == finger64.upper)
+    assert bool((edges >= finger64.lower).all() and (edges <= finger64.upper).all())
+    share = on_limit.double().mean(0)  # per joint: 0.3 / 1.3 of the widened box lies beyond a limit
+    assert bool(((share - 0.3 / 1.3).abs() < 0.05).all()), share
+    assert bool((on_limit.sum(-1) >= 2).any())  # postures on two limits at once: the workspace's edges
+    with pytest.raises(ValueError, match="margin"):
+        posture_memory(finger64, 16, margin=-0.1)
