@@ -229,6 +229,14 @@ def check_targets(plant, target, q0, *, dtype=None, device=None) -> tuple[torch.
     return target, plant.clamp(q0.expand(batch, *item, n)), single
 
 
+def _planned_speed(settings: ReachSettings, like: torch.Tensor) -> torch.Tensor:
+    """(T,) ṡ(t) = g(t) / ∫g of a movement planned once (``open_loop_duration`` long, dt steps): the GO signal
+    normalised to integrate to 1, so a planned path of length 1 is covered exactly (open loop, joint-space moves)."""
+    times = torch.arange(settings.n_steps(True), dtype=like.dtype, device=like.device) * settings.dt
+    rate = go_signal(times, g0=settings.g0, beta=settings.beta)
+    return rate / (rate.sum() * settings.dt)
+
+
 def _rate_fn(plant, controller, settings: ReachSettings):
     """(q, command, lower, upper) → joint rate (..., n), through :class:`~cortex_ik.limits.LimitAware` if asked for."""
     if hasattr(controller, "rate"):
@@ -368,9 +376,7 @@ def rollout(plant, controller, target: torch.Tensor, q: torch.Tensor, settings: 
     else:
         n_open = n_steps = settings.n_steps(open_loop)
     if mixed or open_loop:
-        times = torch.arange(n_open, dtype=q.dtype, device=q.device) * dt
-        rate = go_signal(times, g0=settings.g0, beta=settings.beta)
-        rate = rate / (rate.sum() * dt)  # ṡ(t), integrates to 1 over the movement
+        rate = _planned_speed(settings, q)  # ṡ(t), integrates to 1 over the movement
         direction = target - x  # (B, *C, 3)
     active = torch.ones_like(q[..., :1])  # (B, *C, 1): 1 while moving, 0 once settled
     steps = torch.zeros(q.shape[:-1], dtype=torch.long, device=q.device)
@@ -503,23 +509,22 @@ def _nearest_postures(memory, target: torch.Tensor, k: int) -> torch.Tensor:
     return postures[index, torch.arange(n_f, device=postures.device)].reshape(index.shape[0], *target.shape[:-1], -1)
 
 
-def _posture_move(q_from: torch.Tensor, q_to: torch.Tensor, settings: ReachSettings) -> list[torch.Tensor]:
-    """The postures of a GO-gated movement in joint space from ``q_from`` to ``q_to`` (VITE's own, joint-space form),
-    ``settings.open_loop_duration`` long: θ(t) = θ₀ + (θ₁ − θ₀) s(t), s the normalised integral of the GO signal, so
-    the speed is bell-shaped and every posture lies on the segment (inside the joint box, which is convex)."""
-    n = settings.n_steps(True)
-    times = torch.arange(1, n + 1, dtype=q_from.dtype, device=q_from.device) * settings.dt
-    g = go_signal(torch.cat([times.new_zeros(1), times]), g0=settings.g0, beta=settings.beta)
-    s = torch.cumsum(g[:-1], 0) / g[:-1].sum()  # s(t_k), 0 < s ≤ 1, s(end) = 1
-    delta = q_to - q_from
-    return [q_from + delta * s[k] for k in range(n - 1)] + [q_to.clone()]
+def _posture_move(q_from: torch.Tensor, q_to: torch.Tensor, settings: ReachSettings) -> torch.Tensor:
+    """(T, *q.shape) the postures of a GO-gated movement in joint space from ``q_from`` to ``q_to`` (VITE's own,
+    joint-space form), planned as an open-loop one: θ(t) = θ₀ + (θ₁ − θ₀) s(t), s = ∫ṡ, so the speed is bell-shaped
+    and every posture lies on the segment (inside the joint box, which is convex); the last is ``q_to`` exactly."""
+    s = torch.cumsum(_planned_speed(settings, q_from), 0) * settings.dt  # (T,) s(t_k), rising to 1
+    path = q_from + (q_to - q_from) * s.reshape(-1, *[1] * q_from.ndim)
+    path[-1] = q_to
+    return path
 
 
 def _corrective(plant, controller, target, q, steps, peak, settings: ReachSettings, submovements: int,
                 qs: list, xs: list):
     """Up to ``submovements`` corrective submovements of each finger the movement left farther than ``tol_mm`` from
-    its target (:func:`reach`); returns the final ``(q, steps, peak, made)``, appending the trajectory to qs, xs."""
-    x = plant._fk(q)
+    its target (:func:`reach`); returns the final ``(q, steps, peak, made)``, appending the trajectory to qs, xs
+    (``q``: the movement's last posture, ``xs[-1]`` its fingertips)."""
+    x = xs[-1]
     made = torch.zeros_like(steps)
     seeds = None
     for k in range(submovements):
@@ -533,16 +538,17 @@ def _corrective(plant, controller, target, q, steps, peak, settings: ReachSettin
             break
         m = miss[rows][..., None]  # (b, *C, 1)
         start, goal = q[rows], torch.where(m, seeds[k][rows], q[rows])
-        path = _posture_move(start, goal, settings)
-        sub_q, _, sub_steps, sub_peak, _ = rollout(plant, controller, target[rows], goal, settings)
+        path = _posture_move(start, goal, settings)  # (T, b, *C, n)
+        path_x = plant._fk(path.reshape(-1, *path.shape[2:])).reshape(*path.shape[:-1], 3)  # one batched call
+        sub_q, sub_x, sub_steps, sub_peak, _ = rollout(plant, controller, target[rows], goal, settings)
         # A finger within tol_mm already holds still: its slots keep their posture, bit for bit.
-        for frame in path + sub_q[1:]:
-            q = q.index_copy(0, rows, torch.where(m, frame, q[rows]))
+        for frame_q, frame_x in zip([*path, *sub_q[1:]], [*path_x, *sub_x[1:]], strict=True):
+            q = q.index_copy(0, rows, torch.where(m, frame_q, q[rows]))
+            x = x.index_copy(0, rows, torch.where(m, frame_x, x[rows]))
             qs.append(q)
-            xs.append(plant._fk(q))
-        x = xs[-1]
+            xs.append(x)
         miss_rows = m[..., 0]
-        moved = torch.stack([start, *path])
+        moved = torch.cat([start[None], path])
         move_peak = (moved[1:] - moved[:-1]).abs().amax(-1).amax(0) / settings.dt  # (b, *C)
         steps = steps.index_copy(0, rows, steps[rows] + torch.where(miss_rows, len(path) + sub_steps, 0))
         peak = peak.index_copy(0, rows, torch.where(miss_rows, torch.maximum(peak[rows],
