@@ -95,10 +95,13 @@ def test_a_format_1_checkpoint_still_loads(tmp_path):
     assert layer(torch.tensor([0.033, -0.05, 0.14], dtype=torch.float64)).shape == (4,)
 
 
-def test_the_shadow_hand_trains_every_finger_and_logs_each(tmp_path):
+def test_the_shadow_hand_trains_every_finger_and_logs_each(tmp_path, capsys):
     out = tmp_path / "hand"
     assert babble_script.cli(["--urdf", str(SHADOW_HAND_URDF), "--movements", "600", "--eval-points", "2",
                               "--n-basis", "16", "--out", str(out), "--no-progress"]) == 0
+    printed = capsys.readouterr().out
+    assert "rh_thtip" in printed  # the per-finger table
+    assert "forward model" not in printed  # babbled only to plan with, so not measured: no empty table heading
     metrics = json.loads((out / "metrics.json").read_text())
     tips = ["rh_fftip", "rh_mftip", "rh_rftip", "rh_lftip", "rh_thtip"]
     assert list(metrics["fingers"]) == tips

@@ -311,14 +311,13 @@ def main(argv: list[str] | None = None) -> int:
     f = summary["final"]
     print(f"final: reach {f['reach_error_mm_mean']:.4f} mm (max {f['reach_error_mm_max']:.4f}), open loop "
           f"{f['open_loop_error_mm_mean']:.3f} mm, inverse error ||JG-I|| {f['inverse_error']:.3f}")
-    if trainer.forward_net is not None:
+    measured = {tip: row["final"]["forward"] for tip, row in summary["fingers"].items() if "forward" in row["final"]}
+    if measured:  # a forward model babbled only to plan with (a hand's default) is not measured: no table
         print("forward model (babbled alongside, its damped inverse as the controller): closed loop / open loop (mm), "
               "||JG-I||")
-        for tip, row in summary["fingers"].items():
-            fw = row["final"].get("forward", {})
-            if fw:
-                print(f"  {tip:<10} {fw['reach_error_mm_mean']:.4f}  {fw['open_loop_error_mm_mean']:.3f}  "
-                      f"{fw['inverse_error']:.3f}")
+        for tip, fw in measured.items():
+            print(f"  {tip:<10} {fw['reach_error_mm_mean']:.4f}  {fw['open_loop_error_mm_mean']:.3f}  "
+                  f"{fw['inverse_error']:.3f}")
     if trainer.plant is not None:
         t = summary["timing"]
         print(f"{trainer.plant.kind} plant: per finger, final closed loop mean / max, 1 s later, open loop (mm)")
