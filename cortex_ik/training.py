@@ -89,6 +89,10 @@ class BabbleConfig:
     # K of the forward model's context field (None: n_basis if forward_model is True, else 16: a model babbled only
     # to plan with)
     forward_basis: int | None = None
+    # The forward model's relative Tikhonov weight (None: ridge, G's). The ridge is relative to the normal equations'
+    # mean diagonal, which grows with the data, so its bias does not shrink with more movements: 1e-4 takes LEAP's
+    # thumb's open loop from 0.57 to 0.35 mm, at a cost from random starts (docs/hands.md, "The forward model's ridge")
+    forward_ridge: float | None = None
 
     def resolved(self, n_fingers: int) -> BabbleConfig:
         """This config with the defaults that depend on the plant filled in (``n_fingers``: the tips trained)."""
@@ -98,7 +102,8 @@ class BabbleConfig:
         basis = self.forward_basis
         if basis is None and (self.forward_model or model == "forward"):
             basis = self.n_basis if self.forward_model else FORWARD_PLAN_BASIS
-        return replace(self, limit_method=method, limit_model=model, forward_basis=basis)
+        forward_ridge = self.ridge if self.forward_ridge is None else self.forward_ridge
+        return replace(self, limit_method=method, limit_model=model, forward_basis=basis, forward_ridge=forward_ridge)
 
     def validate(self) -> None:
         """Raise ``ValueError`` naming the first field that is out of range."""
@@ -141,7 +146,8 @@ class BabbleConfig:
         check_positive("after_s", self.after_s, allow_zero=True)
         if self.learner not in LEARNERS:
             raise ValueError(f"learner: expected one of {', '.join(LEARNERS)}, got {self.learner!r}")
-        for name in ("ridge", "width", "step_rad") + (("lr",) if self.lr is not None else ()):
+        optional = tuple(name for name in ("lr", "forward_ridge") if getattr(self, name) is not None)
+        for name in ("ridge", "width", "step_rad") + optional:
             check_positive(name, getattr(self, name))
         if not isinstance(self.dtype, str) or self.dtype not in _DTYPES:
             raise ValueError(f"dtype: expected one of {', '.join(_DTYPES)}, got {self.dtype!r}")
@@ -177,6 +183,7 @@ class BabbleConfig:
         if isinstance(data.get("tips"), list):
             data["tips"] = tuple(data["tips"])
         data = {**SAVED_BEFORE_LIMIT_PLAN, **data}
+        data.setdefault("forward_ridge", data.get("ridge", cls.ridge))  # saved before it existed: G's ridge
         cfg = cls(**data)
         cfg.validate()
         return cfg
@@ -429,7 +436,7 @@ class Trainer:
                                      output_mask=torch.ones(f, 3, dtype=torch.bool, device=device),
                                      n_basis=cfg.forward_basis or cfg.n_basis, shared_context=True, width=cfg.width,
                                      generator=torch.Generator().manual_seed(cfg.seed + 1), device=device, dtype=dtype)
-        self.forward_learner = LeastSquaresLearner(self.forward_net, ridge=cfg.ridge)
+        self.forward_learner = LeastSquaresLearner(self.forward_net, ridge=cfg.forward_ridge)
 
     def _init_plant(self, device, dtype) -> None:
         """A command plant's run: the plant, a network from sensed joints to commands, its babbler and evaluator."""

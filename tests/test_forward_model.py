@@ -2,6 +2,8 @@
 
 from __future__ import annotations
 
+from dataclasses import asdict
+
 import torch
 
 from cortex_ik.checkpoint import load_checkpoint, plant_and_net, plant_forward_net, save_checkpoint
@@ -130,9 +132,31 @@ def test_a_hand_plans_with_a_small_forward_model_by_default_and_a_finger_as_the_
     assert (measured.limit_model, measured.forward_basis) == ("forward", 8)
     off = BabbleConfig(urdf="robots/shadow_hand.urdf", forward_model=False).resolved(5)
     assert (off.limit_method, off.limit_model, off.forward_basis) == ("replan", "map", None)
-    old = {k: v for k, v in asdict(cfg).items() if k not in ("limit_method", "limit_model", "forward_basis")}
+    old = {k: v for k, v in asdict(cfg).items()
+           if k not in ("limit_method", "limit_model", "forward_basis", "forward_ridge")}
     restored = BabbleConfig.from_dict(old)
     assert (restored.limit_method, restored.limit_model) == ("project", "map")
+    assert restored.forward_ridge == restored.ridge  # its forward model was babbled with G's ridge
+
+
+def test_the_forward_model_has_its_own_ridge():
+    """The forward model is solved with ``forward_ridge``, G with ``ridge``; left out, it is G's (every run before
+    it existed, and every default); the value is saved resolved; a bad one is refused by name."""
+    import pytest
+
+    base = dict(urdf="robots/shadow_hand.urdf", movements=100, eval_points=1, n_basis=8, probe_size=8)
+    default = Trainer(BabbleConfig(**base, forward_model=True))
+    assert default.forward_learner.ridge == default.config.forward_ridge == default.config.ridge == 1e-3
+    given = Trainer(BabbleConfig(**base, forward_model=True, forward_ridge=1e-4))
+    assert given.forward_learner.ridge == 1e-4 and given.learner.ridge == 1e-3
+    assert BabbleConfig.from_dict(asdict(given.config)).forward_ridge == 1e-4
+    default.run()
+    given.run()
+    for (name, p), q in zip(default.net.named_parameters(), given.net.parameters(), strict=True):
+        assert torch.equal(p, q), name  # G and its babbling are untouched
+    assert not torch.equal(default.forward_net.w, given.forward_net.w)
+    with pytest.raises(ValueError, match="^forward_ridge: expected a finite positive number, got -1"):
+        BabbleConfig(forward_ridge=-1.0).validate()
 
 
 def test_a_hand_checkpoint_gives_back_its_plan_and_eval_reach_plans_as_training_did(tmp_path):

@@ -414,6 +414,8 @@ def test_existing_run_folder_is_not_overwritten_unless_asked(tmp_path, capsys):
         (["--limit-model", "exact"], "argument --limit-model: invalid choice"),
         (["--limit-model", "forward", "--no-forward-model"], "limit_model: 'forward' plans with the babbled forward"),
         (["--forward-basis", "0"], "forward_basis: expected a positive integer, got 0"),
+        (["--forward-ridge", "0"], "forward_ridge: expected a finite positive number, got 0"),
+        (["--resume", "EMPTY", "--forward-ridge", "1e-3"], "drop --forward-ridge"),
         (["--resume", "EMPTY", "--limit-model", "forward"], "drop --limit-model"),
         (["--resume", "EMPTY", "--limit-method", "replan"], "drop --limit-method"),
         (["--resume", "NOPE"], "--resume: no such run folder"),

@@ -50,7 +50,7 @@ RUN_FILES = (CHECKPOINT, "metrics.json", "center_out.png", "hand.png")
 RUN_OPTIONS = ("--seed", "--movements", "--batch", "--learner", "--lr", "--switch-after", "--n-basis", "--per-pair",
                "--eval-points", "--device", "--dtype", "--urdf", "--tip", "--base", "--start", "--checkpoint-every",
                "--mjcf", "--plant", "--hold", "--forward-model", "--no-forward-model", "--limit-method",
-               "--limit-model", "--forward-basis")
+               "--limit-model", "--forward-basis", "--forward-ridge")
 
 
 def build_parser() -> ArgumentParser:
@@ -94,6 +94,9 @@ def build_parser() -> ArgumentParser:
     p.add_argument("--forward-basis", type=int, default=None, metavar="K",
                    help="Gaussian units of the forward model's context field (default: --n-basis with "
                         "--forward-model, else 16: enough to plan with, and cheap to babble)")
+    p.add_argument("--forward-ridge", type=float, default=None, metavar="R",
+                   help="the forward model's relative Tikhonov weight (default: G's ridge, 1e-3; 1e-4 gives a better "
+                        "open loop, see docs/hands.md)")
     p.add_argument("--hold", type=float, default=d.hold_s, metavar="S",
                    help="command plants: seconds each babbling command is held")
     p.add_argument("--forward-model", action=argparse.BooleanOptionalAction, default=None,
@@ -182,6 +185,7 @@ def _prepare(args, argv: list[str]) -> tuple[Trainer, Path, dict | None]:
         checkpoint_every=args.checkpoint_every, plant=kind,
         model=None if model is None else str(Path(model).resolve()), hold_s=args.hold, forward_model=args.forward_model,
         limit_method=args.limit_method, limit_model=args.limit_model, forward_basis=args.forward_basis,
+        forward_ridge=args.forward_ridge,
     )
     out = args.out or Path("runs") / time.strftime("%Y%m%d-%H%M%S")
     if out.exists() and not out.is_dir():
