@@ -309,7 +309,10 @@ class LeastSquaresLearner:
         a.diagonal(dim1=-2, dim2=-1).add_((self.ridge * scale)[..., None])  # ΦᵀΦ + ridge·scale·I
         with intra_op_threads(self.threads):
             chol, info = torch.linalg.cholesky_ex(a)
-            sol = torch.cholesky_solve(self.moment, chol)  # (*F, g, X, n)
+            # L⁻ᵀ(L⁻¹ b), two triangular solves: what cholesky_solve computes, 3-4x faster for a hand's batch of
+            # factors (5 × 1152², 13 against 42 ms here)
+            sol = torch.linalg.solve_triangular(chol.mT, torch.linalg.solve_triangular(chol, self.moment, upper=False),
+                                                upper=True)  # (*F, g, X, n)
         if self.net.shared_context:
             return sol[..., 0, :, :].transpose(-1, -2)  # (*F, n, X)
         return torch.diagonal(sol, dim1=-3, dim2=-1).transpose(-1, -2)  # (*F, n, X): output i from group i
