@@ -95,8 +95,8 @@ def build_parser() -> ArgumentParser:
                    help="Gaussian units of the forward model's context field (default: --n-basis with "
                         "--forward-model, else 16: enough to plan with, and cheap to babble)")
     p.add_argument("--forward-ridge", type=float, default=None, metavar="R",
-                   help="the forward model's relative Tikhonov weight (default: G's ridge, 1e-3; 1e-4 gives a better "
-                        "open loop, see docs/hands.md)")
+                   help="the forward model's relative Tikhonov weight (default: G's ridge, 1e-3; docs/hands.md "
+                        "measures 1e-4: a better open loop, a worse closed loop from random starts)")
     p.add_argument("--hold", type=float, default=d.hold_s, metavar="S",
                    help="command plants: seconds each babbling command is held")
     p.add_argument("--forward-model", action=argparse.BooleanOptionalAction, default=None,
