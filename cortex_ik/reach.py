@@ -59,6 +59,8 @@ __all__ = [
     "GO_RISE",
     "POSTURE_MEMORY",
     "SUBMOVEMENT_MARGIN",
+    "SUBMOVEMENT_SETTLE",
+    "SUBMOVEMENT_DURATION",
     "posture_memory",
 ]
 
@@ -77,6 +79,13 @@ _MEMORY_SEED = 2011
 #: reached from a remembered posture already on them, where from inside the box the loop stopped on the same limits
 #: millimetres away (Allegro and LEAP index fingers, eval/starts.py's random start 3).
 SUBMOVEMENT_MARGIN = 0.15
+#: A corrective submovement's closed loop is a careful one: it settles only once the fingertip moves this share of
+#: ``settle_speed`` (0.1: ten times slower) and may last this many times ``max_duration``. Where the map's gain is small
+#: the loop crawls, and the plain loop's settle speed stops it short: LEAP's and Allegro's index fingers 0.0103 and
+#: 0.0100 mm from a target with the forward model (eval/starts.py, random start 3), LEAP's G up to 0.54 mm (random
+#: start 0), all reached this way.
+SUBMOVEMENT_SETTLE = 0.1
+SUBMOVEMENT_DURATION = 3.0
 _NEAREST_CHUNK = 256  # targets per nearest-neighbour search (a (F, chunk, M) distance matrix)
 
 
@@ -527,6 +536,8 @@ def _corrective(plant, controller, target, q, steps, peak, settings: ReachSettin
     x = xs[-1]
     made = torch.zeros_like(steps)
     seeds = None
+    careful = replace(settings, settle_speed=settings.settle_speed * SUBMOVEMENT_SETTLE,
+                      max_duration=settings.max_duration * SUBMOVEMENT_DURATION)
     for k in range(submovements):
         miss = (target - x).norm(dim=-1) * 1000.0 > settings.tol_mm  # (B, *C)
         rows = miss.reshape(miss.shape[0], -1).any(-1).nonzero()[:, 0]
@@ -540,7 +551,7 @@ def _corrective(plant, controller, target, q, steps, peak, settings: ReachSettin
         start, goal = q[rows], torch.where(m, seeds[k][rows], q[rows])
         path = _posture_move(start, goal, settings)  # (T, b, *C, n)
         path_x = plant._fk(path.reshape(-1, *path.shape[2:])).reshape(*path.shape[:-1], 3)  # one batched call
-        sub_q, sub_x, sub_steps, sub_peak, _ = rollout(plant, controller, target[rows], goal, settings)
+        sub_q, sub_x, sub_steps, sub_peak, _ = rollout(plant, controller, target[rows], goal, careful)
         # A finger within tol_mm already holds still: its slots keep their posture, bit for bit.
         for frame_q, frame_x in zip([*path, *sub_q[1:]], [*path_x, *sub_x[1:]], strict=True):
             q = q.index_copy(0, rows, torch.where(m, frame_q, q[rows]))
@@ -580,8 +591,10 @@ def reach(plant, controller, target, q0=None, *, settings: ReachSettings | None 
             reachable target, or crawling where the map's gain is small) moves again: in joint space to the
             remembered posture whose fingertip lay nearest the target (:func:`posture_memory`: 2 × 2,048 postures
             per finger, half of them with joints on their limits; the next nearest at the next submovement), then
-            closes the loop from there. The finger ends where its last movement put it; fingers within ``tol_mm``
-            hold still, bit for bit. The trajectory goes on through the submovements.
+            closes the loop from there, carefully: it settles at a tenth of ``settle_speed`` and may last three
+            times ``max_duration`` (:data:`SUBMOVEMENT_SETTLE`, :data:`SUBMOVEMENT_DURATION`), so a crawl where the
+            map's gain is small goes on to the target. The finger ends where its last movement put it; fingers
+            within ``tol_mm`` hold still, bit for bit. The trajectory goes on through the submovements.
         **options: fields of :class:`ReachSettings` to replace (``dt=0.002``, ``limit_aware=False``, ...).
             With ``limit_aware`` (default) the controller is wrapped in :class:`cortex_ik.limits.LimitAware`, so
             joints blocked at a limit do not stall the others; away from the limits the movement is bit for bit

@@ -228,3 +228,39 @@ def test_posture_memory_inside_and_on_the_limits(finger64):
     assert bool((on_limit.sum(-1) >= 2).any())  # postures on two limits at once: the workspace's edges
     with pytest.raises(ValueError, match="margin"):
         posture_memory(finger64, 16, margin=-0.1)
+
+
+class _Weak:
+    """The pseudoinverse at a fiftieth of its gain: the loop crawls (rate g0/50 = 0.8/s) and the plain settle speed
+    stops it about 12 µm from the target."""
+
+    name = "weak"
+
+    def __init__(self, finger):
+        self.pinv = PinvController(finger)
+
+    def __call__(self, q):
+        return 0.02 * self.pinv(q)
+
+    def forward_model(self, q, gain=None):
+        return self.pinv.forward_model(q, gain)
+
+
+def test_a_corrective_submovement_closes_its_loop_carefully(finger64, monkeypatch):
+    """A corrective submovement settles at SUBMOVEMENT_SETTLE of the settle speed and may last SUBMOVEMENT_DURATION
+    times longer, so a crawl goes on to the target; with the plain loop's settings it stops short again."""
+    import sys
+
+    reach_module = sys.modules["cortex_ik.reach"]  # the package's ``reach`` is the function
+    q0 = protocol.default_start(finger64)
+    target = finger64.fk(finger64.clamp(q0 + 0.02))[None]  # one target near the start
+    ctrl = _Weak(finger64)
+    plain = reach(finger64, ctrl, target, q0, tol_mm=0.01)
+    assert float(plain.error_mm.max()) > 0.01, "the weak loop reached: make it weaker"
+    careful = reach(finger64, ctrl, target, q0, tol_mm=0.01, submovements=1)
+    assert float(careful.error_mm.max()) <= 0.01 and int(careful.submovements.sum()) == 1
+    monkeypatch.setattr(reach_module, "SUBMOVEMENT_SETTLE", 1.0)
+    monkeypatch.setattr(reach_module, "SUBMOVEMENT_DURATION", 1.0)
+    hasty = reach(finger64, ctrl, target, q0, tol_mm=0.01, submovements=1)
+    assert float(hasty.error_mm.max()) > 0.01
+    assert len(careful.t) > len(hasty.t)
