@@ -20,7 +20,7 @@ from torch import nn
 
 from cortex_ik._validate import as_float_tensor, check_finite, check_int, check_last_dim
 
-__all__ = ["DirectNet"]
+__all__ = ["DirectNet", "PositionModel"]
 
 _SIGMA_FLOOR = 1e-4  # rad; keeps c = (θ − μ)/σ finite whatever the raw parameter does
 
@@ -376,3 +376,60 @@ class DirectNet(nn.Module):
         kind = "shared" if self.shared_context else "per-(i,j)"
         fingers = f"n_fingers={self.chain_shape[0]}, " if self.chain_shape else ""
         return f"{fingers}n_joints={self.n_joints}, n_space={self.n_space}, n_basis={self.n_basis}, context={kind}"
+
+
+class PositionModel(DirectNet):
+    """A forward model of where the fingertip is, x(θ) ≈ P(θ), whose Jacobian A(θ) = ∂P/∂θ is the forward model.
+
+    The same network as :class:`DirectNet` (equations (3)–(4), one shared context field) with one input
+    dimension and the three fingertip coordinates as outputs: P_l(θ) = Σ_k φ_k(θ) (w_lk + Σ_m c_km z_lkm), a blend
+    of local linear models of the fingertip's position. It learns from what babbling sees, the posture and the
+    fingertip there, by the same least-squares learner (``features(q, ones)`` against the seen x): K(1+n)
+    features per finger, against 3·K(1+n) for G and n·K(1+n) for a forward model of displacements (Δx ≈ A Δθ).
+    A smooth position is what such a blend fits well, and its derivative is then close to the kinematics' own
+    Jacobian; its damped inverse (:class:`~cortex_ik.controllers.ForwardModelController`) restores the large gains
+    near a singularity that a smooth G cannot have.
+
+    Calling the model returns A(θ) (..., 3, n) m/rad (a hand's (..., F, 3, W)), as a forward model of
+    displacements does, so every controller that takes a forward model takes this one; :meth:`position` gives
+    P(θ). Both are differentiable in θ and in the parameters.
+
+    Args:
+        lower, upper, joint_mask, n_basis, width, generator, device, dtype: as for :class:`DirectNet`.
+    """
+
+    def __init__(self, lower, upper, *, joint_mask=None, n_basis: int = 64, width: float = 1.0,
+                 generator: torch.Generator | None = None, device=None, dtype=None):
+        lower_t = as_float_tensor("lower", lower)
+        shape = (*lower_t.shape[:-1], 3) if lower_t.ndim == 2 else (3,)
+        outputs = torch.ones(shape, dtype=torch.bool, device=device)
+        super().__init__(lower, upper, joint_mask=joint_mask, output_mask=outputs, n_basis=n_basis, n_space=1,
+                         shared_context=True, width=width, generator=generator, device=device, dtype=dtype)
+
+    def position(self, q) -> torch.Tensor:
+        """P(θ): (..., n) joint angles, rad → (..., 3) fingertip, metres (a hand's (..., F, W) → (..., F, 3))."""
+        return super().forward(q)[..., 0]
+
+    def forward(self, q) -> torch.Tensor:
+        """A(θ) = ∂P/∂θ, (..., n) → (..., 3, n) m/rad, in closed form.
+
+        With s_km = c_km/σ_km = (θ_m − μ_km)/σ_km² and L_lk = w_lk + Σ_m c_km z_lkm the local models,
+        ∂φ_k/∂θ_m = φ_k (s̄_m − s_km) with s̄_m = Σ_k φ_k s_km, so
+
+            A_lm = Σ_k φ_k z_lkm / σ_km − Σ_k φ_k L_lk s_km + P_l s̄_m.
+        """
+        q = self._check(q)
+        phi, c = self.context(q)  # (..., *F, K), (..., *F, K, n)
+        sigma = self.sigma  # (*F, K, n)
+        s = c / sigma
+        w, z = self.w[..., 0, :], self.z[..., 0, :, :]  # (*F, 3, K), (*F, 3, K, n)
+        local = w + torch.einsum("...km,...lkm->...lk", c, z)  # (..., *F, 3, K)
+        pl = phi[..., None, :] * local  # (..., *F, 3, K): φ_k L_lk
+        pos = pl.sum(-1)  # (..., *F, 3)
+        s_bar = (phi[..., None] * s).sum(-2)  # (..., *F, n)
+        direct = torch.einsum("...k,...lkm->...lm", phi, z / sigma[..., None, :, :])  # (..., *F, 3, n)
+        return direct - pl @ s + pos[..., :, None] * s_bar[..., None, :]
+
+    def extra_repr(self) -> str:
+        fingers = f"n_fingers={self.chain_shape[0]}, " if self.chain_shape else ""
+        return f"{fingers}n_joints={self.n_joints}, n_basis={self.n_basis}, outputs=fingertip position"

@@ -28,7 +28,7 @@ import torch
 from cortex_ik import protocol
 from cortex_ik._validate import check_int, check_positive
 from cortex_ik.babbling import LEARNERS, Babbler, LeastSquaresLearner, make_learner
-from cortex_ik.direct import DirectNet
+from cortex_ik.direct import DirectNet, PositionModel
 from cortex_ik.hand import Hand
 from cortex_ik.kinematics import DEFAULT_URDF, RobotModel
 from cortex_ik.reach import REACHED_TOL_MM, DirectController, ReachSettings, reach_errors
@@ -44,6 +44,12 @@ _DTYPES = {"float32": torch.float32, "float64": torch.float64}
 LIMIT_MODELS = ("map", "forward")
 #: Gaussian units of a forward model babbled only for the limit-aware plan (:attr:`BabbleConfig.forward_basis`).
 FORWARD_PLAN_BASIS = 16
+#: What a babbled forward model learns (:attr:`BabbleConfig.forward_kind`): the fingertip's displacement per
+#: movement, Δx ≈ A(θ)Δθ, or its position, x ≈ P(θ) with A = ∂P/∂θ (:class:`cortex_ik.direct.PositionModel`).
+FORWARD_KINDS = ("displacement", "position")
+#: A position model's relative Tikhonov weight, by dtype (:attr:`BabbleConfig.forward_ridge`): its fit is a smooth
+#: function sampled without noise, so the ridge only keeps the solve well posed; float32 needs the larger one.
+POSITION_RIDGE = {"float64": 1e-7, "float32": 1e-4}
 #: The limit-aware plan of a run saved before :attr:`BabbleConfig.limit_method` and ``limit_model`` existed: G's own
 #: forward model, by projection.
 SAVED_BEFORE_LIMIT_PLAN = {"limit_method": "project", "limit_model": "map"}
@@ -86,24 +92,35 @@ class BabbleConfig:
     # evaluation; needs forward_model, which it turns on when None). None: "forward" for a URDF hand of several
     # fingers, "map" otherwise.
     limit_model: str | None = None
-    # K of the forward model's context field (None: n_basis if forward_model is True, else 16: a model babbled only
-    # to plan with)
+    # K of the forward model's context field (None: n_basis if forward_model is True or the model is a position
+    # model, else 16: a displacement model babbled only to plan with)
     forward_basis: int | None = None
-    # The forward model's relative Tikhonov weight (None: ridge, G's). The ridge is relative to the normal equations'
-    # mean diagonal, which grows with the data, so its bias does not shrink with more movements: 1e-4 takes LEAP's
-    # thumb's open loop from 0.57 to 0.35 mm, at a cost from random starts (docs/hands.md, "The forward model's ridge")
+    # The forward model's relative Tikhonov weight (None: ridge, G's; a position model's POSITION_RIDGE). The ridge
+    # is relative to the normal equations' mean diagonal, which grows with the data, so its bias does not shrink
+    # with more movements: 1e-4 takes LEAP's displacement model's thumb open loop from 0.57 to 0.35 mm, at a cost
+    # from random starts (docs/hands.md, "The forward model's ridge")
     forward_ridge: float | None = None
+    # What the forward model learns (FORWARD_KINDS): "displacement", Δx ≈ A(θ)Δθ from each movement, or
+    # "position", the fingertip where it is, x ≈ P(θ), with A = ∂P/∂θ (URDF plants: it needs the joints as the
+    # commands). None: "position" on a URDF plant, "displacement" on a command plant (and in every config saved
+    # before this field existed).
+    forward_kind: str | None = None
 
     def resolved(self, n_fingers: int) -> BabbleConfig:
         """This config with the defaults that depend on the plant filled in (``n_fingers``: the tips trained)."""
         hand = self.plant == "urdf" and n_fingers > 1
         method = self.limit_method or ("replan" if hand else "project")
         model = self.limit_model or ("forward" if hand and self.forward_model is not False else "map")
+        kind = self.forward_kind or ("position" if self.plant == "urdf" else "displacement")
         basis = self.forward_basis
         if basis is None and (self.forward_model or model == "forward"):
-            basis = self.n_basis if self.forward_model else FORWARD_PLAN_BASIS
-        forward_ridge = self.ridge if self.forward_ridge is None else self.forward_ridge
-        return replace(self, limit_method=method, limit_model=model, forward_basis=basis, forward_ridge=forward_ridge)
+            # a position model of n_basis units is cheaper to babble than a displacement model of 16
+            basis = self.n_basis if self.forward_model or kind == "position" else FORWARD_PLAN_BASIS
+        forward_ridge = self.forward_ridge
+        if forward_ridge is None:
+            forward_ridge = POSITION_RIDGE[self.dtype] if kind == "position" else self.ridge
+        return replace(self, limit_method=method, limit_model=model, forward_basis=basis, forward_ridge=forward_ridge,
+                       forward_kind=kind)
 
     def validate(self) -> None:
         """Raise ``ValueError`` naming the first field that is out of range."""
@@ -140,6 +157,11 @@ class BabbleConfig:
             raise ValueError("limit_model: 'forward' plans with the babbled forward model, but forward_model is False")
         if self.plant not in ("urdf", "mujoco", "user"):
             raise ValueError(f"plant: expected 'urdf', 'mujoco' or 'user', got {self.plant!r}")
+        if self.forward_kind is not None and self.forward_kind not in FORWARD_KINDS:
+            raise ValueError(f"forward_kind: expected one of {', '.join(FORWARD_KINDS)}, got {self.forward_kind!r}")
+        if self.forward_kind == "position" and self.plant != "urdf":
+            raise ValueError(f"forward_kind: 'position' models the fingertip over the joints it commands, which a "
+                             f"{self.plant} plant's commands are not; use 'displacement'")
         if self.plant != "urdf" and (not isinstance(self.model, str) or not self.model):
             raise ValueError(f"model: a {self.plant} plant needs its file, got {self.model!r}")
         check_positive("hold_s", self.hold_s)
@@ -184,6 +206,7 @@ class BabbleConfig:
             data["tips"] = tuple(data["tips"])
         data = {**SAVED_BEFORE_LIMIT_PLAN, **data}
         data.setdefault("forward_ridge", data.get("ridge", cls.ridge))  # saved before it existed: G's ridge
+        data.setdefault("forward_kind", "displacement")
         cfg = cls(**data)
         cfg.validate()
         return cfg
@@ -432,6 +455,12 @@ class Trainer:
         generator, so that babbling and G are the same with or without it."""
         cfg = self.config
         f = lower.shape[0]
+        if cfg.forward_kind == "position":
+            self.forward_net = PositionModel(lower, upper, joint_mask=mask, n_basis=cfg.forward_basis or cfg.n_basis,
+                                             width=cfg.width, generator=torch.Generator().manual_seed(cfg.seed + 1),
+                                             device=device, dtype=dtype)
+            self.forward_learner = LeastSquaresLearner(self.forward_net, ridge=cfg.forward_ridge)
+            return
         self.forward_net = DirectNet(lower, upper, joint_mask=mask, n_space=n_commands,
                                      output_mask=torch.ones(f, 3, dtype=torch.bool, device=device),
                                      n_basis=cfg.forward_basis or cfg.n_basis, shared_context=True, width=cfg.width,
@@ -588,7 +617,10 @@ class Trainer:
         """
         q, dq, dx = self.babbler.cycle()
         loss = self.learner.step(q, dq, dx, solve=solve)
-        if self.forward_learner is not None:  # the same movements, the other way round: Δx ≈ A(θ)Δu
+        if isinstance(self.forward_net, PositionModel):  # where the fingertip is seen: x ≈ P(θ) after the movement
+            q_seen, x_seen = self.babbler.q, self.babbler.x
+            self.forward_learner.step(q_seen, x_seen, torch.ones_like(x_seen[..., :1]), solve=False)
+        elif self.forward_learner is not None:  # the same movements, the other way round: Δx ≈ A(θ)Δu
             self.forward_learner.step(q, dx, dq, solve=False)
         if not bool(torch.isfinite(loss)):  # the divergence guard: one scalar check per update
             raise DivergenceError(
@@ -616,7 +648,10 @@ class Trainer:
         self.check_parameters()
         rec = {"movements": self.movements, "loss": self.last_loss, **self.evaluator(self.net, self.controller())}
         cfg = self.config
-        measured = cfg.forward_model or (cfg.forward_model is None and cfg.plant != "urdf")  # not one only planned with
+        # measured unless it is a displacement model babbled only to plan with (a hand's 16 units with
+        # forward_kind="displacement"): what --forward-model asks for, a command plant's, a hand's position model
+        measured = cfg.forward_model or (cfg.forward_model is None
+                                         and (cfg.plant != "urdf" or cfg.forward_kind == "position"))
         if self.forward_learner is not None and measured and self.movements >= cfg.movements:
             from cortex_ik.controllers import ForwardModelController
 

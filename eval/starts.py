@@ -46,7 +46,11 @@ def starts(hand, q0: torch.Tensor, n_random: int, seed: int) -> list[tuple[str, 
     return out
 
 
-def measure(path: Path, n_random: int, seed: int, limit_method: str = "project", submovements: int = 0) -> dict:
+CONTROLLERS = ("G", "G+A", "forward", "pinv")
+
+
+def measure(path: Path, n_random: int, seed: int, limit_method: str = "project", submovements: int = 0,
+            only: tuple[str, ...] | None = None) -> dict:
     from cortex_ik import protocol
     from cortex_ik.checkpoint import hand_and_net, hand_forward_net, plant_kind
     from cortex_ik.controllers import ForwardModelController
@@ -65,6 +69,12 @@ def measure(path: Path, n_random: int, seed: int, limit_method: str = "project",
         # G whose limit-aware plan uses the forward model (a hand's training evaluations), and A's own inverse
         controllers += [("G+A", DirectController(net, fnet)), ("forward", ForwardModelController(fnet))]
     controllers.append(("pinv", PinvController(hand)))
+    if only is not None:
+        missing = sorted(set(only) - {name for name, _ in controllers})
+        if missing:
+            raise ValueError(f"--controllers: {', '.join(missing)} need(s) a forward model, which "
+                             f"{str(path)!r} has not (train with --forward-model)")
+        controllers = [(name, ctrl) for name, ctrl in controllers if name in only]
     rows = []
     for name, start in starts(hand, q0, n_random, seed):
         if name == "start":
@@ -103,12 +113,21 @@ def main(argv: list[str] | None = None) -> int:
                    help="how the loop plans around joints blocked at a limit (cortex_ik.limits; default project)")
     p.add_argument("--submovements", type=int, default=0, metavar="N",
                    help="corrective submovements a reach may make after it ends farther than 0.01 mm (default 0)")
+    p.add_argument("--controllers", default=None, metavar="C,C",
+                   help=f"only these controllers, comma-separated, of {', '.join(CONTROLLERS)} (default: every one the "
+                        "checkpoint has)")
     p.add_argument("--json", type=Path, default=None)
     args = p.parse_args(argv)
+    only = None
+    if args.controllers is not None:
+        only = tuple(c.strip() for c in args.controllers.split(",") if c.strip())
+        bad = [c for c in only if c not in CONTROLLERS]
+        if bad or not only:
+            raise ValueError(f"--controllers: expected names from {', '.join(CONTROLLERS)}, got {args.controllers!r}")
     for name in ("random", "submovements"):
         if getattr(args, name) < 0:
             raise ValueError(f"--{name}: expected an integer >= 0, got {getattr(args, name)}")
-    result = measure(args.checkpoint, args.random, args.seed, args.limit_method, args.submovements)
+    result = measure(args.checkpoint, args.random, args.seed, args.limit_method, args.submovements, only)
     tips = result["tips"]
     print(f"{'start':<10} {'controller':<8} " + " ".join(f"{t[-12:]:>12}" for t in tips) + "   (of 18 within 0.01 mm)")
     for r in result["rows"]:

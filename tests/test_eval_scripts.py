@@ -268,6 +268,25 @@ def test_starts_reaches_from_every_start_with_each_controller(run_dir, tmp_path,
     assert "--submovements: expected an integer >= 0" in capsys.readouterr().err
 
 
+def test_starts_runs_only_the_controllers_asked_for(run_dir, tmp_path, capsys):
+    starts = load_eval("starts")
+    out = tmp_path / "starts.json"
+    path = str(run_dir / "checkpoint.pt")
+    assert starts.main(["--checkpoint", path, "--random", "0", "--controllers", "pinv", "--json", str(out)]) == 0
+    result = json.loads(out.read_text())
+    assert {r["controller"] for r in result["rows"]} == {"pinv"}
+    assert [m["controller"] for m in result["maps"]] == ["pinv"]
+    full = {(r["start"], r["controller"]): r for r in starts.measure(run_dir / "checkpoint.pt", 0, 0)["rows"]}
+    for r in result["rows"]:  # the same reach as among all of them
+        assert r == full[(r["start"], "pinv")]
+    capsys.readouterr()
+    assert starts.run_cli(starts.main, "starts.py", ["--checkpoint", path, "--controllers", "forward"]) == 2
+    err = capsys.readouterr().err.strip().splitlines()
+    assert len(err) == 1 and "--controllers: forward need(s) a forward model" in err[0]
+    assert starts.run_cli(starts.main, "starts.py", ["--checkpoint", path, "--controllers", "G,exact"]) == 2
+    assert "--controllers: expected names from G, G+A, forward, pinv, got 'G,exact'" in capsys.readouterr().err
+
+
 def test_starts_with_submovements_never_ends_farther_and_counts_them(run_dir, tmp_path, capsys):
     starts = load_eval("starts")
     path = run_dir / "checkpoint.pt"

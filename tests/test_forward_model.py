@@ -113,19 +113,25 @@ def test_planning_with_the_forward_model_uses_it_at_every_evaluation_and_resumes
         BabbleConfig(forward_basis=0).validate()
 
 
-def test_a_hand_plans_with_a_small_forward_model_by_default_and_a_finger_as_the_paper():
-    """The plant-dependent defaults: a URDF hand of several fingers re-plans with a 16-unit forward model, one finger
-    (the paper) and command plants project with G's own; --forward-model keeps --n-basis units; a saved config
-    from before these fields resumes as it was trained."""
+def test_a_hand_plans_with_a_position_model_by_default_and_a_finger_as_the_paper():
+    """The plant-dependent defaults: a URDF hand of several fingers re-plans with a forward model of where the
+    fingertip is (--n-basis units; a displacement model babbled only to plan with has 16), one finger (the paper)
+    and command plants project with G's own; --forward-model keeps --n-basis units; a saved config from before
+    these fields resumes as it was trained."""
     from dataclasses import asdict
 
+    from cortex_ik.direct import PositionModel
     from cortex_ik.training import FORWARD_PLAN_BASIS
 
     hand = Trainer(BabbleConfig(urdf="robots/shadow_hand.urdf", movements=100, eval_points=1, n_basis=8,
                                 probe_size=8))
     cfg = hand.config
-    assert (cfg.limit_method, cfg.limit_model, cfg.forward_basis) == ("replan", "forward", FORWARD_PLAN_BASIS)
-    assert hand.forward_net.n_basis == FORWARD_PLAN_BASIS and hand.evaluator.settings.limit_method == "replan"
+    assert (cfg.limit_method, cfg.limit_model, cfg.forward_basis, cfg.forward_kind) == ("replan", "forward", 8,
+                                                                                      "position")
+    assert isinstance(hand.forward_net, PositionModel) and hand.forward_net.n_basis == 8
+    assert hand.evaluator.settings.limit_method == "replan"
+    small = BabbleConfig(urdf="robots/shadow_hand.urdf", n_basis=8, forward_kind="displacement").resolved(5)
+    assert small.forward_basis == FORWARD_PLAN_BASIS
     finger = Trainer(BabbleConfig(movements=100, eval_points=1, n_basis=8, probe_size=8)).config
     assert (finger.limit_method, finger.limit_model, finger.forward_basis) == ("project", "map", None)
     measured = BabbleConfig(urdf="robots/shadow_hand.urdf", n_basis=8, forward_model=True).resolved(5)
@@ -133,10 +139,11 @@ def test_a_hand_plans_with_a_small_forward_model_by_default_and_a_finger_as_the_
     off = BabbleConfig(urdf="robots/shadow_hand.urdf", forward_model=False).resolved(5)
     assert (off.limit_method, off.limit_model, off.forward_basis) == ("replan", "map", None)
     old = {k: v for k, v in asdict(cfg).items()
-           if k not in ("limit_method", "limit_model", "forward_basis", "forward_ridge")}
+           if k not in ("limit_method", "limit_model", "forward_basis", "forward_ridge", "forward_kind")}
     restored = BabbleConfig.from_dict(old)
     assert (restored.limit_method, restored.limit_model) == ("project", "map")
     assert restored.forward_ridge == restored.ridge  # its forward model was babbled with G's ridge
+    assert restored.forward_kind == "displacement"  # and learned displacements
 
 
 def test_the_forward_model_has_its_own_ridge():
@@ -144,7 +151,10 @@ def test_the_forward_model_has_its_own_ridge():
     it existed, and every default); the value is saved resolved; a bad one is refused by name."""
     import pytest
 
-    base = dict(urdf="robots/shadow_hand.urdf", movements=100, eval_points=1, n_basis=8, probe_size=8)
+    from cortex_ik.training import POSITION_RIDGE
+
+    base = dict(urdf="robots/shadow_hand.urdf", movements=100, eval_points=1, n_basis=8, probe_size=8,
+                forward_kind="displacement")
     default = Trainer(BabbleConfig(**base, forward_model=True))
     assert default.forward_learner.ridge == default.config.forward_ridge == default.config.ridge == 1e-3
     given = Trainer(BabbleConfig(**base, forward_model=True, forward_ridge=1e-4))
@@ -155,6 +165,8 @@ def test_the_forward_model_has_its_own_ridge():
     for (name, p), q in zip(default.net.named_parameters(), given.net.parameters(), strict=True):
         assert torch.equal(p, q), name  # G and its babbling are untouched
     assert not torch.equal(default.forward_net.w, given.forward_net.w)
+    position = Trainer(BabbleConfig(**{**base, "forward_kind": "position"}, forward_model=True))
+    assert position.forward_learner.ridge == position.config.forward_ridge == POSITION_RIDGE["float64"]
     with pytest.raises(ValueError, match="^forward_ridge: expected a finite positive number, got -1"):
         BabbleConfig(forward_ridge=-1.0).validate()
 

@@ -101,7 +101,12 @@ def test_the_shadow_hand_trains_every_finger_and_logs_each(tmp_path, capsys):
                               "--n-basis", "16", "--out", str(out), "--no-progress"]) == 0
     printed = capsys.readouterr().out
     assert "rh_thtip" in printed  # the per-finger table
-    assert "forward model" not in printed  # babbled only to plan with, so not measured: no empty table heading
+    table = printed.split("forward model (babbled alongside")[1]  # the position model it plans with, measured
+    assert all(f"  {tip}" in table for tip in ("rh_fftip", "rh_mftip", "rh_rftip", "rh_lftip", "rh_thtip"))
+    assert babble_script.cli(["--urdf", str(SHADOW_HAND_URDF), "--movements", "300", "--eval-points", "1",
+                              "--n-basis", "8", "--forward-kind", "displacement", "--out", str(tmp_path / "small"),
+                              "--no-progress"]) == 0
+    assert "forward model" not in capsys.readouterr().out  # 16 units only to plan with: not measured, no heading
     metrics = json.loads((out / "metrics.json").read_text())
     tips = ["rh_fftip", "rh_mftip", "rh_rftip", "rh_lftip", "rh_thtip"]
     assert list(metrics["fingers"]) == tips

@@ -416,6 +416,8 @@ def test_existing_run_folder_is_not_overwritten_unless_asked(tmp_path, capsys):
         (["--forward-basis", "0"], "forward_basis: expected a positive integer, got 0"),
         (["--forward-ridge", "0"], "forward_ridge: expected a finite positive number, got 0"),
         (["--resume", "EMPTY", "--forward-ridge", "1e-3"], "drop --forward-ridge"),
+        (["--forward-kind", "velocity"], "argument --forward-kind: invalid choice"),
+        (["--resume", "EMPTY", "--forward-kind", "position"], "drop --forward-kind"),
         (["--resume", "EMPTY", "--limit-model", "forward"], "drop --limit-model"),
         (["--resume", "EMPTY", "--limit-method", "replan"], "drop --limit-method"),
         (["--resume", "NOPE"], "--resume: no such run folder"),

@@ -34,6 +34,7 @@ from cortex_ik.checkpoint import CheckpointWriter, load_checkpoint, resume_files
 from cortex_ik.kinematics import DEFAULT_URDF, RobotModel  # noqa: E402
 from cortex_ik.limits import METHODS as LIMIT_METHODS  # noqa: E402
 from cortex_ik.training import (  # noqa: E402
+    FORWARD_KINDS,
     LIMIT_MODELS,
     PAPER_PHASES_MM,
     BabbleConfig,
@@ -50,7 +51,7 @@ RUN_FILES = (CHECKPOINT, "metrics.json", "center_out.png", "hand.png")
 RUN_OPTIONS = ("--seed", "--movements", "--batch", "--learner", "--lr", "--switch-after", "--n-basis", "--per-pair",
                "--eval-points", "--device", "--dtype", "--urdf", "--tip", "--base", "--start", "--checkpoint-every",
                "--mjcf", "--plant", "--hold", "--forward-model", "--no-forward-model", "--limit-method",
-               "--limit-model", "--forward-basis", "--forward-ridge")
+               "--limit-model", "--forward-basis", "--forward-ridge", "--forward-kind")
 
 
 def build_parser() -> ArgumentParser:
@@ -92,17 +93,22 @@ def build_parser() -> ArgumentParser:
                         "(solved at every evaluation) (default: forward for a hand of several fingers, whose "
                         "little finger starts on a limit; map for one finger and command plants)")
     p.add_argument("--forward-basis", type=int, default=None, metavar="K",
-                   help="Gaussian units of the forward model's context field (default: --n-basis with "
-                        "--forward-model, else 16: enough to plan with, and cheap to babble)")
+                   help="Gaussian units of the forward model's context field (default: --n-basis, or 16 for a "
+                        "displacement model babbled only to plan with: enough for that, and cheap to babble)")
     p.add_argument("--forward-ridge", type=float, default=None, metavar="R",
-                   help="the forward model's relative Tikhonov weight (default: G's ridge, 1e-3; docs/hands.md "
-                        "measures 1e-4: a better open loop, a worse closed loop from random starts)")
+                   help="the forward model's relative Tikhonov weight (default: 1e-7 for a position model, 1e-4 "
+                        "in float32; G's ridge, 1e-3, for a displacement model, where docs/hands.md measures 1e-4: a "
+                        "better open loop, a worse closed loop from random starts)")
     p.add_argument("--hold", type=float, default=d.hold_s, metavar="S",
                    help="command plants: seconds each babbling command is held")
+    p.add_argument("--forward-kind", choices=FORWARD_KINDS, default=None,
+                   help="what the forward model learns: each movement's displacement (dx = A dq) or where the "
+                        "fingertip is (x = P(q), A = dP/dq; URDF plants) (default: position on a URDF plant, "
+                        "displacement on a command plant; docs/hands.md)")
     p.add_argument("--forward-model", action=argparse.BooleanOptionalAction, default=None,
                    help="babble a forward model alongside G (--n-basis units) and measure its damped inverse at the "
-                        "end (default: on for command plants, off for a URDF; a URDF hand still babbles a small one "
-                        "to plan with, see --limit-model; --no-forward-model turns that off too)")
+                        "end (default: on for command plants, off for a URDF; a URDF hand still babbles one to plan "
+                        "with, see --limit-model, and measures it; --no-forward-model turns that off too)")
     p.add_argument("--tip", default=None, metavar="T1,T2,...",
                    help="tip links, comma-separated (default: the Shadow fingertips the URDF has)")
     p.add_argument("--base", default=None, metavar="LINK",
@@ -185,7 +191,7 @@ def _prepare(args, argv: list[str]) -> tuple[Trainer, Path, dict | None]:
         checkpoint_every=args.checkpoint_every, plant=kind,
         model=None if model is None else str(Path(model).resolve()), hold_s=args.hold, forward_model=args.forward_model,
         limit_method=args.limit_method, limit_model=args.limit_model, forward_basis=args.forward_basis,
-        forward_ridge=args.forward_ridge,
+        forward_ridge=args.forward_ridge, forward_kind=args.forward_kind,
     )
     out = args.out or Path("runs") / time.strftime("%Y%m%d-%H%M%S")
     if out.exists() and not out.is_dir():
@@ -316,7 +322,7 @@ def main(argv: list[str] | None = None) -> int:
     print(f"final: reach {f['reach_error_mm_mean']:.4f} mm (max {f['reach_error_mm_max']:.4f}), open loop "
           f"{f['open_loop_error_mm_mean']:.3f} mm, inverse error ||JG-I|| {f['inverse_error']:.3f}")
     measured = {tip: row["final"]["forward"] for tip, row in summary["fingers"].items() if "forward" in row["final"]}
-    if measured:  # a forward model babbled only to plan with (a hand's default) is not measured: no table
+    if measured:  # a displacement model babbled only to plan with is not measured: no table
         print("forward model (babbled alongside, its damped inverse as the controller): closed loop / open loop (mm), "
               "||JG-I||")
         for tip, fw in measured.items():
