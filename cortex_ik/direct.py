@@ -416,8 +416,52 @@ class PositionModel(DirectNet):
         With s_km = c_km/σ_km = (θ_m − μ_km)/σ_km² and L_lk = w_lk + Σ_m c_km z_lkm the local models,
         ∂φ_k/∂θ_m = φ_k (s̄_m − s_km) with s̄_m = Σ_k φ_k s_km, so
 
-            A_lm = Σ_k φ_k z_lkm / σ_km − Σ_k φ_k L_lk s_km + P_l s̄_m.
+            A_lm = Σ_k φ_k z_lkm / σ_km − Σ_k φ_k L_lk s_km + P_l s̄_m,
+
+        evaluated as batched (F, B, K) × (F, K, ·) products over the fingers, as :meth:`DirectNet._g_factored`
+        evaluates equation (3) (s_km is linear in θ_m, so its sums split into θ_m Σ_k (·)/σ_km² − Σ_k (·) μ_km/σ_km²).
         """
+        q = self._check(q)
+        n = self.n_joints
+        quad, mu2, a_lk, phi_side, zs_m, s_cat = self._jacobian_factors()
+        n_f, k = quad.shape[0], self.n_basis
+        lead = q.shape[: q.ndim - 1 - len(self.chain_shape)]
+        qf = q.reshape(-1, n_f, n).transpose(0, 1)  # (F, B, n)
+        b = qf.shape[1]
+        phi = torch.softmax(-0.5 * (torch.cat([qf * qf, qf], dim=-1) @ quad + mu2), dim=-1)  # (F, B, K)
+        sums = phi @ phi_side  # (F, B, 3n + 2n): Σ_k φ_k z_lkm/σ_km, then Σ_k φ_k (1/σ², μ/σ²)_km
+        direct = sums[..., : 3 * n].reshape(n_f, b, n, 3).transpose(-1, -2)  # (F, B, 3, n)
+        bar = sums[..., 3 * n:]  # (F, B, 2n)
+        local = a_lk + (qf @ zs_m).reshape(n_f, b, 3, k)  # (F, B, 3, K): L_lk
+        pl = phi[:, :, None, :] * local  # φ_k L_lk
+        pos = pl.sum(-1)  # (F, B, 3)
+        moments = (pl.reshape(n_f, b * 3, k) @ s_cat).reshape(n_f, b, 3, 2 * n)  # Σ_k φ_k L_lk (1/σ², μ/σ²)_km
+        spread = qf[..., None, :] * moments[..., :n] - moments[..., n:]  # Σ_k φ_k L_lk s_km
+        s_bar = qf * bar[..., :n] - bar[..., n:]  # (F, B, n): Σ_k φ_k s_km
+        jac = direct - spread + pos[..., :, None] * s_bar[..., None, :]  # (F, B, 3, n)
+        return jac.transpose(0, 1).reshape(*lead, *self.chain_shape, 3, n)
+
+    def _jacobian_factors(self) -> tuple[torch.Tensor, ...]:
+        """The parameter side of :meth:`forward`: :meth:`_factors` and three more, laid out for its products
+        (cached like them while no gradient is recorded and no parameter has changed)."""
+        params = (self.mu, self.raw_sigma, self.w, self.z)
+        key = tuple((p.data_ptr(), p._version) for p in params)
+        caching = not torch.is_grad_enabled() and not torch.compiler.is_compiling()
+        if caching and getattr(self, "_jacobian_cache", (None,))[0] == key:
+            return self._jacobian_cache[1]
+        inv2_t, mu_inv2_t, mu2, a_t, zs_p = self._factors()
+        n_f, k, n = inv2_t.shape[0], self.n_basis, self.n_joints
+        zs_m = zs_p.reshape(n_f, k, n, 3).permute(0, 2, 3, 1).reshape(n_f, n, 3 * k)  # (F, n, 3·K): z_lkm/σ_km
+        s_cat = torch.cat([inv2_t, mu_inv2_t], dim=-2).mT.contiguous()  # (F, K, 2n): 1/σ², μ/σ²
+        factors = (torch.cat([inv2_t, -2.0 * mu_inv2_t], dim=-2),  # (F, 2n, K): [θ², θ] → Σ_m (θ² − 2θμ)/σ²
+                   mu2, a_t.mT[:, None].contiguous(),  # (F, 1, 3, K) a_lk
+                   torch.cat([zs_p, s_cat], dim=-1), zs_m, s_cat)  # (F, K, 3n + 2n)
+        if caching:
+            self._jacobian_cache = (key, factors)
+        return factors
+
+    def _jacobian_direct(self, q) -> torch.Tensor:
+        """:meth:`forward` from the context field as written (the reference the factored form is tested against)."""
         q = self._check(q)
         phi, c = self.context(q)  # (..., *F, K), (..., *F, K, n)
         sigma = self.sigma  # (*F, K, n)
@@ -425,10 +469,9 @@ class PositionModel(DirectNet):
         w, z = self.w[..., 0, :], self.z[..., 0, :, :]  # (*F, 3, K), (*F, 3, K, n)
         local = w + torch.einsum("...km,...lkm->...lk", c, z)  # (..., *F, 3, K)
         pl = phi[..., None, :] * local  # (..., *F, 3, K): φ_k L_lk
-        pos = pl.sum(-1)  # (..., *F, 3)
         s_bar = (phi[..., None] * s).sum(-2)  # (..., *F, n)
         direct = torch.einsum("...k,...lkm->...lm", phi, z / sigma[..., None, :, :])  # (..., *F, 3, n)
-        return direct - pl @ s + pos[..., :, None] * s_bar[..., None, :]
+        return direct - pl @ s + pl.sum(-1)[..., :, None] * s_bar[..., None, :]
 
     def extra_repr(self) -> str:
         fingers = f"n_fingers={self.chain_shape[0]}, " if self.chain_shape else ""

@@ -34,6 +34,7 @@ def test_the_jacobian_is_the_derivative_of_the_position_for_a_finger_and_a_padde
     q = torch.rand(5, 4, dtype=F64, generator=torch.Generator().manual_seed(3)) * 1.2
     jac = torch.autograd.functional.jacobian(lambda x: finger.position(x).sum(0), q)  # (3, 5, 4)
     torch.testing.assert_close(finger(q), jac.permute(1, 0, 2), rtol=0, atol=1e-12)
+    torch.testing.assert_close(finger(q), finger._jacobian_direct(q), rtol=0, atol=1e-12)  # factored = as written
     assert finger(q).shape == (5, 3, 4) and finger.position(q).shape == (5, 3)
 
     lower = torch.tensor([[-0.3, 0.0, 0.0], [-1.0, 0.0, 0.0]], dtype=F64)
@@ -44,6 +45,7 @@ def test_the_jacobian_is_the_derivative_of_the_position_for_a_finger_and_a_padde
     jac = torch.autograd.functional.jacobian(lambda x: hand.position(x).sum(0), qh)  # (F, 3, B, F, W)
     ref = torch.stack([jac[f, :, :, f, :] for f in range(2)], 1).permute(2, 1, 0, 3)  # (B, F, 3, W)
     torch.testing.assert_close(hand(qh), ref, rtol=0, atol=1e-12)
+    torch.testing.assert_close(hand(qh[:, None]), hand._jacobian_direct(qh[:, None]), rtol=0, atol=1e-12)
     assert bool((hand(qh)[:, 0, :, 2] == 0).all())  # a padded joint moves no fingertip
 
 
