@@ -63,6 +63,23 @@ PROJECTION_DAMPING_M = 1e-4
 LIMIT_TOL_RAD = 1e-9
 
 
+def _solve(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
+    """a⁻¹ b for (..., 3, 3) a; an item whose a is singular in floating point gets pinv(a) b instead.
+
+    A learned map G whose gains are vanishingly small (an untrained or degenerate network) has a forward model
+    G⁺ so large that the ε² damping of the projection no longer counts beside (AS)(AS)ᵀ; where that matrix then
+    has rank < 3 the solve meets an exact zero pivot, and the pseudoinverse gives the same projection finitely.
+    """
+    if torch.compiler.is_compiling():
+        return torch.linalg.solve(a, b)
+    out, info = torch.linalg.solve_ex(a, b)
+    failed = info != 0  # (...,) one host sync, in a step that already made one
+    if bool(failed.any()):
+        out = out.clone()
+        out[failed] = torch.linalg.pinv(a[failed]) @ b[failed]
+    return out
+
+
 def _speed_scale(dq: torch.Tensor, plain: torch.Tensor) -> torch.Tensor:
     """min(1, ‖plain‖/‖dq‖), (..., 1), from squared norms, with a finite gradient where it is 1."""
     tiny = torch.finfo(dq.dtype).tiny
@@ -130,7 +147,7 @@ class LimitAware:
         masked = model * s[..., None, :]  # (..., 3, n) A·S
         mmt = masked @ masked.transpose(-1, -2)  # (..., 3, 3)
         eye = torch.eye(3, dtype=model.dtype, device=model.device)
-        reachable = mmt @ torch.linalg.solve(mmt + PROJECTION_DAMPING_M**2 * eye, command[..., None])  # (..., 3, 1)
+        reachable = mmt @ _solve(mmt + PROJECTION_DAMPING_M**2 * eye, command[..., None])  # (..., 3, 1)
         return (gain @ reachable)[..., 0] * s
 
     def _replan(self, model, free, command) -> torch.Tensor:

@@ -211,3 +211,24 @@ def test_the_map_forward_model_of_a_one_joint_finger_is_its_pseudoinverse():
     torch.testing.assert_close(out[0], torch.linalg.pinv(bad), rtol=0, atol=1e-15)
     assert torch.equal(out[1], learned_forward_model(good[None])[0])
     assert bool(torch.isfinite(out).all())
+
+
+def test_a_vanishingly_small_map_gives_a_finite_projection_not_a_singular_solve(finger64):
+    """G ~ 1e-145 makes G⁺ ~ 1e144: beside (AS)(AS)ᵀ the projection's ε² damping is lost and, with one free joint,
+    the 3 × 3 solve can meet an exact zero pivot (test_properties found one). Such an item's projection comes from
+    the pseudoinverse: a finite rate, never an error; the other items are solved as before."""
+    big = torch.tensor([2.0**470, 2.0**471, 2.0**472], dtype=torch.float64)  # exact in binary: (AS)(AS)ᵀ is rank 1
+    model = torch.stack([torch.eye(3, 4, dtype=torch.float64) * 0.05, torch.eye(3, 4, dtype=torch.float64) * 0.05])
+    model[0, :, 1] = big
+    gain = torch.linalg.pinv(model)  # (2, 4, 3): item 0's entries ~1e-142
+    free = torch.tensor([[False, True, False, False], [True, True, True, True]])
+    command = torch.tensor([[-0.0013, -0.0005, -0.0036], [0.001, 0.002, -0.001]], dtype=torch.float64)
+    masked = model[:1] * free[:1, None, :].to(model.dtype)
+    with pytest.raises(RuntimeError):  # the plain solve of item 0 fails
+        torch.linalg.solve(masked @ masked.mT + 1e-8 * torch.eye(3, dtype=torch.float64), command[:1, :, None])
+    aware = LimitAware(PinvController(finger64), finger64, method="project")
+    rate = aware._project(gain, model, free, command)
+    assert bool(torch.isfinite(rate).all())
+    v = big / big.norm()
+    torch.testing.assert_close(rate[0], gain[0] @ (v * (v @ command[0])))  # the projection onto A·S's range
+    torch.testing.assert_close(rate[1], aware._project(gain[1:], model[1:], free[1:], command[1:])[0], rtol=0, atol=0)
