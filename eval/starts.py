@@ -6,11 +6,12 @@ middle of every joint's range, and from ``--random`` postures drawn uniformly wi
 from the paper's start its ±15 mm planes leave the workspace, so there the targets are reachable by construction:
 the fingertips of 18 seeded postures within ±0.3 rad of the start, clamped to the limits
 (:func:`cortex_ik.protocol.posture_targets`, as every non-Shadow finger is evaluated). Each start is reached by the
-learned map G, where the run babbled a forward model A (``--forward-model``, or a hand's small one to plan with)
+learned map G, where the run babbled a forward model A (``--forward-model``, or the one a hand plans with)
 by G planning around blocked joints with A ("G+A", as a hand's training evaluations do) and by A's damped inverse,
 and by the URDF pseudoinverse in the same loop (``--limit-method``: how they all plan around joints blocked at a
 limit), so a
-target that the exact Jacobian does not reach from there either is told apart from the map's own misses. It
+target that the exact Jacobian does not reach from there either is told apart from the map's own misses
+(``--controllers`` picks some of them). It
 prints, per start and controller, how many of each finger's 18 targets end within 0.01 mm, and the worst error;
 then each controller's map: the mean ‖J G − I‖_F over the training run's probe postures (a Sobol sample of the
 central 80 % of every joint's range, :class:`cortex_ik.training.Evaluator`) and the open-loop error from the
