@@ -22,7 +22,8 @@ checkpoint's start posture), or one number per joint in order for a single finge
 when the first value is negative). ``--urdf`` replaces the robot file recorded in the checkpoint; it must be
 the same file (its SHA-256 is checked). The pinv and dls baselines need no trained network: without
 ``--checkpoint`` they use ``--urdf`` (default the shipped finger), ``--tip`` (comma-separated for a hand) and
-``--base``.
+``--base``. ``--controller forward`` reaches with the damped inverse of the forward model the run babbled beside
+G (every hand run has one, a one-finger run with ``--forward-model``).
 
 A checkpoint of a command plant (``train/babble.py --mjcf`` or ``--plant``) re-creates its plant (the model file's
 SHA-256 is checked; ``--mjcf``/``--plant`` name a moved one) and reaches every row in it from its start state,
@@ -70,6 +71,7 @@ from cortex_ik.checkpoint import (  # noqa: E402
     load_checkpoint,
     plant_kind,
 )
+from cortex_ik.controllers import ForwardModelController  # noqa: E402
 from cortex_ik.hand import Hand  # noqa: E402
 from cortex_ik.kinematics import DEFAULT_URDF, RobotModel  # noqa: E402
 from cortex_ik.reach import DirectController, DLSController, PinvController, reach  # noqa: E402
@@ -87,9 +89,10 @@ def build_parser() -> ArgumentParser:
                    help="CSV with a header x,y,z (metres), and a tip column for a hand")
     p.add_argument("--out", type=Path, required=True, help="output CSV, one row per target")
     p.add_argument("--controller", choices=CONTROLLERS, default=None,
-                   help="the learned map G (default on a URDF), the pseudoinverse J+ or damped least squares; on a "
-                        "command plant also the learned forward model inverted (forward: its default when the run "
-                        "babbled one) and MuJoCo's own Jacobian (mujoco)")
+                   help="the learned map G (default on a URDF), the pseudoinverse J+, damped least squares, the "
+                        "learned forward model inverted (forward: a URDF hand run's, or a --forward-model run's; the "
+                        "default on a command plant that babbled one) or MuJoCo's own Jacobian (mujoco, command "
+                        "plants)")
     p.add_argument("--start", default=None, metavar="JOINT=DEG,...",
                    help="start angles by joint name, degrees (default: the checkpoint's start posture)")
     p.add_argument("--urdf", type=Path, default=None,
@@ -175,8 +178,9 @@ def load_plant_and_controller(args, ckpt: dict | None = None) -> tuple[Hand, obj
     """The hand, controller and start posture (F, W) the options ask for (float64 CPU without a checkpoint;
     ``ckpt``: the checkpoint of ``--checkpoint`` if already loaded)."""
     if args.checkpoint is None:
-        if args.controller == "direct":
-            raise ValueError("--checkpoint: required for --controller direct (pinv and dls can do without)")
+        if args.controller in ("direct", "forward"):
+            raise ValueError(f"--checkpoint: required for --controller {args.controller} (pinv and dls can do "
+                             "without)")
         urdf = args.urdf or DEFAULT_URDF
         tips = None if args.tip is None else [t.strip() for t in args.tip.split(",") if t.strip()]
         hand = Hand(urdf, tips, base=args.base, model=RobotModel(urdf), dtype=torch.float64)
@@ -190,6 +194,12 @@ def load_plant_and_controller(args, ckpt: dict | None = None) -> tuple[Hand, obj
     if args.controller == "direct":
         forward = hand_forward_net(ckpt, hand) if limit_plan(ckpt)["limit_model"] == "forward" else None
         controller = DirectController(net, forward)  # planning around limits as the run's evaluations did
+    elif args.controller == "forward":
+        forward = hand_forward_net(ckpt, hand)
+        if forward is None:
+            raise ValueError("--controller forward: this checkpoint has no forward model (a hand run babbles one; "
+                             "train a finger with --forward-model)")
+        controller = ForwardModelController(forward.eval().requires_grad_(False))
     elif args.controller == "pinv":
         controller = PinvController(hand)
     else:
@@ -262,8 +272,8 @@ def main(argv: list[str] | None = None) -> int:
         if getattr(args, flag) is not None:
             raise ValueError(f"--{flag}: only for a checkpoint trained on a command plant (train/babble.py --mjcf or "
                              "--plant)")
-    if args.controller in ("mujoco", "forward"):
-        raise ValueError(f"--controller {args.controller}: needs a checkpoint trained on a command plant")
+    if args.controller == "mujoco":
+        raise ValueError("--controller mujoco: needs a checkpoint trained on a command plant")
     hand, controller, q0 = load_plant_and_controller(args, ckpt)
     fingers = row_fingers(args, hand, targets.shape[0])
     q0 = start_posture(args, hand, q0)
@@ -344,7 +354,6 @@ def plant_controller(args, ckpt: dict, plant, net):
     """``--controller`` on a command plant: the DIRECT map, the learned forward model inverted, the URDF pinv/DLS,
     or MuJoCo's own Jacobian (the last three mapped onto the actuators)."""
     from cortex_ik.checkpoint import plant_forward_net
-    from cortex_ik.controllers import ForwardModelController
     from cortex_ik.plant_reach import simulator_controller, urdf_controller
 
     fnet = plant_forward_net(ckpt, plant)

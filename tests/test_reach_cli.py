@@ -156,6 +156,21 @@ def test_submovements_reach_what_the_movement_stopped_short_of(tmp_path):
             assert [a[c] for c in COLUMNS] == [b[c] for c in COLUMNS]
 
 
+def test_the_forward_model_reaches_every_protocol_target(targets_csv, targets18, tmp_path):
+    """--controller forward on a run that babbled a forward model (the position model of a URDF run): its damped
+    inverse reaches the paper's 18 targets, in the same O.csv."""
+    trainer = Trainer(BabbleConfig(movements=2000, eval_points=1, n_basis=16, seed=0, forward_model=True))
+    trainer.run()
+    save_checkpoint(tmp_path / "c.pt", trainer)
+    out = tmp_path / "o.csv"
+    assert reach_script.cli(["--checkpoint", str(tmp_path / "c.pt"), "--targets", str(targets_csv), "--out", str(out),
+                             "--controller", "forward"]) == 0
+    with out.open() as fh:
+        rows = list(csv.DictReader(fh))
+    assert list(rows[0]) == COLUMNS and len(rows) == 18
+    assert all(r["reached"] == "true" and float(r["error_mm"]) < 0.1 for r in rows), [r["error_mm"] for r in rows]
+
+
 def test_urdf_override_must_be_the_trained_file(checkpoint, targets_csv, tmp_path):
     out = tmp_path / "o.csv"
     same = tmp_path / "copy.urdf"
@@ -220,6 +235,12 @@ def _bad_inputs(tmp: Path, checkpoint: Path, targets_csv: Path) -> dict:
         "start: NaN": ([*ck, *good, "--start", "0,nan,60,30"], "--start: expected finite"),
         "start: outside limits": ([*ck, *good, "--start", "0,10,60,95"], "outside its limits"),
         "direct without checkpoint": ([*good], "--checkpoint: required"),
+        "forward without checkpoint": ([*good, "--controller", "forward"], "--checkpoint: required for --controller "
+                                                                             "forward"),
+        "forward without a forward model": ([*ck, *good, "--controller", "forward"],
+                                            "--controller forward: this checkpoint has no forward model"),
+        "mujoco on a urdf run": ([*ck, *good, "--controller", "mujoco"], "--controller mujoco: needs a checkpoint "
+                                                                          "trained on a command plant"),
         "bad controller": ([*ck, *good, "--controller", "jacobian"], "invalid choice"),
         "unknown option": ([*ck, *good, "--speed", "3"], "unrecognized arguments"),
         "submovements: negative": ([*ck, *good, "--submovements", "-1"], "--submovements: expected an integer >= 0"),
@@ -233,6 +254,7 @@ BAD_NAMES = [
     "not a cortex_ik checkpoint", "checkpoint that runs code", "missing urdf", "missing targets", "empty csv",
     "header only", "missing column", "non-numeric cell", "NaN cell", "inf cell", "short row", "binary targets",
     "start: 3 angles", "start: text", "start: NaN", "start: outside limits", "direct without checkpoint",
+    "forward without checkpoint", "forward without a forward model", "mujoco on a urdf run",
     "bad controller", "unknown option", "submovements: negative", "submovements: perturbed",
 ]
 
