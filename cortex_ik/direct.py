@@ -473,6 +473,14 @@ class PositionModel(DirectNet):
         direct = torch.einsum("...k,...lkm->...lm", phi, z / sigma[..., None, :, :])  # (..., *F, 3, n)
         return direct - pl @ s + pl.sum(-1)[..., :, None] * s_bar[..., None, :]
 
+    def finger(self, index: int) -> PositionModel:
+        """Finger ``index`` of a hand's model as its own single-finger :class:`PositionModel` (a copy)."""
+        own = super().finger(index)
+        model = PositionModel(own.lower, own.upper, n_basis=self.n_basis, width=self.width, device=own.w.device,
+                              dtype=own.w.dtype)
+        model.load_state_dict(own.state_dict())
+        return model
+
     def extra_repr(self) -> str:
         fingers = f"n_fingers={self.chain_shape[0]}, " if self.chain_shape else ""
         return f"{fingers}n_joints={self.n_joints}, n_basis={self.n_basis}, outputs=fingertip position"

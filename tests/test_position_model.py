@@ -47,6 +47,10 @@ def test_the_jacobian_is_the_derivative_of_the_position_for_a_finger_and_a_padde
     torch.testing.assert_close(hand(qh), ref, rtol=0, atol=1e-12)
     torch.testing.assert_close(hand(qh[:, None]), hand._jacobian_direct(qh[:, None]), rtol=0, atol=1e-12)
     assert bool((hand(qh)[:, 0, :, 2] == 0).all())  # a padded joint moves no fingertip
+    own = hand.finger(0)  # a finger's own model: its real joints only, the same map
+    assert isinstance(own, PositionModel) and own.n_joints == 2
+    torch.testing.assert_close(own(qh[:, 0, :2]), hand(qh)[:, 0, :, :2], rtol=0, atol=1e-12)
+    torch.testing.assert_close(own.position(qh[:, 0, :2]), hand.position(qh)[:, 0], rtol=0, atol=1e-12)
 
 
 def test_the_jacobian_passes_gradcheck_in_the_posture_and_the_parameters():
