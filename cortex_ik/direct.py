@@ -242,17 +242,26 @@ class DirectNet(nn.Module):
         local = self.w + (c * self.z).sum(-1)  # (..., *F, n, 3, K)
         return (phi * local).sum(-1)
 
-    def _factors(self) -> tuple[torch.Tensor, ...]:
-        """The parameter side of :meth:`_g_factored`, finger-major (F = 1 for a single finger's network).
-
-        Cached while no gradient is being recorded and no parameter has changed (their version counters), so
-        a reaching loop under ``torch.no_grad`` computes them once per movement, not once per step.
-        """
+    def _cached(self, name: str, build):
+        """``build()``, kept under attribute ``name`` while no gradient is being recorded and no parameter has
+        changed (their version counters), so a reaching loop under ``torch.no_grad`` computes a parameter-side
+        product once per movement, not once per step."""
         params = (self.mu, self.raw_sigma, self.w, self.z)
         key = tuple((p.data_ptr(), p._version) for p in params)
         caching = not torch.is_grad_enabled() and not torch.compiler.is_compiling()
-        if caching and getattr(self, "_factor_cache", (None,))[0] == key:
-            return self._factor_cache[1]
+        if caching and getattr(self, name, (None,))[0] == key:
+            return getattr(self, name)[1]
+        value = build()
+        if caching:
+            setattr(self, name, (key, value))
+        return value
+
+    def _factors(self) -> tuple[torch.Tensor, ...]:
+        """The parameter side of :meth:`_g_factored`, finger-major (F = 1 for a single finger's network; cached,
+        :meth:`_cached`)."""
+        return self._cached("_factor_cache", self._build_factors)
+
+    def _build_factors(self) -> tuple[torch.Tensor, ...]:
         n, u, n_space, k = self.n_joints, self.n_outputs, self.n_space, self.n_basis
         one = not self.chain_shape
         mu = self.mu[None] if one else self.mu  # (F, K, n)
@@ -270,8 +279,6 @@ class DirectNet(nn.Module):
             a.reshape(n_f, u * n_space, k).mT,  # (F, K, U·3)
             zs.permute(0, 3, 4, 1, 2).reshape(n_f, k, n * u * n_space),  # (F, K, n_m·U·3)
         )
-        if caching:
-            self._factor_cache = (key, factors)
         return factors
 
     def _g_factored(self, q: torch.Tensor) -> torch.Tensor:
@@ -443,22 +450,17 @@ class PositionModel(DirectNet):
 
     def _jacobian_factors(self) -> tuple[torch.Tensor, ...]:
         """The parameter side of :meth:`forward`: :meth:`_factors` and three more, laid out for its products
-        (cached like them while no gradient is recorded and no parameter has changed)."""
-        params = (self.mu, self.raw_sigma, self.w, self.z)
-        key = tuple((p.data_ptr(), p._version) for p in params)
-        caching = not torch.is_grad_enabled() and not torch.compiler.is_compiling()
-        if caching and getattr(self, "_jacobian_cache", (None,))[0] == key:
-            return self._jacobian_cache[1]
+        (cached like them, :meth:`_cached`)."""
+        return self._cached("_jacobian_cache", self._build_jacobian_factors)
+
+    def _build_jacobian_factors(self) -> tuple[torch.Tensor, ...]:
         inv2_t, mu_inv2_t, mu2, a_t, zs_p = self._factors()
         n_f, k, n = inv2_t.shape[0], self.n_basis, self.n_joints
         zs_m = zs_p.reshape(n_f, k, n, 3).permute(0, 2, 3, 1).reshape(n_f, n, 3 * k)  # (F, n, 3·K): z_lkm/σ_km
         s_cat = torch.cat([inv2_t, mu_inv2_t], dim=-2).mT.contiguous()  # (F, K, 2n): 1/σ², μ/σ²
-        factors = (torch.cat([inv2_t, -2.0 * mu_inv2_t], dim=-2),  # (F, 2n, K): [θ², θ] → Σ_m (θ² − 2θμ)/σ²
-                   mu2, a_t.mT[:, None].contiguous(),  # (F, 1, 3, K) a_lk
-                   torch.cat([zs_p, s_cat], dim=-1), zs_m, s_cat)  # (F, K, 3n + 2n)
-        if caching:
-            self._jacobian_cache = (key, factors)
-        return factors
+        return (torch.cat([inv2_t, -2.0 * mu_inv2_t], dim=-2),  # (F, 2n, K): [θ², θ] → Σ_m (θ² − 2θμ)/σ²
+                mu2, a_t.mT[:, None].contiguous(),  # (F, 1, 3, K) a_lk
+                torch.cat([zs_p, s_cat], dim=-1), zs_m, s_cat)  # (F, K, 3n + 2n)
 
     def _jacobian_direct(self, q) -> torch.Tensor:
         """:meth:`forward` from the context field as written (the reference the factored form is tested against)."""

@@ -454,17 +454,14 @@ class Trainer:
         """A forward model A(θ) (3 outputs, ``n_commands`` inputs) and its least-squares learner, with its own
         generator, so that babbling and G are the same with or without it."""
         cfg = self.config
-        f = lower.shape[0]
+        common = {"joint_mask": mask, "n_basis": cfg.forward_basis or cfg.n_basis, "width": cfg.width,
+                  "generator": torch.Generator().manual_seed(cfg.seed + 1), "device": device, "dtype": dtype}
         if cfg.forward_kind == "position":
-            self.forward_net = PositionModel(lower, upper, joint_mask=mask, n_basis=cfg.forward_basis or cfg.n_basis,
-                                             width=cfg.width, generator=torch.Generator().manual_seed(cfg.seed + 1),
-                                             device=device, dtype=dtype)
-            self.forward_learner = LeastSquaresLearner(self.forward_net, ridge=cfg.forward_ridge)
-            return
-        self.forward_net = DirectNet(lower, upper, joint_mask=mask, n_space=n_commands,
-                                     output_mask=torch.ones(f, 3, dtype=torch.bool, device=device),
-                                     n_basis=cfg.forward_basis or cfg.n_basis, shared_context=True, width=cfg.width,
-                                     generator=torch.Generator().manual_seed(cfg.seed + 1), device=device, dtype=dtype)
+            self.forward_net = PositionModel(lower, upper, **common)
+        else:
+            outputs = torch.ones(lower.shape[0], 3, dtype=torch.bool, device=device)
+            self.forward_net = DirectNet(lower, upper, n_space=n_commands, output_mask=outputs, shared_context=True,
+                                         **common)
         self.forward_learner = LeastSquaresLearner(self.forward_net, ridge=cfg.forward_ridge)
 
     def _init_plant(self, device, dtype) -> None:
