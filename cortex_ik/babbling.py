@@ -45,6 +45,9 @@ __all__ = [
 
 #: Learner names accepted by :func:`make_learner` and ``train/babble.py --learner``.
 LEARNERS = ("lstsq", "adam", "sgd", "lstsq-adam")
+#: Row strips :class:`LeastSquaresLearner` accumulates the lower triangle of ΦᵀΦ in (one product each; 4 gave the
+#: fewest milliseconds at a hand's 5 × 1152 features and the finger's 960 on a 2-core CPU).
+GRAM_STRIPS = 4
 
 
 class Babbler:
@@ -214,7 +217,9 @@ class LeastSquaresLearner:
     The model is linear in (w, z) once μ, σ are fixed (DESIGN.md), so the learner accumulates the normal
     equations ΦᵀΦ and ΦᵀΘ^R over every movement seen and solves them after each minibatch: after N
     movements (w, z) is the ridge solution on all N, exactly. Memory is O(F²) with F = 3·K·(1+n),
-    independent of N. A hand network's fingers are solved together: one batched factorisation.
+    independent of N. A hand network's fingers are solved together: one batched factorisation. Only the lower
+    triangle of :attr:`gram` is accumulated (the solve and :meth:`state_dict` read no other); its strict upper
+    triangle holds whatever a loaded state put there.
 
     Args:
         net: the network (its w and z are overwritten).
@@ -278,8 +283,15 @@ class LeastSquaresLearner:
             flat = feats.reshape(feats.shape[0], -1, n_feat).transpose(0, 1)  # (*F·g, B, X)
             targets = dq.reshape(dq.shape[0], -1, 1, dq.shape[-1]).expand(-1, -1, groups, -1)
             targets = targets.reshape(dq.shape[0], -1, dq.shape[-1]).transpose(0, 1)  # (*F·g, B, n)
+            gram = self.gram.view(-1, n_feat, n_feat)
             with intra_op_threads(self.threads):
-                self.gram.view(-1, n_feat, n_feat).baddbmm_(flat.transpose(1, 2), flat)
+                # only the lower triangle, the one the Cholesky solve and the checkpoint read: row strip r gets its
+                # columns up to its own last row (2/3 of the full product's arithmetic, bit for bit its numbers)
+                for r in range(GRAM_STRIPS):
+                    top, bottom = n_feat * r // GRAM_STRIPS, n_feat * (r + 1) // GRAM_STRIPS
+                    if bottom > top:
+                        rows = flat[:, :, top:bottom].transpose(1, 2)
+                        gram[:, top:bottom, :bottom].baddbmm_(rows, flat[:, :, :bottom])
                 self.moment.view(-1, n_feat, dq.shape[-1]).baddbmm_(flat.transpose(1, 2), targets.to(flat.dtype))
             self.stale = True
             if solve:

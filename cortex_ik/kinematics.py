@@ -368,29 +368,45 @@ class ChainGeometry(nn.Module):
         """(N, F, n) actuated angles → (N, F, n_path) angles of every movable path joint."""
         return self._path_angles(q.transpose(0, 1)).transpose(0, 1)
 
-    def _joint_rotations(self, q: torch.Tensor) -> torch.Tensor:
-        """(N, F, n) actuated angles → (F, N, n_path, 3, 3) the rotations R_j exp(q_j K_j) of every joint."""
-        qp = self._path_angles(q.transpose(0, 1))[..., None, None]  # (F, N, n_path, 1, 1)
-        eye = torch.eye(3, dtype=qp.dtype, device=qp.device)
-        rq = eye + torch.sin(qp) * self.skew[:, None] + (1.0 - torch.cos(qp)) * self.skew2[:, None]
-        return self.rot[:, None, :-1] @ rq if self.rotates else rq
+    def _folded(self) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """R_j, R_j K_j and R_j K_j², each (n_path, F, 1, 3, 3), joint-major: R_j exp(q K_j) = R_j + sin q (R_j K_j)
+        + (1 − cos q)(R_j K_j²). Cached on the buffers' version counters (a perturbation may edit them in place)."""
+        def build():
+            r = self.rot[:, :-1].transpose(0, 1)[:, :, None]  # (n_path, F, 1, 3, 3)
+            k, k2 = self.skew.transpose(0, 1)[:, :, None], self.skew2.transpose(0, 1)[:, :, None]
+            return r.contiguous(), (r @ k).contiguous(), (r @ k2).contiguous()
+
+        if torch.compiler.is_compiling():  # traced: no host-side cache
+            return build()
+        key = tuple((t._version, t.data_ptr(), t.device, t.dtype) for t in (self.rot, self.skew))
+        cached = getattr(self, "_folded_cache", None)
+        if cached is None or cached[0] != key:
+            cached = self._folded_cache = (key, build())
+        return cached[1]
 
     def tip(self, q: torch.Tensor) -> torch.Tensor:
         """Tip positions (N, F, 3) of actuated angles (N, F, n).
 
         p = T_0(q_0) ⋯ T_{n−1}(q_{n−1}) · t_tip with T_j = (R_j exp(q_j [a_j]×), t_j), evaluated from the tip back
         to the base, so only a vector is carried along the chain: v ← M_j v + t_j. Small batches form every
-        M_j at once (fewer kernel launches); from :data:`VECTOR_MIN_BATCH` postures on the vector is rotated by
-        Rodrigues' formula directly, v ← v + sin q K v + (1 − cos q) K² v, never forming a matrix (7× less
-        memory traffic at 4096 hand postures). The branch depends on shapes only.
+        M_j = R_j + sin q_j (R_j K_j) + (1 − cos q_j)(R_j K_j²) at once, joint-major, so each step along the chain
+        is one batched product (a loop of small tensors costs its kernel launches); from :data:`VECTOR_MIN_BATCH`
+        postures on the vector is rotated by Rodrigues' formula directly, v ← v + sin q K v + (1 − cos q) K² v,
+        never forming a matrix (7× less memory traffic at 4096 hand postures). The branch depends on shapes only.
         """
-        if q.shape[0] * self.n_chains >= VECTOR_MIN_BATCH:
+        n_b, n_f, n_p = q.shape[0], self.n_chains, self.n_path
+        if n_b * n_f >= VECTOR_MIN_BATCH:
             return self._tip_rodrigues(q)
-        m = self._joint_rotations(q)  # (F, N, n_path, 3, 3)
-        v = self.pos[:, None, -1, :, None]  # (F, 1, 3, 1), the tip in the last joint's frame
-        for j in range(self.n_path - 1, -1, -1):
-            v = m[:, :, j] @ v + self.pos[:, None, j, :, None]
-        return v[..., 0].expand(self.n_chains, q.shape[0], 3).transpose(0, 1)
+        r, rk, rk2 = self._folded()
+        ang = self._path_angles(q.transpose(0, 1)).permute(2, 0, 1).contiguous()[..., None, None]  # (n_path, F, N, ..)
+        m = torch.addcmul(torch.addcmul(r, torch.sin(ang), rk), 1.0 - torch.cos(ang), rk2)  # (n_path, F, N, 3, 3)
+        m = m.reshape(n_p, n_f * n_b, 3, 3)
+        shift = self.pos.transpose(0, 1)[:, :, None, :, None].expand(n_p + 1, n_f, n_b, 3, 1)
+        shift = shift.reshape(n_p + 1, n_f * n_b, 3, 1)  # t_j for every chain posture, (n_path + 1, F·N, 3, 1)
+        v = shift[n_p]  # the tip in the last joint's frame
+        for j in range(n_p - 1, -1, -1):
+            v = torch.baddbmm(shift[j], m[j], v)
+        return v.reshape(n_f, n_b, 3).transpose(0, 1)
 
     def _tip_rodrigues(self, q: torch.Tensor) -> torch.Tensor:
         """:meth:`tip` by rotating one vector per chain and posture, (N, F, n) → (N, F, 3)."""

@@ -104,8 +104,9 @@ def test_hybrid_learner_solves_then_adapts_the_context(finger64):
 
 @pytest.mark.parametrize("shared, forgetting", [(True, 1.0), (False, 1.0), (True, 0.9)])
 def test_normal_equations_are_the_features_gram(finger64, shared, forgetting):
-    """ΦᵀΦ and ΦᵀΘ^R, accumulated in place minibatch by minibatch, are those of the features (any group layout,
-    with forgetting), on a finger and on a padded hand."""
+    """ΦᵀΦ (its lower triangle, the only one accumulated) and ΦᵀΘ^R, accumulated in place minibatch by minibatch,
+    are those of the features (any group layout, with forgetting), on a finger and on a padded hand; the solve
+    gives the ridge solution of the full symmetric matrix."""
     from cortex_ik.hand import Hand
 
     for plant in (finger64, Hand(dtype=torch.float64)):
@@ -120,8 +121,16 @@ def test_normal_equations_are_the_features_gram(finger64, shared, forgetting):
             f = net.features(q, dx)  # (B, *F, g, X)
             gram = forgetting * gram + torch.einsum("b...gx,b...gy->...gxy", f, f)
             moment = forgetting * moment + torch.einsum("b...gx,b...i->...gxi", f, dq)
-        torch.testing.assert_close(learner.gram, gram, rtol=1e-12, atol=1e-15)
+        lower = torch.ones(gram.shape[-2:], dtype=torch.bool).tril()
+        torch.testing.assert_close(learner.gram[..., lower], gram[..., lower], rtol=1e-12, atol=1e-15)
         torch.testing.assert_close(learner.moment, moment, rtol=1e-12, atol=1e-15)
+        diag = torch.diagonal(gram, dim1=-2, dim2=-1)
+        n_real = net.feature_mask().sum(-1).to(gram.dtype)[..., None]
+        scale = diag.sum(-1) / n_real if not bool(net.feature_mask().all()) else diag.mean(-1)
+        eye = torch.eye(gram.shape[-1], dtype=gram.dtype)
+        exact = torch.linalg.solve(gram + learner.ridge * scale[..., None, None] * eye, moment)  # (*F, g, X, n)
+        exact = exact[..., 0, :, :].mT if shared else torch.diagonal(exact, dim1=-3, dim2=-1).mT
+        torch.testing.assert_close(learner.solve(), exact, rtol=1e-7, atol=1e-10)
 
 
 def test_solver_threads_are_the_learners_own_and_restored(finger64):
