@@ -373,6 +373,8 @@ class ChainGeometry(nn.Module):
         + (1 − cos q)(R_j K_j²). Cached on the buffers' version counters (a perturbation may edit them in place)."""
         def build():
             r = self.rot[:, :-1].transpose(0, 1)[:, :, None]  # (n_path, F, 1, 3, 3)
+            if not self.rotates:  # pure translations, as every other path reads them
+                r = torch.eye(3, dtype=r.dtype, device=r.device).expand_as(r)
             k, k2 = self.skew.transpose(0, 1)[:, :, None], self.skew2.transpose(0, 1)[:, :, None]
             return r.contiguous(), (r @ k).contiguous(), (r @ k2).contiguous()
 

@@ -48,6 +48,34 @@ def test_fast_jacobian_equals_pytorch_kinematics(pair, sample):
     assert float((tip_ref - tip).abs().max()) < 1e-12 and float((jac_ref - jac).abs().max()) < 1e-12
 
 
+def test_small_batches_equal_the_reference_and_follow_in_place_edits(pair):
+    """Below VECTOR_MIN_BATCH the tip comes from each joint's folded matrix R_j + sin q R_j K_j + (1 − cos q) R_j K_j²
+    (cached): it equals pytorch_kinematics and the large-batch path, and on a hand whose offsets rotate, an
+    in-place edit of a fixed rotation reaches it as it reaches the large-batch path."""
+    from cortex_ik.hand import Hand
+    from cortex_ik.kinematics import VECTOR_MIN_BATCH
+
+    fast, ref = pair
+    q = wide_q(fast, 2 * VECTOR_MIN_BATCH, seed=3)
+
+    def small(plant, q):
+        return torch.cat([plant.fk(q[i: i + 16]) for i in range(0, q.shape[0], 16)])
+
+    assert float((small(fast, q) - ref.fk(q)).abs().max()) < 1e-12
+    hand = Hand(dtype=torch.float64)
+    assert hand.geometry.rotates
+    qh = (torch.rand(VECTOR_MIN_BATCH, *hand.lower.shape, generator=torch.Generator().manual_seed(4),
+                     dtype=torch.float64) * (hand.upper - hand.lower) + hand.lower)
+    assert float((small(hand, qh) - hand.fk(qh)).abs().max()) < 1e-12
+    before = small(hand, qh)
+    c, s = torch.cos(torch.tensor(0.3, dtype=torch.float64)), torch.sin(torch.tensor(0.3, dtype=torch.float64))
+    turn = torch.tensor([[c, -s, 0.0], [s, c, 0.0], [0.0, 0.0, 1.0]], dtype=torch.float64)
+    hand.geometry.rot[:, 1] = turn @ hand.geometry.rot[:, 1]
+    after = small(hand, qh)
+    assert float((after - before).abs().max()) > 1e-3  # the edit moved the tips
+    assert float((after - hand.fk(qh)).abs().max()) < 1e-12  # as the large-batch path, which reads rot itself
+
+
 def test_autograd_of_fast_fk_equals_its_jacobian(pair):
     fast, _ = pair
     q = random_q(fast, 5, seed=2)
