@@ -424,31 +424,53 @@ class ChainGeometry(nn.Module):
             v = v + self.pos[:, None, j]
         return v.transpose(0, 1)
 
+    def _joint_major(self) -> tuple[torch.Tensor, ...]:
+        """K_j, K_j², R_{j+1}, t_{j+1} and a_j, joint-major ((n_path, F, 1, ·) each), for :meth:`tip_and_jacobian`'s
+        batched products (cached like :meth:`_folded`)."""
+        def build():
+            k, k2 = self.skew.transpose(0, 1)[:, :, None], self.skew2.transpose(0, 1)[:, :, None]
+            r_next = self.rot[:, 1:].transpose(0, 1)[:, :, None]  # (n_path, F, 1, 3, 3)
+            t_next = self.pos[:, 1:].transpose(0, 1)[:, :, None, :, None]  # (n_path, F, 1, 3, 1)
+            axis = self.axis.transpose(0, 1)[:, :, None, :, None]  # (n_path, F, 1, 3, 1)
+            return tuple(t.contiguous() for t in (k, k2, r_next, t_next, axis))
+
+        if torch.compiler.is_compiling():
+            return build()
+        key = tuple((t._version, t.data_ptr(), t.device, t.dtype) for t in (self.rot, self.pos, self.skew, self.axis))
+        cached = getattr(self, "_joint_major_cache", None)
+        if cached is None or cached[0] != key:
+            cached = self._joint_major_cache = (key, build())
+        return cached[1]
+
     def tip_and_jacobian(self, q: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Tips (N, F, 3) and positional Jacobians (N, F, 3, n) w.r.t. the actuated angles, base to tip.
 
         The world frame before joint j, (W_j, o_j), is accumulated along the chain, W_{j+1} = W_j M_j R_{j+1},
         o_{j+1} = o_j + W_j M_j t_{j+1} (with M_j = exp(q_j K_j), W_0 = R_0, o_0 = t_0); column j of the path
-        Jacobian is ω_j × (p_tip − o_j) with ω_j = W_j a_j, and mimic columns fold into their drivers'.
+        Jacobian is ω_j × (p_tip − o_j) with ω_j = W_j a_j, and mimic columns fold into their drivers'. Every
+        M_j R_{j+1} and M_j t_{j+1} is formed at once, joint-major, so each step along the chain is two batched
+        products (a loop of small tensors costs its kernel launches).
         """
-        n_b = q.shape[0]
-        qp = self._path_angles(q.transpose(0, 1))[..., None, None]  # (F, N, n_path, 1, 1)
-        eye = torch.eye(3, dtype=qp.dtype, device=qp.device)
-        mq = eye + torch.sin(qp) * self.skew[:, None] + (1.0 - torch.cos(qp)) * self.skew2[:, None]
-        step = mq @ self.rot[:, None, 1:] if self.rotates else mq  # (F, N, n_path, 3, 3) exp(q_j K_j) R_{j+1}
-        shift = mq @ self.pos[:, None, 1:, :, None]  # (F, N, n_path, 3, 1) exp(q_j K_j) t_{j+1}
-        frame = self.rot[:, None, 0].expand(self.n_chains, n_b, 3, 3)  # W_0, (F, N, 3, 3)
-        origin = self.pos[:, None, 0, :, None].expand(self.n_chains, n_b, 3, 1)  # o_0
+        n_b, n_f, n_p = q.shape[0], self.n_chains, self.n_path
+        k, k2, r_next, t_next, axis = self._joint_major()
+        ang = self._path_angles(q.transpose(0, 1)).permute(2, 0, 1).contiguous()[..., None, None]  # (n_path, F, N, ..)
+        eye = torch.eye(3, dtype=ang.dtype, device=ang.device)
+        mq = torch.addcmul(torch.addcmul(eye, torch.sin(ang), k), 1.0 - torch.cos(ang), k2)  # (n_path, F, N, 3, 3)
+        step = (mq @ r_next if self.rotates else mq).reshape(n_p, n_f * n_b, 3, 3)  # exp(q_j K_j) R_{j+1}
+        shift = (mq @ t_next).reshape(n_p, n_f * n_b, 3, 1)  # exp(q_j K_j) t_{j+1}
+        frame = self.rot[:, None, 0].expand(n_f, n_b, 3, 3).reshape(n_f * n_b, 3, 3)  # W_0
+        origin = self.pos[:, None, 0, :, None].expand(n_f, n_b, 3, 1).reshape(n_f * n_b, 3, 1)  # o_0
         frames, origins = [], []
-        for j in range(self.n_path):
+        for j in range(n_p):
             frames.append(frame)
             origins.append(origin)
-            origin = origin + frame @ shift[:, :, j]
-            frame = frame @ step[:, :, j]
-        tip = origin[..., 0]  # (F, N, 3)
-        omega = (torch.stack(frames, dim=2) @ self.axis[:, None, :, :, None])[..., 0]  # (F, N, n_path, 3)
-        arm = tip[:, :, None, :] - torch.stack(origins, dim=2)[..., 0]  # (F, N, n_path, 3)
-        jac = torch.linalg.cross(omega, arm, dim=-1).transpose(-1, -2)  # (F, N, 3, n_path)
+            origin = torch.baddbmm(origin, frame, shift[j])
+            if j + 1 < n_p:
+                frame = torch.bmm(frame, step[j])
+        tip = origin.reshape(n_f, n_b, 3)
+        omega = (torch.stack(frames).reshape(n_p, n_f, n_b, 3, 3) @ axis)[..., 0]  # (n_path, F, N, 3)
+        arm = tip - torch.stack(origins).reshape(n_p, n_f, n_b, 3)  # (n_path, F, N, 3)
+        jac = torch.linalg.cross(omega, arm, dim=-1).permute(1, 2, 3, 0)  # (F, N, 3, n_path)
         if self.mimic_map_t is not None:
             jac = jac @ self.mimic_map_t[:, None].transpose(-1, -2)
         return tip.transpose(0, 1), jac.transpose(0, 1)
