@@ -378,7 +378,7 @@ class ChainGeometry(nn.Module):
             k, k2 = self.skew.transpose(0, 1)[:, :, None], self.skew2.transpose(0, 1)[:, :, None]
             return r.contiguous(), (r @ k).contiguous(), (r @ k2).contiguous()
 
-        if torch.compiler.is_compiling():  # traced: no host-side cache
+        if torch.compiler.is_compiling() or self.rot.requires_grad:  # traced, or a graph to keep: no cache
             return build()
         key = tuple((t._version, t.data_ptr(), t.device, t.dtype) for t in (self.rot, self.skew))
         cached = getattr(self, "_folded_cache", None)
@@ -434,7 +434,7 @@ class ChainGeometry(nn.Module):
             axis = self.axis.transpose(0, 1)[:, :, None, :, None]  # (n_path, F, 1, 3, 1)
             return tuple(t.contiguous() for t in (k, k2, r_next, t_next, axis))
 
-        if torch.compiler.is_compiling():
+        if torch.compiler.is_compiling() or self.rot.requires_grad or self.pos.requires_grad:
             return build()
         key = tuple((t._version, t.data_ptr(), t.device, t.dtype) for t in (self.rot, self.pos, self.skew, self.axis))
         cached = getattr(self, "_joint_major_cache", None)
