@@ -124,6 +124,14 @@ class DirectController:
             return self.forward_net(q)
         return learned_forward_model(self.net(q) if gain is None else gain)
 
+    def forward_model_of_fingers(self, q: torch.Tensor, gain: torch.Tensor, fingers: torch.Tensor):
+        """:meth:`forward_model` of some of a hand's fingers, (B, F', W) postures and (B, F', W, 3) gains of fingers
+        ``fingers`` → (B, F', 3, W); None where the forward model cannot be evaluated for a subset."""
+        if self.forward_net is None:
+            return learned_forward_model(gain)
+        subset = getattr(self.forward_net, "fingers_forward", None)
+        return None if subset is None else subset(q, fingers)
+
 
 class _JacobianController:
     """A controller built on the plant's own Jacobian (the like-for-like baselines)."""
@@ -192,6 +200,11 @@ class ForwardModelController:
     def forward_model(self, q: torch.Tensor, gain: torch.Tensor | None = None) -> torch.Tensor:
         """A(θ), (..., 3, U)."""
         return self.net(q)
+
+    def forward_model_of_fingers(self, q: torch.Tensor, gain: torch.Tensor, fingers: torch.Tensor):
+        """A(θ) of some of a hand's fingers (see :meth:`DirectController.forward_model_of_fingers`)."""
+        subset = getattr(self.net, "fingers_forward", None)
+        return None if subset is None else subset(q, fingers)
 
 
 def forward_model(controller, q: torch.Tensor, gain: torch.Tensor | None = None) -> torch.Tensor:

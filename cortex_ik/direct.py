@@ -428,9 +428,27 @@ class PositionModel(DirectNet):
         evaluated as batched (F, B, K) × (F, K, ·) products over the fingers, as :meth:`DirectNet._g_factored`
         evaluates equation (3) (s_km is linear in θ_m, so its sums split into θ_m Σ_k (·)/σ_km² − Σ_k (·) μ_km/σ_km²).
         """
-        q = self._check(q)
+        return self._jacobian_of(self._check(q), self._jacobian_factors())
+
+    def fingers_forward(self, q, fingers: torch.Tensor) -> torch.Tensor:
+        """:meth:`forward` of some of a hand's fingers: ``q`` (..., F', W) the postures of fingers ``fingers``
+        (an (F',) index into the finger axis) → (..., F', 3, W), ``forward`` of the whole hand's postures at those
+        fingers, from the products of those fingers only (what a limit-aware plan needs where only some fingers
+        are blocked)."""
+        if not self.chain_shape:
+            raise ValueError("fingers_forward: expected a hand's model (one with a finger axis)")
+        q = as_float_tensor("q", q)
+        check_last_dim("q", q, self.n_joints, "joint angles, rad")
+        if q.ndim < 2 or q.shape[-2] != fingers.numel():
+            raise ValueError(f"q: expected shape (..., {fingers.numel()}, {self.n_joints}) (one row per finger "
+                             f"named in fingers), got {tuple(q.shape)}")
+        factors = tuple(f.index_select(0, fingers) for f in self._jacobian_factors())
+        return self._jacobian_of(q.to(self.w), factors)
+
+    def _jacobian_of(self, q: torch.Tensor, factors: tuple[torch.Tensor, ...]) -> torch.Tensor:
+        """:meth:`forward` of checked postures (..., F, n) from :meth:`_jacobian_factors` (or some fingers' rows)."""
         n = self.n_joints
-        quad, mu2, a_lk, phi_side, zs_m, s_cat = self._jacobian_factors()
+        quad, mu2, a_lk, phi_side, zs_m, s_cat = factors
         n_f, k = quad.shape[0], self.n_basis
         lead = q.shape[: q.ndim - 1 - len(self.chain_shape)]
         qf = q.reshape(-1, n_f, n).transpose(0, 1)  # (F, B, n)
@@ -446,7 +464,7 @@ class PositionModel(DirectNet):
         spread = qf[..., None, :] * moments[..., :n] - moments[..., n:]  # Σ_k φ_k L_lk s_km
         s_bar = qf * bar[..., :n] - bar[..., n:]  # (F, B, n): Σ_k φ_k s_km
         jac = direct - spread + pos[..., :, None] * s_bar[..., None, :]  # (F, B, 3, n)
-        return jac.transpose(0, 1).reshape(*lead, *self.chain_shape, 3, n)
+        return jac.transpose(0, 1).reshape(*lead, *((n_f,) if self.chain_shape else ()), 3, n)
 
     def _jacobian_factors(self) -> tuple[torch.Tensor, ...]:
         """The parameter side of :meth:`forward`: :meth:`_factors` and three more, laid out for its products

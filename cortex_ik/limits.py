@@ -80,6 +80,11 @@ def _solve(a: torch.Tensor, b: torch.Tensor) -> torch.Tensor:
     return out
 
 
+def _outward(dq: torch.Tensor, at_lower: torch.Tensor, at_upper: torch.Tensor) -> torch.Tensor:
+    """Where a rate pushes a joint further out of the limit it is on, (..., n) bool."""
+    return torch.where(dq < 0, at_lower, at_upper & (dq > 0))
+
+
 def _speed_scale(dq: torch.Tensor, plain: torch.Tensor) -> torch.Tensor:
     """min(1, ‖plain‖/‖dq‖), (..., 1), from squared norms, with a finite gradient where it is 1."""
     tiny = torch.finfo(dq.dtype).tiny
@@ -203,16 +208,41 @@ class LimitAware:
         at_lower = q <= (self.finger.lower if lower is None else lower) + self.tol_rad  # (..., n)
         at_upper = q >= (self.finger.upper if upper is None else upper) - self.tol_rad
 
-        def outward(dq):  # a rate pushing a joint further out of its limit
-            return torch.where(dq < 0, at_lower, at_upper & (dq > 0))
-
-        blocked = outward(plain)  # (..., n)
+        blocked = _outward(plain, at_lower, at_upper)  # (..., n)
         eager = not torch.compiler.is_compiling()
         if eager and not bool(blocked.any()):
             # Nothing blocked: the answer is the plain plan (as the final torch.where would give); skip the
             # forward model and the solves. Eager only: one host sync, which the reaching loop pays anyway.
             return plain
-        model = self.forward_model(q, gain)  # (..., 3, n)
+        subset = self._blocked_fingers(q, gain, blocked) if eager else None
+        if subset is not None:  # plan the fingers with a blocked joint only; the others keep the plain plan
+            fingers, model = subset
+            out = plain.clone()
+            out[:, fingers] = self._plan(gain[:, fingers], model, command[:, fingers], plain[:, fingers],
+                                         blocked[:, fingers], at_lower[:, fingers], at_upper[:, fingers], eager)
+            return out
+        return self._plan(gain, self.forward_model(q, gain), command, plain, blocked, at_lower, at_upper, eager)
+
+    def _blocked_fingers(self, q, gain, blocked):
+        """``(fingers, A)`` for a hand's batch where only some fingers have a blocked joint and the controller can
+        give those fingers' forward model alone (``forward_model_of_fingers``); else None. The plan of a finger
+        depends on its own rows only, so planning those fingers gives the whole batch's answer at a fraction of
+        the products."""
+        of_fingers = getattr(self.controller, "forward_model_of_fingers", None)
+        if of_fingers is None or q.ndim != 3 or len(getattr(self.finger, "chain_shape", ())) != 1:
+            return None
+        hit = blocked.any(-1).any(0)  # (F,)
+        if bool(hit.all()):
+            return None
+        fingers = hit.nonzero()[:, 0]
+        model = of_fingers(q[:, fingers], gain[:, fingers], fingers)
+        return None if model is None else (fingers, model)
+
+    def _plan(self, gain, model, command, plain, blocked, at_lower, at_upper, eager: bool) -> torch.Tensor:
+        """The ``method``'s rate where some joint is blocked, the plain plan elsewhere (the tail of :meth:`rate`)."""
+        def outward(dq):
+            return _outward(dq, at_lower, at_upper)
+
         if self.method == "project":
             dq = self._project(gain, model, ~blocked, command)
             for _ in range(self.iterations - 1):  # a free joint the new plan pushes out is blocked too

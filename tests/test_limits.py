@@ -232,3 +232,44 @@ def test_a_vanishingly_small_map_gives_a_finite_projection_not_a_singular_solve(
     v = big / big.norm()
     torch.testing.assert_close(rate[0], gain[0] @ (v * (v @ command[0])))  # the projection onto A·S's range
     torch.testing.assert_close(rate[1], aware._project(gain[1:], model[1:], free[1:], command[1:])[0], rtol=0, atol=0)
+
+
+@pytest.mark.parametrize("method", METHODS)
+def test_a_hand_plans_only_its_blocked_fingers_with_the_whole_batchs_answer(method, monkeypatch):
+    """Where only some of a hand's fingers have a blocked joint, LimitAware plans those fingers alone (with the
+    controller's forward_model_of_fingers); the rates are the whole-batch plan's, and a controller without that
+    method (the pseudoinverse) takes the whole-batch path."""
+    from cortex_ik.direct import DirectNet, PositionModel
+    from cortex_ik.hand import Hand
+
+    hand = Hand(dtype=torch.float64)
+    gen = torch.Generator().manual_seed(3)
+    net = DirectNet(hand.lower, hand.upper, joint_mask=hand.joint_mask, n_basis=8, dtype=torch.float64,
+                    generator=gen)
+    fwd = PositionModel(hand.lower, hand.upper, joint_mask=hand.joint_mask, n_basis=8, dtype=torch.float64,
+                        generator=gen)
+    with torch.no_grad():
+        for m in (net, fwd):
+            m.w.copy_(torch.randn(m.w.shape, generator=gen, dtype=torch.float64) * 0.05)
+    q = protocol.default_start(hand).expand(6, *hand.lower.shape).clone()  # LFJ5 on its lower limit
+    q[:, :3] += 0.05 * torch.rand(6, 3, hand.width, generator=gen, dtype=torch.float64) * hand.joint_mask[:3]
+    command = torch.randn(6, hand.n_fingers, 3, generator=gen, dtype=torch.float64) * 0.01
+    calls = []
+    for ctrl in (DirectController(net, fwd), DirectController(net), PinvController(hand)):
+        limited = LimitAware(ctrl, hand, method=method)
+        with torch.no_grad():
+            fingers = limited._blocked_fingers(q, ctrl(q), _blocked(limited, q, command))
+            calls.append(fingers is not None)
+            fast = limited.rate(q, command)
+            with monkeypatch.context() as m:
+                m.setattr(LimitAware, "_blocked_fingers", lambda self, *a: None)
+                whole = limited.rate(q, command)
+        torch.testing.assert_close(fast, whole, rtol=0, atol=1e-15)
+        assert not torch.equal(fast, (ctrl(q) @ command[..., None])[..., 0])  # some finger was re-planned
+    assert calls == [True, True, False]
+
+
+def _blocked(limited, q, command):
+    plain = (limited.controller(q) @ command[..., None])[..., 0]
+    at_lower, at_upper = q <= limited.finger.lower + limited.tol_rad, q >= limited.finger.upper - limited.tol_rad
+    return torch.where(plain < 0, at_lower, at_upper & (plain > 0))

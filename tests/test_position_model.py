@@ -53,6 +53,24 @@ def test_the_jacobian_is_the_derivative_of_the_position_for_a_finger_and_a_padde
     torch.testing.assert_close(own.position(qh[:, 0, :2]), hand.position(qh)[:, 0], rtol=0, atol=1e-12)
 
 
+def test_some_fingers_forward_model_is_the_whole_hands_at_those_fingers():
+    """fingers_forward gives forward(q)[:, fingers] from those fingers' products alone; a finger's model and a
+    posture of the wrong finger count are one-line errors."""
+    lower = torch.tensor([[-0.3, 0.0, 0.0], [-1.0, 0.0, 0.0], [0.0, -0.5, 0.0]], dtype=F64)
+    upper = torch.tensor([[0.3, 1.5, 0.0], [1.0, 1.0, 2.0], [1.0, 0.5, 1.5]], dtype=F64)
+    hand = _random_model(lower, upper, torch.tensor([[True, True, False], [True] * 3, [True] * 3]))
+    q = lower + torch.rand(7, 3, 3, dtype=F64, generator=torch.Generator().manual_seed(5)) * (upper - lower)
+    with torch.no_grad():
+        for picked in ([1], [0, 2], [2, 0]):
+            fingers = torch.tensor(picked)
+            torch.testing.assert_close(hand.fingers_forward(q[:, fingers], fingers), hand(q)[:, fingers],
+                                       rtol=0, atol=1e-15)
+    with pytest.raises(ValueError, match=r"^q: expected shape \(\.\.\., 2, 3\)"):
+        hand.fingers_forward(q[:, :1], torch.tensor([0, 2]))
+    with pytest.raises(ValueError, match="^fingers_forward: expected a hand's model"):
+        hand.finger(0).fingers_forward(q[:, 0, :2], torch.tensor([0]))
+
+
 def test_the_jacobian_passes_gradcheck_in_the_posture_and_the_parameters():
     model = _random_model(torch.tensor([-0.3, 0.0, 0.0], dtype=F64), torch.tensor([0.3, 1.5, 1.2], dtype=F64))
     q = torch.tensor([[0.1, 0.7, 0.3], [-0.2, 1.1, 0.9]], dtype=F64, requires_grad=True)
