@@ -278,7 +278,7 @@ class LeastSquaresLearner:
             if self.forgetting != 1.0:
                 self.gram.mul_(self.forgetting)
                 self.moment.mul_(self.forgetting)
-            # ΦᵀΦ += Σ_b φ_b φ_bᵀ and ΦᵀΘ^R += Σ_b φ_b Δθ_bᵀ, one in-place batched GEMM per (finger, group) each
+            # ΦᵀΦ += Σ_b φ_b φ_bᵀ and ΦᵀΘ^R += Σ_b φ_b Δθ_bᵀ, in-place batched GEMMs over every (finger, group)
             n_feat, groups = feats.shape[-1], feats.shape[-2]
             flat = feats.reshape(feats.shape[0], -1, n_feat).transpose(0, 1)  # (*F·g, B, X)
             targets = dq.reshape(dq.shape[0], -1, 1, dq.shape[-1]).expand(-1, -1, groups, -1)
@@ -331,9 +331,9 @@ class LeastSquaresLearner:
 
     def state_dict(self) -> dict:
         """The normal equations; ΦᵀΦ is symmetric, so only one triangle is kept (half the bytes of the largest thing
-        in a checkpoint): the lower one (``gram_tril``), the one the Cholesky solve reads. The accumulated products
-        need not be symmetric to the last bit (that depends on the BLAS kernel), so keeping the triangle the solve
-        reads is what makes a resumed run's solutions bit for bit those of the run that went on."""
+        in a checkpoint): the lower one (``gram_tril``), the only one :meth:`step` accumulates and the one the
+        Cholesky solve reads, which is what makes a resumed run's solutions bit for bit those of the run that went
+        on."""
         rows, cols = self._tril()
         state = {"gram_tril": self.gram[..., rows, cols], "moment": self.moment.clone()}  # indexing copies
         if self.context_optimizer is not None:
