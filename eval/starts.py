@@ -9,7 +9,8 @@ the fingertips of 18 seeded postures within ±0.3 rad of the start, clamped to t
 learned map G, where the run babbled a forward model A (``--forward-model``, or the one a hand plans with)
 by G planning around blocked joints with A ("G+A", as a hand's training evaluations do) and by A's damped inverse,
 and by the URDF pseudoinverse in the same loop (``--limit-method``: how they all plan around joints blocked at a
-limit), so a
+limit; by default the checkpoint's own, as its training evaluations planned: ``replan`` for a hand run,
+``project`` for a finger, as ``eval/reach.py`` does), so a
 target that the exact Jacobian does not reach from there either is told apart from the map's own misses
 (``--controllers`` picks some of them). It
 prints, per start and controller, how many of each finger's 18 targets end within 0.01 mm, and the worst error;
@@ -50,10 +51,11 @@ def starts(hand, q0: torch.Tensor, n_random: int, seed: int) -> list[tuple[str, 
 CONTROLLERS = ("G", "G+A", "forward", "pinv")
 
 
-def measure(path: Path, n_random: int, seed: int, limit_method: str = "project", submovements: int = 0,
+def measure(path: Path, n_random: int, seed: int, limit_method: str | None = None, submovements: int = 0,
             only: tuple[str, ...] | None = None) -> dict:
+    """The table's rows and maps (``limit_method`` None: the checkpoint's own plan, :func:`limit_plan`)."""
     from cortex_ik import protocol
-    from cortex_ik.checkpoint import hand_and_net, hand_forward_net, plant_kind
+    from cortex_ik.checkpoint import hand_and_net, hand_forward_net, limit_plan, plant_kind
     from cortex_ik.controllers import ForwardModelController
     from cortex_ik.reach import DirectController, PinvController, reach
     from cortex_ik.training import Evaluator
@@ -61,6 +63,7 @@ def measure(path: Path, n_random: int, seed: int, limit_method: str = "project",
     ckpt = load_checkpoint(path)
     if plant_kind(ckpt) != "urdf":
         raise ValueError(f"checkpoint: {str(path)!r} was trained on a command plant; this script needs a URDF run")
+    limit_method = limit_method or limit_plan(ckpt)["limit_method"]
     hand, net, q0 = hand_and_net(ckpt)
     net.requires_grad_(False)
     controllers = [("G", DirectController(net))]
@@ -110,8 +113,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--checkpoint", type=Path, required=True)
     p.add_argument("--random", type=int, default=3, help="random start postures (default 3)")
     p.add_argument("--seed", type=int, default=0)
-    p.add_argument("--limit-method", choices=LIMIT_METHODS, default="project",
-                   help="how the loop plans around joints blocked at a limit (cortex_ik.limits; default project)")
+    p.add_argument("--limit-method", choices=LIMIT_METHODS, default=None,
+                   help="how the loop plans around joints blocked at a limit (cortex_ik.limits; default: the "
+                        "checkpoint's own, replan for a hand run, project for a finger)")
     p.add_argument("--submovements", type=int, default=0, metavar="N",
                    help="corrective submovements a reach may make after it ends farther than 0.01 mm (default 0)")
     p.add_argument("--controllers", default=None, metavar="C,C",
@@ -130,6 +134,7 @@ def main(argv: list[str] | None = None) -> int:
             raise ValueError(f"--{name}: expected an integer >= 0, got {getattr(args, name)}")
     result = measure(args.checkpoint, args.random, args.seed, args.limit_method, args.submovements, only)
     tips = result["tips"]
+    print(f"limit method: {result['limit_method']}" + ("" if args.limit_method else " (the checkpoint's own)"))
     print(f"{'start':<10} {'controller':<8} " + " ".join(f"{t[-12:]:>12}" for t in tips) + "   (of 18 within 0.01 mm)")
     for r in result["rows"]:
         print(f"{r['start']:<10} {r['controller']:<8} " + " ".join(f"{r['within_0_01_mm'][t]:>12}" for t in tips)

@@ -268,6 +268,23 @@ def test_starts_reaches_from_every_start_with_each_controller(run_dir, tmp_path,
     assert "--submovements: expected an integer >= 0" in capsys.readouterr().err
 
 
+def test_starts_plans_around_limits_as_the_checkpoints_own_evaluations_did(tmp_path, capsys):
+    """Without --limit-method, starts.py plans as the run's training evaluations did: a hand run's replan (a finger
+    run's project is checked above); --limit-method overrides it."""
+    starts = load_eval("starts")
+    trainer = Trainer(BabbleConfig(urdf=str(REPO / "robots" / "shadow_hand.urdf"), movements=100, eval_points=1,
+                                   probe_size=16, n_basis=8))
+    trainer.run()
+    save_checkpoint(tmp_path / "checkpoint.pt", trainer)
+    out = tmp_path / "starts.json"
+    args = ["--checkpoint", str(tmp_path / "checkpoint.pt"), "--random", "0", "--controllers", "pinv"]
+    assert starts.main([*args, "--json", str(out)]) == 0
+    assert json.loads(out.read_text())["limit_method"] == trainer.config.limit_method == "replan"
+    assert "limit method: replan (the checkpoint's own)" in capsys.readouterr().out
+    assert starts.main([*args, "--limit-method", "project", "--json", str(out)]) == 0
+    assert json.loads(out.read_text())["limit_method"] == "project"
+
+
 def test_starts_runs_only_the_controllers_asked_for(run_dir, tmp_path, capsys):
     starts = load_eval("starts")
     out = tmp_path / "starts.json"
