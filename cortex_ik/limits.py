@@ -38,7 +38,9 @@ does not speed it up. Items with no blocked joint
 get exactly dθ₀, so away from the limits a wrapped controller is the plain controller, bit for bit.
 
 Everything is batched with masks: no per-item Python loop; in eager mode one host sync per step skips the
-planning when no joint is blocked (under torch.compile the masks alone decide). The ``"project"`` plans and the
+planning when no joint is blocked (under torch.compile the masks alone decide), and a hand's batch plans only the
+fingers that have a blocked joint where the controller can give their forward model alone
+(``forward_model_of_fingers``; the same answer, fewer products). The ``"project"`` plans and the
 damped re-plans are smooth in θ, u and the network's parameters (the blocked set itself is piecewise constant).
 The re-plans are :func:`~cortex_ik.controllers.damped_step` and :func:`~cortex_ik.controllers.damped_inverse`,
 whose λ = 0 is ``torch.linalg.pinv`` as in :class:`~cortex_ik.controllers.PinvController`.
