@@ -26,7 +26,7 @@ from pathlib import Path
 
 import torch
 
-from cortex_ik.direct import DirectNet, PositionModel
+from cortex_ik.direct import DirectNet, forward_model_net
 from cortex_ik.kinematics import DEFAULT_URDF, RobotModel
 
 __all__ = ["FORMAT", "RESUME_STATE_KEYS", "save_checkpoint", "CheckpointWriter", "load_checkpoint", "resume_files",
@@ -441,11 +441,8 @@ def _forward_net(ckpt: dict, lower, upper, mask, n_space: int, *, device=None, d
     args = {k: v for k, v in ckpt["net_args"].items() if k != "shared_context"}
     if isinstance(state.get("mu"), torch.Tensor) and state["mu"].ndim >= 2:
         args["n_basis"] = int(state["mu"].shape[-2])  # its own K (``forward_basis``), not G's
-    if (ckpt.get("config") or {}).get("forward_kind") == "position":
-        net = PositionModel(lower, upper, joint_mask=mask, device=device, dtype=dtype, **args)
-    else:
-        net = DirectNet(lower, upper, joint_mask=mask, output_mask=torch.ones(lower.shape[0], 3, dtype=torch.bool),
-                        n_space=n_space, shared_context=True, device=device, dtype=dtype, **args)
+    kind = (ckpt.get("config") or {}).get("forward_kind")
+    net = forward_model_net(kind, lower, upper, n_space=n_space, joint_mask=mask, device=device, dtype=dtype, **args)
     try:
         net.load_state_dict({k: v.to(dtype) if v.is_floating_point() else v for k, v in state.items()})
     except RuntimeError as exc:

@@ -20,7 +20,7 @@ from torch import nn
 
 from cortex_ik._validate import as_float_tensor, check_finite, check_int, check_last_dim
 
-__all__ = ["DirectNet", "PositionModel"]
+__all__ = ["DirectNet", "PositionModel", "forward_model_net"]
 
 _SIGMA_FLOOR = 1e-4  # rad; keeps c = (θ − μ)/σ finite whatever the raw parameter does
 
@@ -504,3 +504,14 @@ class PositionModel(DirectNet):
     def extra_repr(self) -> str:
         fingers = f"n_fingers={self.chain_shape[0]}, " if self.chain_shape else ""
         return f"{fingers}n_joints={self.n_joints}, n_basis={self.n_basis}, outputs=fingertip position"
+
+
+def forward_model_net(kind: str, lower, upper, *, n_space: int, joint_mask=None, device=None, **kwargs) -> DirectNet:
+    """The network of a babbled forward model: a :class:`PositionModel` (``kind`` "position"), else a model of
+    displacements, a :class:`DirectNet` with one shared context field and 3 outputs over ``n_space`` inputs
+    (Δx ≈ A(θ)Δu). ``lower``/``upper`` are (F, n); ``kwargs`` are :class:`DirectNet`'s (n_basis, width, ...)."""
+    if kind == "position":
+        return PositionModel(lower, upper, joint_mask=joint_mask, device=device, **kwargs)
+    outputs = torch.ones(lower.shape[0], 3, dtype=torch.bool, device=device)
+    return DirectNet(lower, upper, joint_mask=joint_mask, n_space=n_space, output_mask=outputs, shared_context=True,
+                     device=device, **kwargs)

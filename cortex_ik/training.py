@@ -28,7 +28,7 @@ import torch
 from cortex_ik import protocol
 from cortex_ik._validate import check_int, check_positive
 from cortex_ik.babbling import LEARNERS, Babbler, LeastSquaresLearner, make_learner
-from cortex_ik.direct import DirectNet, PositionModel
+from cortex_ik.direct import DirectNet, PositionModel, forward_model_net
 from cortex_ik.hand import Hand
 from cortex_ik.kinematics import DEFAULT_URDF, RobotModel
 from cortex_ik.reach import REACHED_TOL_MM, DirectController, ReachSettings, reach_errors
@@ -454,14 +454,10 @@ class Trainer:
         """A forward model A(θ) (3 outputs, ``n_commands`` inputs) and its least-squares learner, with its own
         generator, so that babbling and G are the same with or without it."""
         cfg = self.config
-        common = {"joint_mask": mask, "n_basis": cfg.forward_basis or cfg.n_basis, "width": cfg.width,
-                  "generator": torch.Generator().manual_seed(cfg.seed + 1), "device": device, "dtype": dtype}
-        if cfg.forward_kind == "position":
-            self.forward_net = PositionModel(lower, upper, **common)
-        else:
-            outputs = torch.ones(lower.shape[0], 3, dtype=torch.bool, device=device)
-            self.forward_net = DirectNet(lower, upper, n_space=n_commands, output_mask=outputs, shared_context=True,
-                                         **common)
+        self.forward_net = forward_model_net(cfg.forward_kind, lower, upper, n_space=n_commands, joint_mask=mask,
+                                             n_basis=cfg.forward_basis or cfg.n_basis, width=cfg.width,
+                                             generator=torch.Generator().manual_seed(cfg.seed + 1), device=device,
+                                             dtype=dtype)
         self.forward_learner = LeastSquaresLearner(self.forward_net, ridge=cfg.forward_ridge)
 
     def _init_plant(self, device, dtype) -> None:
