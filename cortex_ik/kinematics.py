@@ -347,15 +347,27 @@ class ChainGeometry(nn.Module):
         Taylor's remainder is at most ½ (Σⱼ √rⱼ |Δθⱼ|)²; through a mimic map Δθ = M d, wₐ = Σⱼ |Mⱼₐ| √rⱼ. Read
         from the current offsets (Tool and Growth edit them in place). A padded joint's weight is 0.
         """
-        key = (self.pos._version, self.pos.data_ptr(), self.pos.device, self.pos.dtype)
-        cached = getattr(self, "_curvature", None)
-        if cached is None or cached[0] != key:
+        def build():
             link = self.pos[:, 1:].norm(dim=-1)  # (F, n_path): the offset after each path joint, the tip's last
             beyond = link.flip(-1).cumsum(-1).flip(-1)  # (F, n_path) r_j
             weight = beyond.sqrt() * (self.axis.norm(dim=-1) > 0)  # padded joints have a zero axis
             if self.mimic_map_t is not None:
                 weight = (self.mimic_map_t.abs() * weight[:, None, :]).sum(-1)  # (F, n)
-            cached = self._curvature = (key, weight)
+            return weight
+
+        return self._cached("_curvature", (self.pos,), build)
+
+    def _cached(self, name: str, buffers: tuple[torch.Tensor, ...], build):
+        """``build()``, kept under attribute ``name`` until one of ``buffers`` changes (version counter, storage,
+        device or dtype: a perturbation may edit them in place, ``.to`` replaces them); rebuilt on every call under
+        torch.compile or while a buffer requires grad (no host-side cache, no graph kept across calls)."""
+        if torch.compiler.is_compiling() or any(b.requires_grad for b in buffers):
+            return build()
+        key = tuple((b._version, b.data_ptr(), b.device, b.dtype) for b in buffers)
+        cached = getattr(self, name, None)
+        if cached is None or cached[0] != key:
+            cached = (key, build())
+            setattr(self, name, cached)
         return cached[1]
 
     def _path_angles(self, q: torch.Tensor) -> torch.Tensor:
@@ -370,7 +382,7 @@ class ChainGeometry(nn.Module):
 
     def _folded(self) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
         """R_j, R_j K_j and R_j K_j², each (n_path, F, 1, 3, 3), joint-major: R_j exp(q K_j) = R_j + sin q (R_j K_j)
-        + (1 − cos q)(R_j K_j²). Cached on the buffers' version counters (a perturbation may edit them in place)."""
+        + (1 − cos q)(R_j K_j²) (:meth:`_cached`)."""
         def build():
             r = self.rot[:, :-1].transpose(0, 1)[:, :, None]  # (n_path, F, 1, 3, 3)
             if not self.rotates:  # pure translations, as every other path reads them
@@ -378,13 +390,7 @@ class ChainGeometry(nn.Module):
             k, k2 = self.skew.transpose(0, 1)[:, :, None], self.skew2.transpose(0, 1)[:, :, None]
             return r.contiguous(), (r @ k).contiguous(), (r @ k2).contiguous()
 
-        if torch.compiler.is_compiling() or self.rot.requires_grad:  # traced, or a graph to keep: no cache
-            return build()
-        key = tuple((t._version, t.data_ptr(), t.device, t.dtype) for t in (self.rot, self.skew))
-        cached = getattr(self, "_folded_cache", None)
-        if cached is None or cached[0] != key:
-            cached = self._folded_cache = (key, build())
-        return cached[1]
+        return self._cached("_folded_cache", (self.rot, self.skew), build)
 
     def tip(self, q: torch.Tensor) -> torch.Tensor:
         """Tip positions (N, F, 3) of actuated angles (N, F, n).
@@ -426,7 +432,7 @@ class ChainGeometry(nn.Module):
 
     def _joint_major(self) -> tuple[torch.Tensor, ...]:
         """K_j, K_j², R_{j+1}, t_{j+1} and a_j, joint-major ((n_path, F, 1, ·) each), for :meth:`tip_and_jacobian`'s
-        batched products (cached like :meth:`_folded`)."""
+        batched products (:meth:`_cached`)."""
         def build():
             k, k2 = self.skew.transpose(0, 1)[:, :, None], self.skew2.transpose(0, 1)[:, :, None]
             r_next = self.rot[:, 1:].transpose(0, 1)[:, :, None]  # (n_path, F, 1, 3, 3)
@@ -434,13 +440,7 @@ class ChainGeometry(nn.Module):
             axis = self.axis.transpose(0, 1)[:, :, None, :, None]  # (n_path, F, 1, 3, 1)
             return tuple(t.contiguous() for t in (k, k2, r_next, t_next, axis))
 
-        if torch.compiler.is_compiling() or self.rot.requires_grad or self.pos.requires_grad:
-            return build()
-        key = tuple((t._version, t.data_ptr(), t.device, t.dtype) for t in (self.rot, self.pos, self.skew, self.axis))
-        cached = getattr(self, "_joint_major_cache", None)
-        if cached is None or cached[0] != key:
-            cached = self._joint_major_cache = (key, build())
-        return cached[1]
+        return self._cached("_joint_major_cache", (self.rot, self.pos, self.skew, self.axis), build)
 
     def tip_and_jacobian(self, q: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         """Tips (N, F, 3) and positional Jacobians (N, F, 3, n) w.r.t. the actuated angles, base to tip.
