@@ -37,6 +37,7 @@ from cortex_ik.training import (  # noqa: E402
     FORWARD_KINDS,
     LIMIT_MODELS,
     PAPER_PHASES_MM,
+    POSITION_RIDGE,
     BabbleConfig,
     DivergenceError,
     Trainer,
@@ -96,9 +97,10 @@ def build_parser() -> ArgumentParser:
                    help="Gaussian units of the forward model's context field (default: --n-basis, or 16 for a "
                         "displacement model babbled only to plan with: enough for that, and cheap to babble)")
     p.add_argument("--forward-ridge", type=float, default=None, metavar="R",
-                   help="the forward model's relative Tikhonov weight (default: 1e-7 for a position model, 1e-4 "
-                        "in float32; G's ridge, 1e-3, for a displacement model, where docs/hands.md measures 1e-4: a "
-                        "better open loop, a worse closed loop from random starts)")
+                   help=f"the forward model's relative Tikhonov weight (default: {POSITION_RIDGE['float64']:g} for a "
+                        f"position model, {POSITION_RIDGE['float32']:g} in float32; G's ridge, {d.ridge:g}, for a "
+                        "displacement model, where docs/hands.md measures 1e-4: a better open loop, a worse closed "
+                        "loop from random starts)")
     p.add_argument("--hold", type=float, default=d.hold_s, metavar="S",
                    help="command plants: seconds each babbling command is held")
     p.add_argument("--forward-kind", choices=FORWARD_KINDS, default=None,
