@@ -17,7 +17,9 @@ pseudoinverse J⁺ of the forward-kinematics Jacobian, or damped least squares
 Jᵀ(JJᵀ + λ²I)⁻¹, so every comparison is like for like. In *open loop* the spatial direction is
 planned once at the start, d = x_T − x(0), and executed without visual feedback:
 dθ = G(θ) · d · ṡ(t) dt with ṡ = g / ∫g, so a perfect inverse map lands exactly on the target and
-the end error measures the map itself.
+the end error measures the map itself. *Without vision* (``reach(..., internal_model=P)``) the loop closes on a
+learned model of where the fingertip is, P(θ), read at the joint angles the finger senses (proprioception): it
+plans, settles and corrects on P alone, and the error is where the fingertip truly ends.
 
 The plant is a :class:`~cortex_ik.kinematics.Finger` ((B, n) postures, (B, 3) targets) or a
 :class:`~cortex_ik.hand.Hand` ((B, F, W) padded postures, (B, F, 3) targets: every finger reaches its own target
@@ -188,6 +190,44 @@ def _check_loop_args(plant, controller) -> None:
         raise ValueError(f"finger: expected a Finger or Hand, got {type(plant).__name__}")
     if not callable(controller):
         raise ValueError(f"controller: expected a callable q -> G(q), got {type(controller).__name__}")
+
+
+class _SeenPlant:
+    """The plant as the loop sees it through a learned position model P(θ) (``reach(..., internal_model=P)``): its
+    joints and limits, and the fingertip where P puts it at the sensed joint angles. The loop's only use of a
+    plant is these (``fk``/``_fk``, ``clamp``, the limits and shapes), so every plan, settle and correction runs on P.
+    """
+
+    def __init__(self, plant, model):
+        self.plant, self.model = plant, model
+        self.lower, self.upper = plant.lower, plant.upper
+        self.chain_shape, self.width = tuple(plant.chain_shape), plant.width
+
+    def clamp(self, q: torch.Tensor) -> torch.Tensor:
+        return self.plant.clamp(q)
+
+    def fk(self, q) -> torch.Tensor:
+        return self.model.position(q)
+
+    def _fk(self, q: torch.Tensor) -> torch.Tensor:
+        return self.model.position(q)
+
+
+def _check_internal_model(plant, model) -> None:
+    """``reach``'s ``internal_model``: a :class:`~cortex_ik.direct.PositionModel` of this plant's fingers, or a
+    ``ValueError`` naming what is wrong."""
+    from cortex_ik.direct import PositionModel
+
+    if not isinstance(model, PositionModel):
+        raise ValueError("internal_model: expected a PositionModel (a learned x ≈ P(θ), e.g. a babbled run's forward "
+                         f"model of --forward-kind position), got {type(model).__name__}")
+    want, got = (*plant.chain_shape, plant.width), (*model.chain_shape, model.n_joints)
+    if tuple(want) != tuple(got):
+        raise ValueError(f"internal_model: expected a model of this plant's (fingers, joints) {tuple(want)}, "
+                         f"got one of {tuple(got)}")
+    if model.w.dtype != plant.lower.dtype or model.w.device != plant.lower.device:
+        raise ValueError(f"internal_model: expected the plant's dtype and device ({plant.lower.dtype}, "
+                         f"{plant.lower.device}), got {model.w.dtype}, {model.w.device}")
 
 
 def _check_controller_output(gain, q: torch.Tensor) -> None:
@@ -570,7 +610,7 @@ def _corrective(plant, controller, target, q, steps, peak, settings: ReachSettin
 
 
 def reach(plant, controller, target, q0=None, *, settings: ReachSettings | None = None, open_loop: bool = False,
-          perturbations=(), submovements: int = 0, **options) -> ReachResult:
+          perturbations=(), submovements: int = 0, internal_model=None, **options) -> ReachResult:
     """Reach a batch of targets with a GO-gated controller (see the module docstring).
 
     Args:
@@ -595,6 +635,12 @@ def reach(plant, controller, target, q0=None, *, settings: ReachSettings | None 
             times ``max_duration`` (:data:`SUBMOVEMENT_SETTLE`, :data:`SUBMOVEMENT_DURATION`), so a crawl where the
             map's gain is small goes on to the target. The finger ends where its last movement put it; fingers
             within ``tol_mm`` hold still, bit for bit. The trajectory goes on through the submovements.
+        internal_model: reach without vision: a learned position model x ≈ P(θ) of this plant's fingers
+            (:class:`~cortex_ik.direct.PositionModel`, e.g. the forward model a URDF run babbles,
+            :func:`cortex_ik.checkpoint.hand_forward_net`). The loop sees each fingertip where P puts it at the
+            joint angles the finger senses, and plans, settles and makes its submovements on that alone (their
+            memory's fingertips are P's too); ``x`` and ``error_mm`` are where the fingertip truly is (closed loop
+            only, without perturbations; default None: the loop sees the fingertip itself).
         **options: fields of :class:`ReachSettings` to replace (``dt=0.002``, ``limit_aware=False``, ...).
             With ``limit_aware`` (default) the controller is wrapped in :class:`cortex_ik.limits.LimitAware`, so
             joints blocked at a limit do not stall the others; away from the limits the movement is bit for bit
@@ -616,20 +662,29 @@ def reach(plant, controller, target, q0=None, *, settings: ReachSettings | None 
     if submovements and (open_loop or perturbations):
         why = "an open-loop reach has no feedback to see a miss" if open_loop else "perturbations act on one movement"
         raise ValueError(f"submovements: expected 0 here ({why}), got {submovements}")
+    if internal_model is not None:
+        if open_loop or perturbations:
+            why = "an open-loop reach senses nothing" if open_loop else "the model is of the unperturbed plant"
+            raise ValueError(f"internal_model: expected None here ({why})")
+        _check_internal_model(plant, internal_model)
     target, q, _ = check_targets(plant, target, q0)
     if perturbations:
         from cortex_ik.perturb import apply_plant_changes
 
         plant = apply_plant_changes(plant, perturbations)
+    seen = plant if internal_model is None else _SeenPlant(plant, internal_model)  # what the loop senses
     try:
-        qs, xs, steps, peak, target = rollout(plant, controller, target, q, settings, open_loop=open_loop,
+        qs, xs, steps, peak, target = rollout(seen, controller, target, q, settings, open_loop=open_loop,
                                               perturbations=perturbations)
         made = torch.zeros_like(steps)
         if submovements:
-            _, steps, peak, made = _corrective(plant, controller, target, qs[-1], steps, peak, settings,
+            _, steps, peak, made = _corrective(seen, controller, target, qs[-1], steps, peak, settings,
                                                submovements, qs, xs)
     except NonFiniteError as exc:  # q0 and the target are finite, so the controller's output was not
         raise _controller_error(controller) from exc
+    if internal_model is not None:  # where the fingertips truly were, in one batched call
+        q_all = torch.stack(qs)
+        xs = list(plant._fk(q_all.reshape(-1, *q_all.shape[2:])).reshape(*q_all.shape[:-1], 3))
     x = xs[-1]
     t_all = torch.arange(len(qs), dtype=q.dtype, device=q.device) * settings.dt
     error_mm = (target - x).norm(dim=-1) * 1000.0
