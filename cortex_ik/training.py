@@ -31,7 +31,7 @@ from cortex_ik.babbling import LEARNERS, Babbler, LeastSquaresLearner, make_lear
 from cortex_ik.direct import DirectNet, PositionModel, forward_model_net
 from cortex_ik.hand import Hand
 from cortex_ik.kinematics import DEFAULT_URDF, RobotModel
-from cortex_ik.reach import REACHED_TOL_MM, DirectController, ReachSettings, reach_errors
+from cortex_ik.reach import REACHED_TOL_MM, DirectController, ReachSettings, reach, reach_errors
 
 __all__ = ["BabbleConfig", "DivergenceError", "Evaluator", "Trainer", "phase_summary", "PAPER_PHASES_MM",
            "available_cores", "solver_threads"]
@@ -284,6 +284,14 @@ class Evaluator:
         network's, or ``controller``'s (e.g. a learned forward model's damped inverse)."""
         jg = self.probe_jacobian @ (net(self.probe) if controller is None else controller(self.probe))  # (P, F, 3, 3)
         return (jg - self.probe_target).norm(dim=(-2, -1)).mean(0)
+
+    @torch.no_grad()
+    def blind_errors(self, controller, model) -> torch.Tensor:
+        """(18, F) the closed-loop reach errors without vision, mm: the loop sees each fingertip where the position
+        model ``model`` puts it at the joint angles (``reach(..., internal_model=model)``), the error is the true
+        fingertip's."""
+        return reach(self.hand, controller, self.targets, self.q0, settings=self.settings,
+                     internal_model=model).error_mm.cpu()
 
     def inverse_error(self, net: DirectNet) -> float:
         """The mean of :meth:`inverse_errors` over the fingers."""
@@ -649,9 +657,12 @@ class Trainer:
             from cortex_ik.controllers import ForwardModelController
 
             self.forward_learner.sync()  # the forward model is measured once, at the end of the run
-            fwd = self.evaluator(None, controller=ForwardModelController(self.forward_net))
+            ctrl = ForwardModelController(self.forward_net)
+            fwd = self.evaluator(None, controller=ctrl)
             keys = ("reach_error_mm", "open_loop_error_mm", "reach_error_after_mm", "inverse_error_fingers")
             rec.update({f"forward_{k}": fwd[k] for k in keys if k in fwd})
+            if isinstance(self.forward_net, PositionModel):  # and without vision: the loop closed on P alone
+                rec["forward_blind_error_mm"] = self.evaluator.blind_errors(ctrl, self.forward_net)
         self.history.append(rec)
         return rec
 
@@ -728,6 +739,10 @@ class Trainer:
                                                     "reach_error_mm_max": float(fe.max()),
                                                     "open_loop_error_mm_mean": float(fo.mean()),
                                                     "inverse_error": float(last["forward_inverse_error_fingers"][i])}
+                if "forward_blind_error_mm" in last:
+                    fb = last["forward_blind_error_mm"][..., i]
+                    fingers[tip]["final"]["forward"].update(blind_error_mm_mean=float(fb.mean()),
+                                                            blind_error_mm_max=float(fb.max()))
         return {
             "plant": self.config.plant,
             "phases": phase_summary(self.history, m),

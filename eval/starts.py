@@ -16,7 +16,9 @@ target that the exact Jacobian does not reach from there either is told apart fr
 prints, per start and controller, how many of each finger's 18 targets end within 0.01 mm, and the worst error;
 then each controller's map: the mean ‖J G − I‖_F over the training run's probe postures (a Sobol sample of the
 central 80 % of every joint's range, :class:`cortex_ik.training.Evaluator`) and the open-loop error from the
-checkpoint's start (the direction planned once, no feedback), per finger.
+checkpoint's start (the direction planned once, no feedback), per finger; and, where the run babbled a position
+model P (every URDF run's default forward model), the closed loop from that start without vision: the loop sees the
+fingertip where P puts it at the joint angles (``reach(..., internal_model=P)``), the error is the true fingertip's.
 
 ``--submovements N`` lets each reach make up to N corrective submovements (:func:`cortex_ik.reach.reach`): a
 finger that ends farther than 0.01 mm from its target moves in joint space to the remembered posture whose
@@ -57,6 +59,7 @@ def measure(path: Path, n_random: int, seed: int, limit_method: str | None = Non
     from cortex_ik import protocol
     from cortex_ik.checkpoint import hand_and_net, hand_forward_net, limit_plan, plant_kind
     from cortex_ik.controllers import ForwardModelController
+    from cortex_ik.direct import PositionModel
     from cortex_ik.reach import DirectController, PinvController, reach
     from cortex_ik.training import Evaluator
 
@@ -101,8 +104,13 @@ def measure(path: Path, n_random: int, seed: int, limit_method: str | None = Non
             inverse = evaluator.inverse_errors(net, None if cname in ("G", "G+A") else ctrl)  # (F,)
             open_loop = reach(hand, ctrl, evaluator.targets, q0, open_loop=True,
                               limit_method=limit_method).error_mm.mean(0)  # (F,)
+            blind = None
+            if isinstance(fnet, PositionModel):
+                blind = reach(hand, ctrl, evaluator.targets, q0, limit_method=limit_method,
+                              internal_model=fnet).error_mm.mean(0)  # (F,)
         maps.append({"controller": cname, "inverse_error": dict(zip(hand.tips, map(float, inverse), strict=True)),
-                     "open_loop_mm": dict(zip(hand.tips, map(float, open_loop), strict=True))})
+                     "open_loop_mm": dict(zip(hand.tips, map(float, open_loop), strict=True)),
+                     "blind_mm": None if blind is None else dict(zip(hand.tips, map(float, blind), strict=True))})
     return {"checkpoint": str(path), "tips": list(hand.tips), "limit_method": limit_method,
             "submovements": submovements, "rows": rows,
             "maps": maps}
@@ -140,10 +148,13 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{r['start']:<10} {r['controller']:<8} " + " ".join(f"{r['within_0_01_mm'][t]:>12}" for t in tips)
               + f"   max {max(r['max_mm'].values()):.3g} mm"
               + (f", {r['submovements']} submovements" if args.submovements else ""))
-    print(f"\n{'map':<19} " + " ".join(f"{t[-12:]:>12}" for t in tips) + "   (‖JG − I‖ over the probe / open loop, mm)")
+    blind = all(m["blind_mm"] is not None for m in result["maps"])
+    print(f"\n{'map':<19} " + " ".join(f"{t[-19:] if blind else t[-12:]:>{19 if blind else 12}}" for t in tips)
+          + "   (‖JG − I‖ over the probe / open loop" + (" / without vision" if blind else "") + ", mm)")
     for m in result["maps"]:
-        print(f"{m['controller']:<19} " + " ".join(f"{m['inverse_error'][t]:>5.3f} /{m['open_loop_mm'][t]:>5.3f}"
-                                                  for t in tips))
+        print(f"{m['controller']:<19} " + " ".join(
+            f"{m['inverse_error'][t]:>5.3f} /{m['open_loop_mm'][t]:>6.3f}"
+            + (f" /{m['blind_mm'][t]:>6.3f}" if blind else "") for t in tips))
     if args.json is not None:
         write_json(args.json, result)
     return 0

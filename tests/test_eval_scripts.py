@@ -4,6 +4,7 @@ from __future__ import annotations
 
 import inspect
 import json
+import math
 import subprocess
 import sys
 from pathlib import Path
@@ -247,6 +248,7 @@ def test_starts_reaches_from_every_start_with_each_controller(run_dir, tmp_path,
     result = json.loads(out.read_text())
     rows = {(r["start"], r["controller"]): r for r in result["rows"]}
     assert set(rows) == {(s, c) for s in ("start", "mid-range", "random 0") for c in ("G", "pinv")}
+    assert all(m["blind_mm"] is None for m in result["maps"])  # no position model to see through
     tip = result["tips"][0]
     assert rows[("start", "pinv")]["within_0_01_mm"][tip] == 18  # the exact Jacobian from the paper's start
     assert rows[("mid-range", "pinv")]["within_0_01_mm"][tip] == 18  # targets away from q0 are reachable
@@ -283,6 +285,15 @@ def test_starts_plans_around_limits_as_the_checkpoints_own_evaluations_did(tmp_p
     assert "limit method: replan (the checkpoint's own)" in capsys.readouterr().out
     assert starts.main([*args, "--limit-method", "project", "--json", str(out)]) == 0
     assert json.loads(out.read_text())["limit_method"] == "project"
+    # The run's forward model is a position model: each map also has its closed loop without vision
+    capsys.readouterr()
+    assert starts.main([*args[:-1], "forward,pinv", "--json", str(out)]) == 0
+    maps = json.loads(out.read_text())["maps"]
+    assert [m["controller"] for m in maps] == ["forward", "pinv"]
+    for m in maps:
+        assert set(m["blind_mm"]) == set(trainer.hand.tips)
+        assert all(math.isfinite(v) and v >= 0 for v in m["blind_mm"].values())
+    assert "/ without vision, mm" in capsys.readouterr().out
 
 
 def test_starts_runs_only_the_controllers_asked_for(run_dir, tmp_path, capsys):

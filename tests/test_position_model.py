@@ -123,7 +123,11 @@ def test_a_run_babbles_a_position_model_measures_and_checkpoints_it_and_leaves_g
         assert torch.equal(p, p2), name  # G and its babbling do not depend on the forward model's kind
     final = position.summary()["fingers"]
     for tip, row in final.items():
-        assert row["final"]["forward"]["inverse_error"] < 0.5 * row["final"]["inverse_error"], tip
+        forward = row["final"]["forward"]
+        assert forward["inverse_error"] < 0.5 * row["final"]["inverse_error"], tip
+        # the loop closed on the model alone, without vision, measured against the true fingertip
+        assert 0 < forward["blind_error_mm_mean"] <= forward["blind_error_mm_max"] < 5, tip
+    assert "blind_error_mm_mean" not in displacement.summary()["fingers"]["rh_fftip"]["final"].get("forward", {})
     save_checkpoint(tmp_path / "c.pt", position)
     ckpt = load_checkpoint(tmp_path / "c.pt")
     hand, _, q0 = hand_and_net(ckpt)

@@ -325,11 +325,12 @@ def main(argv: list[str] | None = None) -> int:
           f"{f['open_loop_error_mm_mean']:.3f} mm, inverse error ||JG-I|| {f['inverse_error']:.3f}")
     measured = {tip: row["final"]["forward"] for tip, row in summary["fingers"].items() if "forward" in row["final"]}
     if measured:  # a displacement model babbled only to plan with is not measured: no table
-        print("forward model (babbled alongside, its damped inverse as the controller): closed loop / open loop (mm), "
-              "||JG-I||")
+        blind = all("blind_error_mm_mean" in fw for fw in measured.values())
+        print("forward model (babbled alongside, its damped inverse as the controller): closed loop / open loop"
+              + (" / without vision" if blind else "") + " (mm), ||JG-I||")
         for tip, fw in measured.items():
             print(f"  {tip:<10} {fw['reach_error_mm_mean']:.4f}  {fw['open_loop_error_mm_mean']:.3f}  "
-                  f"{fw['inverse_error']:.3f}")
+                  + (f"{fw['blind_error_mm_mean']:.3f}  " if blind else "") + f"{fw['inverse_error']:.3f}")
     if trainer.plant is not None:
         t = summary["timing"]
         print(f"{trainer.plant.kind} plant: per finger, final closed loop mean / max, 1 s later, open loop (mm)")
