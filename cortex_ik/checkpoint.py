@@ -31,6 +31,7 @@ from cortex_ik.kinematics import DEFAULT_URDF, RobotModel
 
 __all__ = ["FORMAT", "RESUME_STATE_KEYS", "save_checkpoint", "CheckpointWriter", "load_checkpoint", "resume_files",
            "hand_and_net", "hand_forward_net", "limit_plan", "finger_and_net", "plant_and_net", "plant_forward_net",
+           "plant_position_net",
            "plant_kind", "atomic_write_bytes", "json_ready", "write_json"]
 
 #: Identifies the layout; bump it when the layout changes. Format 3 added the ``plant`` record; format 4 moves the
@@ -43,7 +44,8 @@ OLD_FORMATS = ("cortex_ik.checkpoint/1", "cortex_ik.checkpoint/2", "cortex_ik.ch
 RESUME_FORMAT = "cortex_ik.resume/1"
 #: The parts of :meth:`cortex_ik.training.Trainer.state_dict` that only resuming needs: the learners' normal
 #: equations (most of the bytes: ΦᵀΦ per finger) and optimiser state, the babbling postures and the RNG states.
-RESUME_STATE_KEYS = ("learner", "babbler", "babbler_x", "generator", "torch_rng_state", "forward_learner")
+RESUME_STATE_KEYS = ("learner", "babbler", "babbler_x", "generator", "torch_rng_state", "forward_learner",
+                     "position_learner")
 _REQUIRED = ("format", "config", "net", "net_args", "urdf_hash", "joint_names", "tips")
 
 
@@ -430,6 +432,31 @@ def plant_forward_net(ckpt: dict, plant, *, device=None, dtype=None):
     """
     return _forward_net(ckpt, plant.proprio_lower, plant.proprio_upper, plant.proprio_mask,
                         plant.command_mask.shape[-1], device=device, dtype=dtype)
+
+
+def plant_position_net(ckpt: dict, plant, *, device=None, dtype=None):
+    """The model of where the fingertips are over the sensed joints, x ≈ P(θ), that a command plant's run babbles
+    alongside its network (:class:`~cortex_ik.direct.PositionModel`, for ``reach_plant(..., internal_model=P)``),
+    or None if the run had none (runs saved before it, or ``position_model=False``).
+
+    Raises:
+        ValueError: weights that do not fit the plant.
+    """
+    from cortex_ik.direct import PositionModel
+
+    state = ckpt.get("position_net")
+    if not isinstance(state, dict):
+        return None
+    dtype = dtype or state["w"].dtype
+    n_basis = int(state["mu"].shape[-2])
+    width = ckpt["net_args"].get("width", 1.0)
+    net = PositionModel(plant.proprio_lower, plant.proprio_upper, joint_mask=plant.proprio_mask, n_basis=n_basis,
+                        width=width, device=device, dtype=dtype)
+    try:
+        net.load_state_dict({k: v.to(dtype) if v.is_floating_point() else v for k, v in state.items()})
+    except RuntimeError as exc:
+        raise ValueError(f"checkpoint: position-model weights do not fit ({str(exc).splitlines()[0]})") from exc
+    return net
 
 
 def _forward_net(ckpt: dict, lower, upper, mask, n_space: int, *, device=None, dtype=None):

@@ -268,11 +268,27 @@ def _replan(controller, theta: torch.Tensor, gain: torch.Tensor, step: torch.Ten
     return damped_step(a, step, replan_damping(controller))
 
 
+def _check_proprio_model(plant, model) -> None:
+    """``reach_plant``'s ``internal_model``: a PositionModel over this plant's sensed joints, or a ``ValueError``."""
+    from cortex_ik.direct import PositionModel
+
+    if not isinstance(model, PositionModel):
+        raise ValueError("internal_model: expected a PositionModel of the sensed joints (a learned x ≈ P(θ)), got "
+                         f"{type(model).__name__}")
+    want = (plant.n_fingers, plant.proprio_mask.shape[-1])
+    got = (*model.chain_shape, model.n_joints)
+    if tuple(got) != want or not torch.equal(model.joint_mask.to(plant.proprio_mask.device), plant.proprio_mask):
+        raise ValueError(f"internal_model: expected a model of this plant's sensed joints {want}, got one of "
+                         f"{tuple(got)}")
+    if model.w.dtype != plant.dtype:
+        raise ValueError(f"internal_model: expected the plant's dtype {plant.dtype}, got {model.w.dtype}")
+
+
 @torch.no_grad()
 def reach_plant(plant, controller, target: torch.Tensor, *, settings: ReachSettings | None = None,
                 start_state=None, start_commands: torch.Tensor | None = None, open_loop: bool = False,
                 after_s: float = 0.0, settle_s: float = OPEN_LOOP_SETTLE_S, lead_s: float = LEAD_S,
-                lag_s=None, perturbations=(), on_command=None) -> PlantReach:
+                lag_s=None, perturbations=(), on_command=None, internal_model=None) -> PlantReach:
     """Reach (B, F, 3) targets in ``plant`` (see the module docstring).
 
     Args:
@@ -294,6 +310,12 @@ def reach_plant(plant, controller, target: torch.Tensor, *, settings: ReachSetti
             the free commands through the controller's forward model), ``Delay``, ``Noise``, ``Rotate``,
             ``TargetJump``; others are refused.
         on_command: called with (step, time, flat commands (B, n)) before each command is applied (traces).
+        internal_model: reach without vision: a learned position model x ≈ P(θ) of the sensed joints
+            (:class:`~cortex_ik.direct.PositionModel` over the plant's proprioception, e.g. the one a command
+            plant's run babbles, :func:`cortex_ik.checkpoint.plant_position_net`). The closed loop sees each
+            fingertip where P puts it at the sensed joints (proprioception) and leads it as it leads vision;
+            ``x``, ``error_mm`` and ``error_after_mm`` are the sensed fingertips (closed loop only, without
+            perturbations; default None: the loop sees the fingertip).
 
     Raises:
         ValueError: a wrong shape, a perturbation that has no meaning on a plant, a non-finite plan.
@@ -307,6 +329,11 @@ def reach_plant(plant, controller, target: torch.Tensor, *, settings: ReachSetti
         if not isinstance(p, (Clamp, Delay, Noise, Rotate, TargetJump, PathTarget)):
             raise ValueError(f"perturbation: {p.describe()} has no meaning on a {plant.kind} plant (clamp, delay, "
                              "noise, rotation and target jumps do)")
+    if internal_model is not None:
+        if open_loop or perturbations:
+            why = "an open-loop reach senses nothing" if open_loop else "the model is of the unperturbed plant"
+            raise ValueError(f"internal_model: expected None here ({why})")
+        _check_proprio_model(plant, internal_model)
     dtype, device = plant.dtype, plant.device
     target = torch.as_tensor(target, dtype=dtype, device=device)
     if target.ndim == 2:
@@ -341,7 +368,8 @@ def reach_plant(plant, controller, target: torch.Tensor, *, settings: ReachSetti
     peak = torch.zeros(x.shape[:-1], dtype=dtype, device=device)
     last_moving = torch.zeros(x.shape[:-1], dtype=torch.long, device=device)
     error_end = None
-    seen_prev = x
+    blind = internal_model is not None
+    seen_prev = internal_model.position(theta) if blind else x
     for k in range(n_move + n_extra):
         t = k * dt
         state.k, state.t, state.q, state.x, state.target = k, t, theta, x, target
@@ -352,7 +380,7 @@ def reach_plant(plant, controller, target: torch.Tensor, *, settings: ReachSetti
         if open_loop:
             command = direction * rate[k] if k < n_move else torch.zeros_like(x)
         else:
-            seen = x if vision is None else vision.estimate
+            seen = internal_model.position(theta) if blind else x if vision is None else vision.estimate
             ahead = seen + (lead / dt) * (seen - seen_prev)  # (B, F, 3) the fingertip lead_s ahead: x + lead·ẋ
             seen_prev = seen
             error = target - ahead

@@ -105,6 +105,11 @@ class BabbleConfig:
     # commands). None: "position" on a URDF plant, "displacement" on a command plant (and in every config saved
     # before this field existed).
     forward_kind: str | None = None
+    # Command plants: babble, alongside G, a model of where each fingertip is over the sensed joints, x ≈ P(θ)
+    # (a PositionModel of n_basis units), for reaching without vision (reach_plant(..., internal_model=P)); it is
+    # measured at the end of the run. None: on for a command plant (off in configs saved before this field). A URDF
+    # run's forward model is such a model already, so True is refused there.
+    position_model: bool | None = None
 
     def resolved(self, n_fingers: int) -> BabbleConfig:
         """This config with the defaults that depend on the plant filled in (``n_fingers``: the tips trained)."""
@@ -119,8 +124,9 @@ class BabbleConfig:
         forward_ridge = self.forward_ridge
         if forward_ridge is None:
             forward_ridge = POSITION_RIDGE[self.dtype] if kind == "position" else self.ridge
+        position = self.position_model if self.position_model is not None else self.plant != "urdf"
         return replace(self, limit_method=method, limit_model=model, forward_basis=basis, forward_ridge=forward_ridge,
-                       forward_kind=kind)
+                       forward_kind=kind, position_model=position)
 
     def validate(self) -> None:
         """Raise ``ValueError`` naming the first field that is out of range."""
@@ -135,6 +141,11 @@ class BabbleConfig:
             check_int("forward_basis", self.forward_basis)
         if self.forward_model is not None and not isinstance(self.forward_model, bool):
             raise ValueError(f"forward_model: expected True, False or None, got {self.forward_model!r}")
+        if self.position_model is not None and not isinstance(self.position_model, bool):
+            raise ValueError(f"position_model: expected True, False or None, got {self.position_model!r}")
+        if self.position_model and self.plant == "urdf":
+            raise ValueError("position_model: a URDF run's forward model is a position model already (forward_kind "
+                             "'position'); position_model is for command plants")
         if not isinstance(self.shared_context, bool):
             raise ValueError(f"shared_context: expected True or False, got {self.shared_context!r}")
         for name in ("urdf", "device"):
@@ -207,6 +218,7 @@ class BabbleConfig:
         data = {**SAVED_BEFORE_LIMIT_PLAN, **data}
         data.setdefault("forward_ridge", data.get("ridge", cls.ridge))  # saved before it existed: G's ridge
         data.setdefault("forward_kind", "displacement")
+        data.setdefault("position_model", False)  # saved before it existed: no position model was babbled
         cfg = cls(**data)
         cfg.validate()
         return cfg
@@ -376,6 +388,17 @@ class PlantEvaluator:
             "inverse_error_fingers": torch.full((f,), float("nan")),
         }
 
+    @torch.no_grad()
+    def blind_errors(self, controller, model) -> torch.Tensor:
+        """(18, F) the closed-loop errors without vision, mm, ``after_s`` after the movement: the loop sees each
+        fingertip where the position model ``model`` puts it at the sensed joints
+        (``reach_plant(..., internal_model=model)``); the errors are the sensed fingertips'."""
+        from cortex_ik.plant_reach import reach_plant
+
+        result = reach_plant(self.plant, controller, self.targets, settings=self.settings,
+                             start_state=self.start_state, after_s=self.after_s, internal_model=model)
+        return (result.error_after_mm if result.error_after_mm is not None else result.error_mm).cpu()
+
 
 def phase_summary(history: list[dict], total_movements: int, key: str = "reach_error_mm",
                   finger: int | None = None) -> dict:
@@ -436,6 +459,7 @@ class Trainer:
         self.q0 = protocol.start_from_names(self.hand, cfg.start, name="start")  # (F, W)
         self.plant = None
         self.forward_net = self.forward_learner = None
+        self.position_net = self.position_learner = None  # a URDF run's forward model is its position model
         self.net = DirectNet(self.hand.lower, self.hand.upper, joint_mask=self.hand.joint_mask, n_basis=cfg.n_basis,
                              shared_context=cfg.shared_context, width=cfg.width,
                              generator=self.generator, device=device, dtype=dtype)
@@ -478,6 +502,7 @@ class Trainer:
                                 dtype=dtype, device=device)
         self.hand = self.plant
         self.forward_net = self.forward_learner = None
+        self.position_net = self.position_learner = None
         if self.plant.proprio_lower is None:  # a user plant that gives no joint ranges: sense them
             self.plant.survey_proprio(generator=self.generator, hold_s=0.6)
         self.q0 = self.plant.start  # (F, U) start commands
@@ -490,6 +515,12 @@ class Trainer:
         if cfg.forward_model is not False:
             self._init_forward(self.plant.proprio_lower, self.plant.proprio_upper, self.plant.proprio_mask,
                                self.plant.command_mask.shape[-1], device, dtype)
+        if cfg.position_model:  # where the fingertips are over the sensed joints, with its own generator
+            self.position_net = PositionModel(self.plant.proprio_lower, self.plant.proprio_upper,
+                                              joint_mask=self.plant.proprio_mask, n_basis=cfg.n_basis,
+                                              width=cfg.width, generator=torch.Generator().manual_seed(cfg.seed + 2),
+                                              device=device, dtype=dtype)
+            self.position_learner = LeastSquaresLearner(self.position_net, ridge=POSITION_RIDGE[cfg.dtype])
         self.evaluator = PlantEvaluator(self.plant, after_s=cfg.after_s)
         self._init_schedule()
 
@@ -506,7 +537,8 @@ class Trainer:
         setting), whatever the rest of the run uses (see :class:`~cortex_ik.babbling.LeastSquaresLearner`)."""
         if threads is not None:
             check_int("threads", threads)
-        for learner in (self.learner, getattr(self.learner, "least_squares", None), self.forward_learner):
+        for learner in (self.learner, getattr(self.learner, "least_squares", None), self.forward_learner,
+                        self.position_learner):
             if isinstance(learner, LeastSquaresLearner):
                 learner.threads = threads
 
@@ -552,6 +584,8 @@ class Trainer:
             "movements": self.movements,
             **({"forward_net": self.forward_net.state_dict(), "forward_learner": self.forward_learner.state_dict()}
                if self.forward_net is not None else {}),
+            **({"position_net": self.position_net.state_dict(),
+                "position_learner": self.position_learner.state_dict()} if self.position_net is not None else {}),
         }
 
     def load_state_dict(self, state: dict) -> None:
@@ -589,6 +623,11 @@ class Trainer:
                     raise KeyError("forward_net (a run without its forward model cannot resume with one)")
                 self.forward_net.load_state_dict(state["forward_net"])
                 self.forward_learner.load_state_dict(state["forward_learner"])
+            if self.position_net is not None:
+                if "position_net" not in state:
+                    raise KeyError("position_net (a run without its position model cannot resume with one)")
+                self.position_net.load_state_dict(state["position_net"])
+                self.position_learner.load_state_dict(state["position_learner"])
             self.generator.set_state(state["generator"])
         except (RuntimeError, KeyError, TypeError, AttributeError) as exc:
             first = (str(exc).strip().splitlines() or [type(exc).__name__])[0][:200]
@@ -623,6 +662,9 @@ class Trainer:
             self.forward_learner.step(q_seen, x_seen, torch.ones_like(x_seen[..., :1]), solve=False)
         elif self.forward_learner is not None:  # the same movements, the other way round: Δx ≈ A(θ)Δu
             self.forward_learner.step(q, dx, dq, solve=False)
+        if self.position_learner is not None:  # a command plant: the fingertips seen at the sensed joints
+            self.position_learner.step(self.babbler.q, self.babbler.x, torch.ones_like(self.babbler.x[..., :1]),
+                                       solve=False)
         if not bool(torch.isfinite(loss)):  # the divergence guard: one scalar check per update
             raise DivergenceError(
                 f"training diverged: the babbling loss is {float(loss)} after {self.movements} movements",
@@ -663,6 +705,9 @@ class Trainer:
             rec.update({f"forward_{k}": fwd[k] for k in keys if k in fwd})
             if isinstance(self.forward_net, PositionModel):  # and without vision: the loop closed on P alone
                 rec["forward_blind_error_mm"] = self.evaluator.blind_errors(ctrl, self.forward_net)
+        if self.position_learner is not None and self.movements >= cfg.movements:
+            self.position_learner.sync()  # measured once, at the end: G's loop without vision, closed on P
+            rec["blind_error_mm"] = self.evaluator.blind_errors(self.controller(), self.position_net)
         self.history.append(rec)
         return rec
 
@@ -728,6 +773,9 @@ class Trainer:
                           "open_loop_error_mm_mean": float(ol.mean()),
                           "inverse_error": float(last["inverse_error_fingers"][i])},
             }
+            if "blind_error_mm" in last:
+                fb = last["blind_error_mm"][..., i]
+                fingers[tip]["final"].update(blind_error_mm_mean=float(fb.mean()), blind_error_mm_max=float(fb.max()))
             if "reach_error_after_mm" in last:
                 after = last["reach_error_after_mm"][..., i]
                 fingers[tip]["final"].update(reach_error_after_mm_mean=float(after.mean()),

@@ -146,8 +146,9 @@ def kinematics_of(t: np.ndarray, x: np.ndarray) -> dict:
     }
 
 
-def measure(closed, open_, f: int) -> dict:
-    """One finger's numbers from a closed-loop and an open-loop batch of reaches (:class:`PlantReach`)."""
+def measure(closed, open_, f: int, blind=None) -> dict:
+    """One finger's numbers from a closed-loop and an open-loop batch of reaches (:class:`PlantReach`), and from a
+    closed loop without vision (``blind``, on the run's position model; None: not measured)."""
     end = closed.end_index
     after = closed.error_after_mm if closed.error_after_mm is not None else closed.error_mm
     t = closed.t[: end + 1].cpu().numpy()
@@ -162,11 +163,19 @@ def measure(closed, open_, f: int) -> dict:
         "error_mm": closed.error_mm[:, f].tolist(),
         "error_after_mm": after[:, f].tolist(),
         "open_loop_error_mm": open_.error_mm[:, f].tolist(),
+        **({} if blind is None else {"without_vision": _stats(_after(blind)[:, f]),
+                                     "without_vision_error_mm": _after(blind)[:, f].tolist()}),
     }
 
 
-def evaluate(ev, name: str, controller, reads: _JacobianReads) -> tuple[dict, object, dict]:
-    """Closed loop (with ``after_s``) and open loop of every finger's 18 targets: (rows by tip, closed, timing)."""
+def _after(reach) -> torch.Tensor:
+    """A closed loop's errors ``after_s`` after the movement (at its end without ``after_s``), mm."""
+    return reach.error_after_mm if reach.error_after_mm is not None else reach.error_mm
+
+
+def evaluate(ev, name: str, controller, reads: _JacobianReads, position_net=None) -> tuple[dict, object, dict]:
+    """Closed loop (with ``after_s``) and open loop of every finger's 18 targets, and with ``position_net`` the
+    closed loop without vision on it (``reach_plant(..., internal_model=...)``): (rows by tip, closed, timing)."""
     from cortex_ik.plant_reach import reach_plant
 
     raw = ev.plant.raw
@@ -176,6 +185,9 @@ def evaluate(ev, name: str, controller, reads: _JacobianReads) -> tuple[dict, ob
                          after_s=ev.after_s)
     open_ = reach_plant(ev.plant, controller, ev.targets, settings=ev.settings, start_state=ev.start_state,
                         open_loop=True)
+    blind = None if position_net is None else reach_plant(
+        ev.plant, controller, ev.targets, settings=ev.settings, start_state=ev.start_state, after_s=ev.after_s,
+        internal_model=position_net)
     wall = time.perf_counter() - wall0
     steps = (int(raw.physics_steps) - steps0) * int(raw.batch)  # instance-steps
     inside = float(raw.physics_seconds) - phys0
@@ -185,7 +197,7 @@ def evaluate(ev, name: str, controller, reads: _JacobianReads) -> tuple[dict, ob
               "mujoco_share": (inside + sensing) / max(wall, 1e-12),
               "simulator_jacobian_calls": reads.calls - calls0}
     rows = {tip: {"controller": name, "tip": tip, "reads": READS[name],
-                  "simulator_jacobian_calls": timing["simulator_jacobian_calls"], **measure(closed, open_, f)}
+                  "simulator_jacobian_calls": timing["simulator_jacobian_calls"], **measure(closed, open_, f, blind)}
             for f, tip in enumerate(ev.plant.tips)}
     return rows, closed, timing
 
@@ -383,15 +395,24 @@ def render(res: dict) -> str:
         lines.append("")
     lines += ["## Reach error (mm)", ""]
     rows = []
+    blind = all("without_vision" in r for r in res["rows"])
     for r in res["rows"]:
         e, a, o = r["end"], r["after"], r["open_loop"]
         rows.append([r["tip"], r["controller"], fmt(e["mean_mm"], 4), fmt(e["max_mm"], 4),
                      _pct(e["within_0.1_mm_pct"]), _pct(e["within_0.05_mm_pct"]), fmt(a["mean_mm"], 4),
                      fmt(a["max_mm"], 4), _pct(a["within_0.1_mm_pct"]), _pct(a["within_0.05_mm_pct"]),
-                     fmt(o["mean_mm"], 3), r["simulator_jacobian_calls"]])
+                     fmt(o["mean_mm"], 3),
+                     *([fmt(r["without_vision"]["mean_mm"], 4), fmt(r["without_vision"]["max_mm"], 4)] if blind
+                       else []),
+                     r["simulator_jacobian_calls"]])
     lines += _table(["finger", "controller", "end mean", "end max", "end ≤ 0.1", "end ≤ 0.05", f"+{after} s mean",
                      f"+{after} s max", f"+{after} s ≤ 0.1", f"+{after} s ≤ 0.05", "open loop mean",
+                     *([f"no vision +{after} s mean", f"no vision +{after} s max"] if blind else []),
                      "sim. J reads"], rows)
+    if blind:
+        lines += ["", "No vision: the closed loop sees each fingertip where the run's position model (babbled "
+                  "alongside, x ≈ P(θ) of the sensed joints) puts it, `reach_plant(..., internal_model=P)`; the "
+                  f"error is the sensed fingertip's, {after} s after the movement."]
     lines += ["", "## Kinematics of the movement (t ≤ "
               f"{s['max_duration']:g} s)", "",
               "Peak speed: largest fingertip speed, mean over the 18 reaches. Single-peaked: share of speed profiles "
@@ -429,11 +450,13 @@ def render(res: dict) -> str:
 
 def print_table(res: dict) -> None:
     after = f"+{res['settings']['after_s']:g}s"
+    blind = all("without_vision" in r for r in res["rows"])
     print(f"{'finger':<10} {'controller':<12} {'end mm':>8} {after + ' mm':>9} {'≤0.1':>5} {'open mm':>8} "
-          f"{'peak m/s':>8} {'1-peak':>6} {'t-peak':>6} {'curv %':>6}")
+          + (f"{'blind mm':>8} " if blind else "") + f"{'peak m/s':>8} {'1-peak':>6} {'t-peak':>6} {'curv %':>6}")
     for r in res["rows"]:
         print(f"{r['tip']:<10} {r['controller']:<12} {r['end']['mean_mm']:>8.4f} {r['after']['mean_mm']:>9.4f} "
               f"{r['after']['within_0.1_mm_pct']:>4.0f}% {r['open_loop']['mean_mm']:>8.3f} "
+              + (f"{r['without_vision']['mean_mm']:>8.4f} " if blind else "") +
               f"{r['peak_speed_mps_mean']:>8.4f} {r['single_peaked_pct']:>5.0f}% "
               f"{r['time_to_peak_ratio_mean']:>6.3f} {r['curvature_pct_mean']:>6.2f}")
     t = res["timing"]
@@ -482,16 +505,19 @@ def run(path: Path, out: Path, *, urdf: Path = DEFAULT_URDF, kinematic_run: Path
     # The figure's kinematic finger first, so a bad --kinematic-run fails before the long evaluation.
     finger, kin_ctrl, kin_label = kinematic_finger(Path(urdf), ev.plant.tips[0], raw.base, kinematic_run)
     reads = _JacobianReads(raw)
-    from cortex_ik.checkpoint import plant_forward_net
+    from cortex_ik.checkpoint import plant_forward_net, plant_position_net
 
     fnet = plant_forward_net(ckpt, plant)
+    pnet = plant_position_net(ckpt, plant)  # None for runs saved before it: no "without vision" column
+    if pnet is not None:
+        pnet.eval().requires_grad_(False)
     ctrls, notes = make_controllers(ev.plant, net, Path(urdf), wanted,
                                     forward_net=None if fnet is None else fnet.eval().requires_grad_(False))
     rows, timing, closed_direct = [], {}, None
     bar = tqdm(list(ctrls.items()), desc="controllers", unit="ctrl", disable=not progress, file=sys.stderr)
     for name, ctrl in bar:
         bar.set_postfix_str(name)
-        by_tip, closed, timing[name] = evaluate(ev, name, ctrl, reads)
+        by_tip, closed, timing[name] = evaluate(ev, name, ctrl, reads, pnet)
         rows.append(by_tip)
         if name == "direct":
             closed_direct = closed

@@ -69,10 +69,10 @@ def report(toy_run, tmp_path_factory):
         calls[active["name"]] = calls.get(active["name"], 0) + 1
         return original_jacobian(self)
 
-    def tracked_evaluate(ev, name, controller, reads):
+    def tracked_evaluate(ev, name, controller, reads, *rest):
         active["name"] = name
         try:
-            return original_evaluate(ev, name, controller, reads)
+            return original_evaluate(ev, name, controller, reads, *rest)
         finally:
             active["name"] = None
 
@@ -114,7 +114,7 @@ def test_every_controller_and_finger_has_finite_numbers(report):
     pairs = {(r["tip"], r["controller"]) for r in res["rows"]}
     assert pairs == {(tip, c) for tip in res["plant"]["tips"] for c in physics.CONTROLLERS}
     for row in res["rows"]:
-        for block in ("end", "after", "open_loop"):
+        for block in ("end", "after", "open_loop", "without_vision"):  # the run babbled a position model
             for key in ("mean_mm", "max_mm", "within_0.1_mm_pct", "within_0.05_mm_pct"):
                 assert row[block][key] is not None and math.isfinite(row[block][key]), (row["controller"], key)
         for key in ("peak_speed_mps_mean", "single_peaked_pct", "time_to_peak_ratio_mean", "curvature_pct_mean"):
@@ -132,6 +132,9 @@ def test_the_learned_map_reaches_in_physics(report):
     direct = next(r for r in res["rows"] if r["controller"] == "direct")
     assert direct["after"]["mean_mm"] < 0.1 and direct["open_loop"]["mean_mm"] < 5.0
     assert direct["single_peaked_pct"] >= 90.0
+    # without vision, on the position model babbled alongside: far better than planned once, and in the table
+    assert direct["without_vision"]["mean_mm"] < 0.25 * direct["open_loop"]["mean_mm"]
+    assert "no vision" in (report[0] / "physics.md").read_text()
 
 
 def test_only_the_simulator_baseline_reads_the_simulators_jacobian(report):

@@ -52,7 +52,8 @@ RUN_FILES = (CHECKPOINT, "metrics.json", "center_out.png", "hand.png")
 RUN_OPTIONS = ("--seed", "--movements", "--batch", "--learner", "--lr", "--switch-after", "--n-basis", "--per-pair",
                "--eval-points", "--device", "--dtype", "--urdf", "--tip", "--base", "--start", "--checkpoint-every",
                "--mjcf", "--plant", "--hold", "--forward-model", "--no-forward-model", "--limit-method",
-               "--limit-model", "--forward-basis", "--forward-ridge", "--forward-kind")
+               "--limit-model", "--forward-basis", "--forward-ridge", "--forward-kind", "--position-model",
+               "--no-position-model")
 
 
 def build_parser() -> ArgumentParser:
@@ -111,6 +112,10 @@ def build_parser() -> ArgumentParser:
                    help="babble a forward model alongside G (--n-basis units) and measure its damped inverse at the "
                         "end (default: on for command plants, off for a URDF; a URDF hand still babbles one to plan "
                         "with, see --limit-model, and measures it; --no-forward-model turns that off too)")
+    p.add_argument("--position-model", action=argparse.BooleanOptionalAction, default=None,
+                   help="command plants: babble a model of where the fingertips are over the sensed joints, "
+                        "x = P(q), and measure the closed loop without vision on it at the end (default: on for "
+                        "command plants; a URDF run's forward model is one already)")
     p.add_argument("--tip", default=None, metavar="T1,T2,...",
                    help="tip links, comma-separated (default: the Shadow fingertips the URDF has)")
     p.add_argument("--base", default=None, metavar="LINK",
@@ -193,7 +198,7 @@ def _prepare(args, argv: list[str]) -> tuple[Trainer, Path, dict | None]:
         checkpoint_every=args.checkpoint_every, plant=kind,
         model=None if model is None else str(Path(model).resolve()), hold_s=args.hold, forward_model=args.forward_model,
         limit_method=args.limit_method, limit_model=args.limit_model, forward_basis=args.forward_basis,
-        forward_ridge=args.forward_ridge, forward_kind=args.forward_kind,
+        forward_ridge=args.forward_ridge, forward_kind=args.forward_kind, position_model=args.position_model,
     )
     out = args.out or Path("runs") / time.strftime("%Y%m%d-%H%M%S")
     if out.exists() and not out.is_dir():
@@ -333,12 +338,15 @@ def main(argv: list[str] | None = None) -> int:
                   + (f"{fw['blind_error_mm_mean']:.3f}  " if blind else "") + f"{fw['inverse_error']:.3f}")
     if trainer.plant is not None:
         t = summary["timing"]
-        print(f"{trainer.plant.kind} plant: per finger, final closed loop mean / max, 1 s later, open loop (mm)")
+        blind = all("blind_error_mm_mean" in row["final"] for row in summary["fingers"].values())
+        print(f"{trainer.plant.kind} plant: per finger, final closed loop mean / max, 1 s later, open loop"
+              + (", without vision (1 s later)" if blind else "") + " (mm)")
         for tip, row in summary["fingers"].items():
             fin = row["final"]
             print(f"  {tip:<10} {fin['reach_error_mm_mean']:.4f} / {fin['reach_error_mm_max']:.4f}  "
                   f"{fin['reach_error_after_mm_mean']:.4f}  {fin['open_loop_error_mm_mean']:.3f}  "
-                  f"{fin['within_0_1_mm']}/{fin['targets']} within 0.1 mm")
+                  + (f"{fin['blind_error_mm_mean']:.4f}  " if blind else "")
+                  + f"{fin['within_0_1_mm']}/{fin['targets']} within 0.1 mm")
         if "physics_steps" in t:
             print(f"physics: {t['physics_steps']:,} instance-steps, {t['physics_steps_per_s']:,.0f}/s inside MuJoCo, "
                   f"{100 * t['physics_share']:.0f} % of the wall time")
