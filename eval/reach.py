@@ -45,6 +45,11 @@ link, offset in metres in that link's frame; ``tip_*`` then report the tool's en
 the fingertip as it was MS ago), ``--noise MM`` with ``--seed N`` (Gaussian noise per axis and control step on the
 sensed fingertip), ``--rotate DEG`` (the sensed displacement rotated about the base's x axis).
 
+``--no-vision`` reaches without vision: the loop sees each fingertip where the run's learned position model puts
+it at the sensed joint angles (:func:`cortex_ik.reach.reach` and :func:`~cortex_ik.plant_reach.reach_plant` with
+``internal_model``: a URDF run's forward model, a command plant's position model of the sensed joints), and the
+output's ``error_mm`` is still the true fingertip's. It takes no perturbation.
+
 Bad input (a missing or corrupt checkpoint or CSV, a non-numeric or non-finite cell, an unknown tip or joint,
 a wrong ``--start``, a clamp outside the joint's limits, a negative or non-finite delay, noise or angle, a
 malformed tool offset) gives a one-line error and exit status 2; ``O.csv`` is written to a temporary name and
@@ -72,6 +77,7 @@ from cortex_ik.checkpoint import (  # noqa: E402
     plant_kind,
 )
 from cortex_ik.controllers import ForwardModelController  # noqa: E402
+from cortex_ik.direct import PositionModel  # noqa: E402
 from cortex_ik.hand import Hand  # noqa: E402
 from cortex_ik.kinematics import DEFAULT_URDF, RobotModel  # noqa: E402
 from cortex_ik.reach import DirectController, DLSController, PinvController, reach  # noqa: E402
@@ -104,6 +110,10 @@ def build_parser() -> ArgumentParser:
                    help="URDF runs: corrective submovements after a reach that ends farther than 0.1 mm: to the "
                         "remembered posture whose fingertip lay nearest the target, then the loop again (default 0; "
                         "adds a submovements column)")
+    p.add_argument("--no-vision", action="store_true",
+                   help="reach without vision: the loop sees each fingertip where the run's learned position model "
+                        "puts it at the sensed joint angles (a URDF run's forward model, a command plant's position "
+                        "model); the error is still the true fingertip's")
     g = p.add_argument_group("command plants (a checkpoint of train/babble.py --mjcf or --plant)")
     g.add_argument("--mjcf", type=Path, default=None, help="the MJCF (default: the checkpoint's, hash-checked)")
     g.add_argument("--plant", type=Path, default=None, help="the plant file (default: the checkpoint's, hash-checked)")
@@ -280,6 +290,14 @@ def main(argv: list[str] | None = None) -> int:
     perturbations = perturbations_from(args, hand)
     if args.submovements and perturbations:
         raise ValueError("--submovements: expected 0 with a perturbation (it acts on one movement)")
+    model = None
+    if args.no_vision:
+        model = hand_forward_net(ckpt, hand) if ckpt is not None else None
+        if not isinstance(model, PositionModel):
+            raise ValueError("--no-vision: needs a checkpoint whose run babbled a position model (every URDF run's "
+                             "forward model since --forward-kind position; a one-finger run with --forward-model)")
+        _no_vision_alone(perturbations)
+        model.eval().requires_grad_(False)
     # Each row's finger reaches its target; the others are given their own start fingertip and stay put.
     seen = hand
     for p in perturbations:
@@ -289,13 +307,22 @@ def main(argv: list[str] | None = None) -> int:
     frames[rows, torch.tensor(fingers)] = targets.to(frames)
     with torch.no_grad():
         result = reach(hand, controller, frames, q0, perturbations=perturbations,
-                       limit_method=limit_plan(ckpt)["limit_method"], submovements=args.submovements)
+                       limit_method=limit_plan(ckpt)["limit_method"], submovements=args.submovements,
+                       internal_model=model)
     atomic_write_bytes(args.out, result_csv(targets, hand, fingers, result, bool(args.submovements)).encode())
     index = torch.tensor(fingers)
     err, n_reached = result.error_mm[rows, index], int(result.reached[rows, index].sum())
-    print(f"{PROG}: {n_reached}/{targets.shape[0]} targets reached ({controller.name}); "
+    print(f"{PROG}: {n_reached}/{targets.shape[0]} targets reached ({controller.name}"
+          + (", without vision" if model is not None else "") + "); "
           f"max error {float(err.max()):.4f} mm -> {args.out}")
     return 0
+
+
+def _no_vision_alone(perturbations) -> None:
+    """--no-vision with a perturbation: refused (the learned model is of the unperturbed robot)."""
+    if perturbations:
+        raise ValueError("--no-vision: expected no perturbation with it (the learned model is of the unperturbed "
+                         f"robot), got {', '.join(p.describe() for p in perturbations)}")
 
 
 def plant_main(args, ckpt: dict, targets: torch.Tensor) -> int:
@@ -331,6 +358,16 @@ def plant_main(args, ckpt: dict, targets: torch.Tensor) -> int:
     controller = plant_controller(args, ckpt, plant, net)
     fingers = row_fingers(args, plant, n_rows)
     perturbations = plant_perturbations(args, plant)
+    model = None
+    if args.no_vision:
+        from cortex_ik.checkpoint import plant_position_net
+
+        model = plant_position_net(ckpt, plant)
+        if model is None:
+            raise ValueError("--no-vision: this checkpoint has no position model of the sensed joints (runs babble "
+                             "one since --position-model; retrain, or drop --no-vision)")
+        _no_vision_alone(perturbations)
+        model.eval().requires_grad_(False)
     plant.reset()
     state = plant.get_state()
     frames = plant.sense()[1].clone()  # (B, F, 3): every other finger is asked to stay where it starts
@@ -339,13 +376,15 @@ def plant_main(args, ckpt: dict, targets: torch.Tensor) -> int:
     trace = _Trace(plant) if args.trace is not None else None
     with torch.no_grad():
         result = reach_plant(plant, controller, frames, start_state=state, perturbations=perturbations,
-                             lag_s=vision_lag(args, plant), on_command=None if trace is None else trace.record)
+                             lag_s=vision_lag(args, plant), on_command=None if trace is None else trace.record,
+                             internal_model=model)
     if trace is not None:
         trace.write(args.trace, result)
     atomic_write_bytes(args.out, plant_csv(targets, plant, fingers, result).encode())
     index = torch.tensor(fingers)
     err, n_reached = result.error_mm[rows, index], int(result.reached[rows, index].sum())
-    print(f"{PROG}: {n_reached}/{n_rows} targets reached ({controller.name}, {kind} plant); max error "
+    print(f"{PROG}: {n_reached}/{n_rows} targets reached ({controller.name}, {kind} plant"
+          + (", without vision" if model is not None else "") + "); max error "
           f"{float(err.max()):.4f} mm -> {args.out}" + (f"; trace in {args.trace}" if trace is not None else ""))
     return 0
 

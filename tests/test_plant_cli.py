@@ -465,3 +465,29 @@ def test_track_follows_a_path_in_the_plant_with_perturbations(toy_run, tmp_path,
     assert len({r["A_J4"] for r in rows}) == 1  # the locked command never moved
     assert track_script.cli([*args[:-1], str(tmp_path / "x.csv"), "--tool", "0,0,0.01"]) == 2
     assert "--tool" in capsys.readouterr().err and not (tmp_path / "x.csv").exists()
+
+
+def test_reach_without_vision_in_physics_and_its_refusals(mujoco, toy_run, tmp_path, capsys):
+    """--no-vision on a MuJoCo run: the loop closed on the run's position model of the sensed joints reaches the
+    reachable row, its error the sensed fingertip's; with a perturbation, or on a run without the model, one line."""
+    targets = targets_csv(tmp_path / "t.csv", [REACHABLE])
+    out = tmp_path / "o.csv"
+    ckpt = toy_run / "checkpoint.pt"
+    assert reach_script.cli(["--checkpoint", str(ckpt), "--targets", str(targets), "--out", str(out),
+                             "--no-vision"]) == 0
+    assert "without vision" in capsys.readouterr().out
+    _, rows = read_rows(out)
+    values = {k: float(v) for k, v in rows[0].items() if k not in ("tip", "reached")}
+    tip = np.array([values["tip_x"], values["tip_y"], values["tip_z"]])
+    assert values["error_mm"] == pytest.approx(1000 * np.linalg.norm(tip - np.array(REACHABLE)), rel=1e-9)
+    assert values["error_mm"] < 1.0  # 5 mm away, reached on the model of 300 movements
+    message = refused_reach(capsys, tmp_path / "o2.csv", "--checkpoint", ckpt, "--targets", targets, "--no-vision",
+                            "--delay", "50")
+    assert "--no-vision: expected no perturbation with it" in message
+    bare = Trainer(BabbleConfig(plant="mujoco", model=str(TOY_FINGER), movements=100, eval_points=1,
+                                position_model=False))
+    bare.run()
+    save_checkpoint(tmp_path / "bare.pt", bare)
+    message = refused_reach(capsys, tmp_path / "o3.csv", "--checkpoint", tmp_path / "bare.pt", "--targets", targets,
+                            "--no-vision")
+    assert "--no-vision: this checkpoint has no position model of the sensed joints" in message

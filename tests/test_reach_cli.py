@@ -169,6 +169,19 @@ def test_the_forward_model_reaches_every_protocol_target(targets_csv, targets18,
         rows = list(csv.DictReader(fh))
     assert list(rows[0]) == COLUMNS and len(rows) == 18
     assert all(r["reached"] == "true" and float(r["error_mm"]) < 0.1 for r in rows), [r["error_mm"] for r in rows]
+    # without vision, the loop closed on that position model: the same table, the true fingertips' errors
+    blind = tmp_path / "blind.csv"
+    args = ["--checkpoint", str(tmp_path / "c.pt"), "--targets", str(targets_csv)]
+    assert reach_script.cli([*args, "--out", str(blind), "--no-vision"]) == 0
+    with blind.open() as fh:
+        blind_rows = list(csv.DictReader(fh))
+    assert list(blind_rows[0]) == COLUMNS and len(blind_rows) == 18
+    finger = Finger(dtype=torch.float64)
+    for r, target in zip(blind_rows, targets18, strict=True):
+        q = torch.tensor([float(r[j]) for j in COLUMNS[3:7]], dtype=torch.float64)
+        assert math.isclose(float(r["error_mm"]), float((finger.fk(q) - target).norm()) * 1000, abs_tol=1e-9)
+    assert 0 < max(float(r["error_mm"]) for r in blind_rows) < 1.0
+    assert exit_code([*args, "--out", str(blind), "--no-vision", "--delay", "50"]) == 2
 
 
 def test_urdf_override_must_be_the_trained_file(checkpoint, targets_csv, tmp_path):
@@ -246,6 +259,10 @@ def _bad_inputs(tmp: Path, checkpoint: Path, targets_csv: Path) -> dict:
         "submovements: negative": ([*ck, *good, "--submovements", "-1"], "--submovements: expected an integer >= 0"),
         "submovements: perturbed": ([*ck, *good, "--submovements", "1", "--delay", "50"],
                                     "--submovements: expected 0 with a perturbation"),
+        "no vision without a position model": ([*ck, *good, "--no-vision"],
+                                               "--no-vision: needs a checkpoint whose run babbled a position model"),
+        "no vision without a checkpoint": ([*good, "--controller", "pinv", "--no-vision"],
+                                           "--no-vision: needs a checkpoint"),
     }
 
 
@@ -256,6 +273,7 @@ BAD_NAMES = [
     "start: 3 angles", "start: text", "start: NaN", "start: outside limits", "direct without checkpoint",
     "forward without checkpoint", "forward without a forward model", "mujoco on a urdf run",
     "bad controller", "unknown option", "submovements: negative", "submovements: perturbed",
+    "no vision without a position model", "no vision without a checkpoint",
 ]
 
 
