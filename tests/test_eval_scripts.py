@@ -329,3 +329,23 @@ def test_starts_with_submovements_never_ends_farther_and_counts_them(run_dir, tm
         else:
             assert b["submovements"] > 0
     assert fixed["maps"] == plain["maps"]
+
+
+def test_capacity_measures_what_more_units_can_represent(tmp_path, capsys):
+    """eval/capacity.py: G fitted to exact linear displacements; more units represent the inverse better, and the
+    features per finger are the normal equations' size, 3·K·(1 + n)."""
+    capacity = load_eval("capacity")
+    out = tmp_path / "capacity.json"
+    args = ["--urdf", str(REPO / "robots" / "shadow_ff.urdf"), "--samples", "3000"]
+    assert capacity.main([*args, "--basis", "2,16", "--json", str(out)]) == 0
+    rows = json.loads(out.read_text())["rows"]
+    assert [r["n_basis"] for r in rows] == [2, 16]
+    assert [r["features_per_finger"] for r in rows] == [3 * 2 * 5, 3 * 16 * 5]
+    (small,), (large,) = (r["inverse_error"].values() for r in rows)
+    assert 0 < large < small < 1.8
+    assert "best-case ‖JG − I‖" in capsys.readouterr().out
+    for bad, message in (("a,b", "--basis: expected comma-separated integers >= 1"), ("0", "--basis: expected")):
+        assert capacity.run_cli(capacity.main, "capacity.py", [*args, "--basis", bad]) == 2
+        assert message in capsys.readouterr().err
+    assert capacity.run_cli(capacity.main, "capacity.py", [*args[:2], "--samples", "0"]) == 2
+    assert "--samples: expected an integer >= 1" in capsys.readouterr().err
