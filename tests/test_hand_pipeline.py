@@ -117,7 +117,8 @@ def test_the_shadow_hand_trains_every_finger_and_logs_each(tmp_path, capsys):
 
     events = EventAccumulator(str(out)).Reload()
     scalars = set(events.Tags()["scalars"])
-    assert {f"reach_error_mm/{t}" for t in tips} | {"reach_error_mm/all"} <= scalars
+    assert {f"reach_error_mm/{t}" for t in tips} | {"reach_error_mm/all", "forward_model/without_vision_mm"} <= scalars
+    assert "without vision" in table  # the forward-model table's column
     assert "figures/hand" in events.Tags()["images"]
     ckpt = load_checkpoint(out / "checkpoint.pt")
     start = dict(zip(ckpt["joint_names"], ckpt["start_rad"].tolist(), strict=True))

@@ -109,7 +109,9 @@ def check_run_folder(out: Path, kind: str, tip: str) -> dict:
     assert list(metrics["fingers"]) == [tip]
     phases = metrics["fingers"][tip]["phases"]
     assert set(phases) == {"early", "middle", "late"} and phases["late"]["n"] == 18
-    assert f"reach_error_mm/{tip}" in scalar_tags(out)
+    tags = scalar_tags(out)
+    assert f"reach_error_mm/{tip}" in tags and "reach_error_mm/without_vision" in tags  # the position model's loop
+    assert metrics["fingers"][tip]["final"]["blind_error_mm_mean"] >= 0
     assert load_checkpoint(out / "checkpoint.pt")["plant"]["kind"] == kind
     return metrics
 
