@@ -51,6 +51,7 @@ __all__ = [
     "go_signal",
     "reach",
     "reach_errors",
+    "blind_errors",
     "rollout",
     "DirectController",
     "PinvController",
@@ -701,6 +702,29 @@ def reach(plant, controller, target, q0=None, *, settings: ReachSettings | None 
         peak_joint_speed=peak,
         submovements=made,
     )
+
+
+@torch.no_grad()
+def blind_errors(plant, controller, target, q0=None, *, internal_model, settings: ReachSettings | None = None):
+    """The final errors of ``reach(..., internal_model=internal_model).error_mm`` (a reach without vision), mm, (B, *C),
+    without keeping the trajectory: the loop runs on the model alone and the true fingertips are computed once, at
+    the end (a training run's measurement at its end).
+
+    Raises:
+        ValueError: as :func:`reach`.
+    """
+    _check_loop_args(plant, controller)
+    _check_internal_model(plant, internal_model)
+    settings = settings or ReachSettings()
+    target, q, _ = check_targets(plant, target, q0)
+    try:
+        qs, _, _, _, _ = rollout(_SeenPlant(plant, internal_model), controller, target, q, settings, record=False)
+    except NonFiniteError as exc:
+        raise _controller_error(controller) from exc
+    error_mm = (target - plant._fk(qs[-1])).norm(dim=-1) * 1000.0
+    if not bool(torch.isfinite(error_mm).all()):
+        raise _controller_error(controller)
+    return error_mm
 
 
 @torch.no_grad()

@@ -31,7 +31,7 @@ from cortex_ik.babbling import LEARNERS, Babbler, LeastSquaresLearner, make_lear
 from cortex_ik.direct import DirectNet, PositionModel, forward_model_net
 from cortex_ik.hand import Hand
 from cortex_ik.kinematics import DEFAULT_URDF, RobotModel
-from cortex_ik.reach import REACHED_TOL_MM, DirectController, ReachSettings, reach, reach_errors
+from cortex_ik.reach import REACHED_TOL_MM, DirectController, ReachSettings, blind_errors, reach_errors
 
 __all__ = ["BabbleConfig", "DivergenceError", "Evaluator", "Trainer", "phase_summary", "PAPER_PHASES_MM",
            "available_cores", "solver_threads"]
@@ -300,10 +300,10 @@ class Evaluator:
     @torch.no_grad()
     def blind_errors(self, controller, model) -> torch.Tensor:
         """(18, F) the closed-loop reach errors without vision, mm: the loop sees each fingertip where the position
-        model ``model`` puts it at the joint angles (``reach(..., internal_model=model)``), the error is the true
-        fingertip's."""
-        return reach(self.hand, controller, self.targets, self.q0, settings=self.settings,
-                     internal_model=model).error_mm.cpu()
+        model ``model`` puts it at the joint angles (``reach(..., internal_model=model)``, by
+        :func:`~cortex_ik.reach.blind_errors`), the error is the true fingertip's."""
+        return blind_errors(self.hand, controller, self.targets, self.q0, settings=self.settings,
+                            internal_model=model).cpu()
 
     def inverse_error(self, net: DirectNet) -> float:
         """The mean of :meth:`inverse_errors` over the fingers."""

@@ -13,7 +13,7 @@ from cortex_ik.hand import Hand
 from cortex_ik.kinematics import Finger
 from cortex_ik.perturb import Noise
 from cortex_ik.protocol import default_start, finger_targets
-from cortex_ik.reach import PinvController, reach
+from cortex_ik.reach import PinvController, blind_errors, reach
 from cortex_ik.training import POSITION_RIDGE
 
 F64 = torch.float64
@@ -57,6 +57,17 @@ def test_the_blind_loop_lands_where_the_model_says_the_target_is(finger_and_mode
     assert float((truth - model_error).abs().max()) < 0.01
     assert 0.0 < float(truth.mean()) < 0.5  # blind, so the model's error remains, and it is small
     torch.testing.assert_close(result.x, finger.fk(result.q), rtol=0, atol=1e-12)
+
+
+def test_blind_errors_are_the_blind_reachs_without_its_trajectory(finger_and_model):
+    finger, model = finger_and_model
+    q0 = default_start(finger)
+    targets = finger_targets(finger, q0)[0]
+    ctrl = ForwardModelController(model)
+    full = reach(finger, ctrl, targets, q0, internal_model=model).error_mm
+    torch.testing.assert_close(blind_errors(finger, ctrl, targets, q0, internal_model=model), full, rtol=0, atol=1e-9)
+    with pytest.raises(ValueError, match="internal_model: expected a PositionModel"):
+        blind_errors(finger, ctrl, targets, q0, internal_model=None)
 
 
 def test_a_biased_model_moves_the_blind_reach_by_its_bias_and_vision_is_untouched(finger_and_model):
