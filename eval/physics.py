@@ -150,7 +150,7 @@ def measure(closed, open_, f: int, blind=None) -> dict:
     """One finger's numbers from a closed-loop and an open-loop batch of reaches (:class:`PlantReach`), and from a
     closed loop without vision (``blind``, on the run's position model; None: not measured)."""
     end = closed.end_index
-    after = closed.error_after_mm if closed.error_after_mm is not None else closed.error_mm
+    after = _after(closed)
     t = closed.t[: end + 1].cpu().numpy()
     x = closed.x[: end + 1, :, f].cpu().numpy()  # (T, 18, 3) the movement part
     return {
@@ -534,8 +534,7 @@ def run(path: Path, out: Path, *, urdf: Path = DEFAULT_URDF, kinematic_run: Path
     cmap = ev.plant.command_map()[f, :u, :w].cpu().numpy()  # (U_f, W_f)
     phys = {"t": closed_direct.t.cpu().numpy(), "theta": closed_direct.theta[:, b, f, :w].cpu().numpy(),
             "x": closed_direct.x[:, b, f].cpu().numpy(), "commands": closed_direct.commands[:, b, f, :u].cpu().numpy(),
-            "error_mm": float((closed_direct.error_after_mm if closed_direct.error_after_mm is not None
-                               else closed_direct.error_mm)[b, f]),
+            "error_mm": float(_after(closed_direct)[b, f]),
             "error_end_mm": float(closed_direct.error_mm[b, f])}
     tip = ev.plant.tips[f]
     kin = None
