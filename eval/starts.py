@@ -23,6 +23,11 @@ fingertip where P puts it at the joint angles (``reach(..., internal_model=P)``)
 ``--submovements N`` lets each reach make up to N corrective submovements (:func:`cortex_ik.reach.reach`): a
 finger that ends farther than 0.01 mm from its target moves in joint space to the remembered posture whose
 fingertip lay nearest the target, then closes the loop again from there. The table then also counts them.
+
+``--no-vision`` makes every reach of the table one without vision, closed on the run's position model
+(``reach(..., internal_model=P)``; the counts and the worst error are the true fingertips'), and ``--tol-mm T``
+counts within T mm instead of 0.01 (it is also where submovements are triggered): a loop without vision ends where
+P puts the target, so its counts are read at a coarser tolerance (``--no-vision --tol-mm 0.5``).
 """
 
 from __future__ import annotations
@@ -54,7 +59,7 @@ CONTROLLERS = ("G", "G+A", "forward", "pinv")
 
 
 def measure(path: Path, n_random: int, seed: int, limit_method: str | None = None, submovements: int = 0,
-            only: tuple[str, ...] | None = None) -> dict:
+            only: tuple[str, ...] | None = None, *, no_vision: bool = False, tol_mm: float = TOL_MM) -> dict:
     """The table's rows and maps (``limit_method`` None: the checkpoint's own plan, :func:`limit_plan`)."""
     from cortex_ik import protocol
     from cortex_ik.checkpoint import hand_and_net, hand_forward_net, limit_plan, plant_kind
@@ -76,6 +81,10 @@ def measure(path: Path, n_random: int, seed: int, limit_method: str | None = Non
         # G whose limit-aware plan uses the forward model (a hand's training evaluations), and A's own inverse
         controllers += [("G+A", DirectController(net, fnet)), ("forward", ForwardModelController(fnet))]
     controllers.append(("pinv", PinvController(hand)))
+    if no_vision and not isinstance(fnet, PositionModel):
+        raise ValueError(f"--no-vision: {str(path)!r} has no position model to close the loop on (every URDF hand run "
+                         "babbles one; a finger run with --forward-model)")
+    count = within_key(tol_mm)
     if only is not None:
         missing = sorted(set(only) - {name for name, _ in controllers})
         if missing:
@@ -92,10 +101,10 @@ def measure(path: Path, n_random: int, seed: int, limit_method: str | None = Non
         for cname, ctrl in controllers:
             with torch.no_grad():
                 result = reach(hand, ctrl, targets, start, limit_method=limit_method, submovements=submovements,
-                               tol_mm=TOL_MM)
+                               tol_mm=tol_mm, internal_model=fnet if no_vision else None)
             err = result.error_mm  # (18, F)
             rows.append({"start": name, "controller": cname, "submovements": int(result.submovements.sum()),
-                         "within_0_01_mm": {tip: int((err[:, f] <= TOL_MM).sum()) for f, tip in enumerate(hand.tips)},
+                         count: {tip: int((err[:, f] <= tol_mm).sum()) for f, tip in enumerate(hand.tips)},
                          "max_mm": {tip: float(err[:, f].max()) for f, tip in enumerate(hand.tips)}})
     evaluator = Evaluator(hand, q0=q0)
     maps = []
@@ -112,8 +121,13 @@ def measure(path: Path, n_random: int, seed: int, limit_method: str | None = Non
                      "open_loop_mm": dict(zip(hand.tips, map(float, open_loop), strict=True)),
                      "blind_mm": None if blind is None else dict(zip(hand.tips, map(float, blind), strict=True))})
     return {"checkpoint": str(path), "tips": list(hand.tips), "limit_method": limit_method,
-            "submovements": submovements, "rows": rows,
+            "submovements": submovements, "no_vision": no_vision, "tol_mm": tol_mm, "rows": rows,
             "maps": maps}
+
+
+def within_key(tol_mm: float) -> str:
+    """The rows' count key: ``within_0_01_mm`` for 0.01 mm, ``within_0_5_mm`` for 0.5."""
+    return f"within_{tol_mm:g}_mm".replace(".", "_")
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -125,12 +139,18 @@ def main(argv: list[str] | None = None) -> int:
                    help="how the loop plans around joints blocked at a limit (cortex_ik.limits; default: the "
                         "checkpoint's own, replan for a hand run, project for a finger)")
     p.add_argument("--submovements", type=int, default=0, metavar="N",
-                   help="corrective submovements a reach may make after it ends farther than 0.01 mm (default 0)")
+                   help="corrective submovements a reach may make after it ends farther than --tol-mm (default 0)")
     p.add_argument("--controllers", default=None, metavar="C,C",
                    help=f"only these controllers, comma-separated, of {', '.join(CONTROLLERS)} (default: every one the "
                         "checkpoint has)")
+    p.add_argument("--no-vision", action="store_true",
+                   help="every reach without vision, closed on the run's position model (errors: the true fingertips)")
+    p.add_argument("--tol-mm", type=float, default=TOL_MM, metavar="T",
+                   help="count the targets within T mm, and trigger submovements beyond it (default 0.01)")
     p.add_argument("--json", type=Path, default=None)
     args = p.parse_args(argv)
+    if not (args.tol_mm > 0 and args.tol_mm < float("inf")):
+        raise ValueError(f"--tol-mm: expected a finite number > 0, got {args.tol_mm}")
     only = None
     if args.controllers is not None:
         only = tuple(c.strip() for c in args.controllers.split(",") if c.strip())
@@ -140,12 +160,16 @@ def main(argv: list[str] | None = None) -> int:
     for name in ("random", "submovements"):
         if getattr(args, name) < 0:
             raise ValueError(f"--{name}: expected an integer >= 0, got {getattr(args, name)}")
-    result = measure(args.checkpoint, args.random, args.seed, args.limit_method, args.submovements, only)
+    result = measure(args.checkpoint, args.random, args.seed, args.limit_method, args.submovements, only,
+                     no_vision=args.no_vision, tol_mm=args.tol_mm)
+    count = within_key(args.tol_mm)
     tips = result["tips"]
-    print(f"limit method: {result['limit_method']}" + ("" if args.limit_method else " (the checkpoint's own)"))
-    print(f"{'start':<10} {'controller':<8} " + " ".join(f"{t[-12:]:>12}" for t in tips) + "   (of 18 within 0.01 mm)")
+    print(f"limit method: {result['limit_method']}" + ("" if args.limit_method else " (the checkpoint's own)")
+          + ("; every reach without vision, on the run's position model" if args.no_vision else ""))
+    print(f"{'start':<10} {'controller':<8} " + " ".join(f"{t[-12:]:>12}" for t in tips)
+          + f"   (of 18 within {args.tol_mm:g} mm)")
     for r in result["rows"]:
-        print(f"{r['start']:<10} {r['controller']:<8} " + " ".join(f"{r['within_0_01_mm'][t]:>12}" for t in tips)
+        print(f"{r['start']:<10} {r['controller']:<8} " + " ".join(f"{r[count][t]:>12}" for t in tips)
               + f"   max {max(r['max_mm'].values()):.3g} mm"
               + (f", {r['submovements']} submovements" if args.submovements else ""))
     blind = all(m["blind_mm"] is not None for m in result["maps"])

@@ -349,3 +349,34 @@ def test_capacity_measures_what_more_units_can_represent(tmp_path, capsys):
         assert message in capsys.readouterr().err
     assert capacity.run_cli(capacity.main, "capacity.py", [*args[:2], "--samples", "0"]) == 2
     assert "--samples: expected an integer >= 1" in capsys.readouterr().err
+
+
+def test_starts_without_vision_counts_the_true_fingertips_at_its_tolerance(tmp_path, capsys):
+    """--no-vision closes every reach on the run's position model; --tol-mm sets the count's tolerance. Without a
+    position model, and with a bad tolerance, one line each."""
+    starts = load_eval("starts")
+    trainer = Trainer(BabbleConfig(urdf=str(REPO / "robots" / "shadow_hand.urdf"), movements=1000, eval_points=1,
+                                   probe_size=16, n_basis=8))
+    trainer.run()
+    save_checkpoint(tmp_path / "checkpoint.pt", trainer)
+    args = ["--checkpoint", str(tmp_path / "checkpoint.pt"), "--random", "0", "--controllers", "forward"]
+    out = tmp_path / "starts.json"
+    assert starts.main([*args, "--json", str(out)]) == 0
+    seeing = json.loads(out.read_text())
+    assert starts.main([*args, "--no-vision", "--tol-mm", "0.5", "--json", str(out)]) == 0
+    blind = json.loads(out.read_text())
+    assert blind["no_vision"] and blind["tol_mm"] == 0.5 and not seeing["no_vision"]
+    printed = capsys.readouterr().out
+    assert "without vision, on the run's position model" in printed and "(of 18 within 0.5 mm)" in printed
+    for a, b in zip(seeing["rows"], blind["rows"], strict=True):
+        assert set(b) >= {"within_0_5_mm"} and "within_0_01_mm" in a
+        # the loop with vision ends where it sees the target; without it, the model's error remains
+        assert max(b["max_mm"].values()) > max(a["max_mm"].values())
+    assert starts.run_cli(starts.main, "starts.py", [*args, "--tol-mm", "0"]) == 2
+    assert "--tol-mm: expected a finite number > 0" in capsys.readouterr().err
+    finger = Trainer(BabbleConfig(movements=200, eval_points=1, probe_size=16, n_basis=8))
+    finger.run()
+    save_checkpoint(tmp_path / "finger.pt", finger)
+    assert starts.run_cli(starts.main, "starts.py", ["--checkpoint", str(tmp_path / "finger.pt"), "--random", "0",
+                                                     "--no-vision"]) == 2
+    assert "has no position model to close the loop on" in capsys.readouterr().err  # a finger run babbles none
