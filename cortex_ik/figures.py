@@ -28,6 +28,7 @@ __all__ = [
     "kinematics_figure",
     "singularity_figure",
     "triangle_figure",
+    "vision_figure",
 ]
 
 #: Colour per protocol plane.
@@ -442,3 +443,36 @@ def triangle_figure(x, vertices, *, stick=None, front_x=None, title: str = "Tria
     fig.tight_layout()
     return fig
 
+
+
+def vision_figure(maps: list[dict], tips: list[str], *, goal_mm: float = 0.5,
+                  title: str = "The map without vision"):
+    """Each finger's error, planned once against closed on a learned model without vision (``eval/starts.py``).
+
+    Args:
+        maps: ``eval/starts.py``'s map rows: ``{"controller", "open_loop_mm": {tip: mm}, "blind_mm": {tip: mm} or
+            None}``; one bar pair per controller that has a blind number (the open loop alone otherwise).
+        tips: the fingers, in order. goal_mm: a dashed line at this error.
+    """
+    fig, ax = plt.subplots(figsize=(max(6.0, 1.6 * len(tips) + 2.5), 4.2))
+    bars = []
+    for m in maps:
+        bars.append((f"{m['controller']}, planned once", m["open_loop_mm"], "///"))
+        if m.get("blind_mm") is not None:
+            bars.append((f"{m['controller']}, without vision", m["blind_mm"], ""))
+    width = 0.8 / max(1, len(bars))
+    colours = plt.rcParams["axes.prop_cycle"].by_key()["color"]
+    x = np.arange(len(tips))
+    for k, (label, values, hatch) in enumerate(bars):
+        heights = [max(float(values[t]), 1e-4) for t in tips]  # log axis: a zero drawn at its floor
+        ax.bar(x - 0.4 + width * (k + 0.5), heights, width, label=label, hatch=hatch, edgecolor="0.2", lw=0.4,
+               color=colours[(k // 2) % len(colours)], alpha=0.55 if hatch else 0.95)
+    ax.axhline(goal_mm, color="k", ls="--", lw=1.0, label=f"{goal_mm:g} mm")
+    ax.set_yscale("log")
+    ax.set_xticks(x, tips, fontsize=8)
+    ax.set_ylabel("mean error over 18 targets (mm)")
+    ax.grid(axis="y", alpha=0.3, lw=0.4)
+    ax.legend(fontsize=7, ncol=2)
+    ax.set_title(title)
+    fig.tight_layout()
+    return fig

@@ -148,7 +148,12 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--tol-mm", type=float, default=TOL_MM, metavar="T",
                    help="count the targets within T mm, and trigger submovements beyond it (default 0.01)")
     p.add_argument("--json", type=Path, default=None)
+    p.add_argument("--figure", type=Path, default=None, metavar="FILE.png",
+                   help="draw each controller's map from the start: planned once, and without vision where the run "
+                        "has a position model (cortex_ik.figures.vision_figure)")
     args = p.parse_args(argv)
+    if args.figure is not None and (args.figure.is_dir() or args.figure.suffix.lower() != ".png"):
+        raise ValueError(f"--figure: expected a .png file name, got {str(args.figure)!r}")
     if not (args.tol_mm > 0 and args.tol_mm < float("inf")):
         raise ValueError(f"--tol-mm: expected a finite number > 0, got {args.tol_mm}")
     only = None
@@ -181,6 +186,12 @@ def main(argv: list[str] | None = None) -> int:
             + (f" /{m['blind_mm'][t]:>6.3f}" if blind else "") for t in tips))
     if args.json is not None:
         write_json(args.json, result)
+    if args.figure is not None:
+        from cortex_ik.figures import save_figure, vision_figure
+
+        save_figure(vision_figure(result["maps"], tips, title=f"{Path(args.checkpoint).parent.name}: the map from "
+                                  "the start, planned once and without vision"), args.figure)
+        print(f"{PROG}: figure -> {args.figure}")
     return 0
 
 

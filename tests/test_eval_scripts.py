@@ -363,11 +363,15 @@ def test_starts_without_vision_counts_the_true_fingertips_at_its_tolerance(tmp_p
     out = tmp_path / "starts.json"
     assert starts.main([*args, "--json", str(out)]) == 0
     seeing = json.loads(out.read_text())
-    assert starts.main([*args, "--no-vision", "--tol-mm", "0.5", "--json", str(out)]) == 0
+    assert starts.main([*args, "--no-vision", "--tol-mm", "0.5", "--json", str(out), "--figure",
+                        str(tmp_path / "vision.png")]) == 0
+    assert_png(tmp_path / "vision.png")
     blind = json.loads(out.read_text())
     assert blind["no_vision"] and blind["tol_mm"] == 0.5 and not seeing["no_vision"]
     printed = capsys.readouterr().out
     assert "without vision, on the run's position model" in printed and "(of 18 within 0.5 mm)" in printed
+    assert starts.run_cli(starts.main, "starts.py", [*args, "--figure", str(tmp_path / "v.pdf")]) == 2
+    assert "--figure: expected a .png file name" in capsys.readouterr().err
     for a, b in zip(seeing["rows"], blind["rows"], strict=True):
         assert set(b) >= {"within_0_5_mm"} and "within_0_01_mm" in a
         # the loop with vision ends where it sees the target; without it, the model's error remains
