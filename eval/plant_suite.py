@@ -5,7 +5,9 @@ For a checkpoint of ``train/babble.py --mjcf`` or ``--plant`` (the plant is re-c
 * **hidden targets** — ``--hidden N`` (default 200) command vectors drawn uniformly over every command's range
   (seed ``--seed``), held 2 s; their sensed fingertips are targets that the plant can reach by construction,
   spread over the whole workspace rather than around the start. Every finger reaches its own from the start state,
-  closed loop, 3 s (:func:`cortex_ik.plant_reach.reach_plant`).
+  closed loop, 3 s (:func:`cortex_ik.plant_reach.reach_plant`). Where the run babbled a position model of the
+  sensed joints (``--position-model``, the default), the same targets are also reached without vision, the loop
+  closed on that model (``reach_plant(..., internal_model=P)``).
 * **perturbations** — the evaluation's 18 targets per finger (:class:`cortex_ik.training.PlantEvaluator`) with
   vision delayed 50 and 100 ms, Gaussian vision noise 0.5 mm, the seen displacement rotated 20°, and the second
   command of the first finger locked at its start (for the Shadow hand rh_A_FFJ3). Under delay or noise the
@@ -35,7 +37,8 @@ DEFAULT_URDF = Path(__file__).resolve().parent.parent / "robots" / "shadow_hand.
 
 def _stats(err: torch.Tensor) -> dict:
     err = err.reshape(-1).double()
-    within = {f"within_{str(tol).replace('.', '_')}_mm": float((err <= tol).double().mean()) for tol in (0.01, 0.1)}
+    within = {f"within_{str(tol).replace('.', '_')}_mm": float((err <= tol).double().mean())
+              for tol in (0.01, 0.1, 0.5)}
     return {"mean_mm": float(err.mean()), "max_mm": float(err.max()), **within, "n": int(err.numel())}
 
 
@@ -55,7 +58,7 @@ def hidden_targets(plant, n: int, seed: int):
 
 def run(path: Path, out: Path, *, urdf: Path, n_hidden: int, seed: int) -> dict:
     from cortex_ik import perturb as P
-    from cortex_ik.checkpoint import load_checkpoint, plant_and_net, plant_forward_net, plant_kind
+    from cortex_ik.checkpoint import load_checkpoint, plant_and_net, plant_forward_net, plant_kind, plant_position_net
     from cortex_ik.controllers import DirectController, ForwardModelController
     from cortex_ik.plant_reach import measure_lag, reach_plant, urdf_controller
     from cortex_ik.training import PlantEvaluator
@@ -68,6 +71,9 @@ def run(path: Path, out: Path, *, urdf: Path, n_hidden: int, seed: int) -> dict:
     fnet = plant_forward_net(ckpt, plant)
     if fnet is not None:
         fnet.eval().requires_grad_(False)
+    pnet = plant_position_net(ckpt, plant)  # None: a run saved before it, or --no-position-model
+    if pnet is not None:
+        pnet.eval().requires_grad_(False)
     controllers = {"direct": lambda p: DirectController(net, forward_net=fnet)}
     if fnet is not None:
         controllers["forward"] = lambda p: ForwardModelController(fnet)
@@ -79,12 +85,17 @@ def run(path: Path, out: Path, *, urdf: Path, n_hidden: int, seed: int) -> dict:
         note = f"URDF baseline skipped: {exc}"
     t0 = time.perf_counter()
     res = {"command": "python eval/plant_suite.py " + " ".join(sys.argv[1:]), "checkpoint": str(path),
-           "plant": plant.kind, "tips": plant.tips, "note": note, "hidden": {}, "perturbations": {}}
+           "plant": plant.kind, "tips": plant.tips, "note": note, "hidden": {}, "hidden_without_vision": {},
+           "perturbations": {}}
     hp, start, targets = hidden_targets(plant, n_hidden, seed)
     for name, make in controllers.items():
         r = reach_plant(hp, make(hp), targets, start_state=start)
         res["hidden"][name] = {"all": _stats(r.error_mm),
                                **{tip: _stats(r.error_mm[:, f]) for f, tip in enumerate(plant.tips)}}
+        if pnet is not None:
+            r = reach_plant(hp, make(hp), targets, start_state=start, internal_model=pnet)
+            res["hidden_without_vision"][name] = {"all": _stats(r.error_mm),
+                                                  **{tip: _stats(r.error_mm[:, f]) for f, tip in enumerate(plant.tips)}}
     ev = PlantEvaluator(plant)
     lag = measure_lag(plant)  # the servos' lag from a step response, for the efference copy under delay or noise
     res["servo_lag_s"] = lag.tolist()
@@ -124,6 +135,20 @@ def render(res: dict) -> str:
             s = res["hidden"][n][key]
             cells += [fmt(s["mean_mm"], 4), f"{100 * s['within_0_01_mm']:.1f} %", f"{100 * s['within_0_1_mm']:.1f} %"]
         lines.append(f"| {key} | " + " | ".join(cells) + " |")
+    blind = res.get("hidden_without_vision") or {}
+    if blind:
+        lines += ["", "## The same hidden targets without vision", "",
+                  "The loop closed on the run's position model of the sensed joints (`reach_plant(..., "
+                  "internal_model=P)`); errors from the sensed fingertips.", "",
+                  "| finger | " + " | ".join(f"{n} mean mm | {n} ≤0.1 mm | {n} ≤0.5 mm" for n in blind) + " |",
+                  "|---|" + "---|---|---|" * len(blind)]
+        for key in ["all", *res["tips"]]:
+            cells = []
+            for n in blind:
+                s = blind[n][key]
+                cells += [fmt(s["mean_mm"], 4), f"{100 * s['within_0_1_mm']:.1f} %",
+                          f"{100 * s['within_0_5_mm']:.1f} %"]
+            lines.append(f"| {key} | " + " | ".join(cells) + " |")
     lines += ["", "## Perturbations (the evaluation's 18 targets per finger)", "",
               "| condition | " + " | ".join(f"{n} mean mm | {n} ≤0.1 mm | {n} peak m/s" for n in names) + " |",
               "|---|" + "---|---|---|" * len(names)]
@@ -151,6 +176,10 @@ def main(argv: list[str] | None = None) -> int:
         s = row["all"]
         print(f"{PROG}: hidden targets, {name}: mean {s['mean_mm']:.4f} mm, {100 * s['within_0_01_mm']:.1f} % within "
               f"0.01 mm, {100 * s['within_0_1_mm']:.1f} % within 0.1 mm")
+    for name, row in res["hidden_without_vision"].items():
+        s = row["all"]
+        print(f"{PROG}: hidden targets without vision, {name}: mean {s['mean_mm']:.4f} mm, "
+              f"{100 * s['within_0_1_mm']:.1f} % within 0.1 mm, {100 * s['within_0_5_mm']:.1f} % within 0.5 mm")
     print(f"{PROG}: -> {args.out / 'plant_suite.md'}")
     return 0
 
