@@ -414,11 +414,17 @@ def plant_and_net(ckpt: dict, *, path: str | Path | None = None, batch: int = 1,
     plant.set_proprio_range(record["proprio_lower"], record["proprio_upper"])
     net = DirectNet(plant.proprio_lower, plant.proprio_upper, joint_mask=plant.proprio_mask,
                     output_mask=plant.command_mask, device=device, dtype=dtype, **ckpt["net_args"])
+    _load_weights(net, state, dtype, "network")
+    return plant, net
+
+
+def _load_weights(net, state: dict, dtype, what: str) -> None:
+    """Load a checkpoint's ``state`` into ``net``, floating-point tensors cast to ``dtype``; weights that do not fit
+    are a ``ValueError`` naming ``what`` ("network", "forward-model", ...)."""
     try:
         net.load_state_dict({k: v.to(dtype) if v.is_floating_point() else v for k, v in state.items()})
     except RuntimeError as exc:
-        raise ValueError(f"checkpoint: network weights do not fit ({str(exc).splitlines()[0]})") from exc
-    return plant, net
+        raise ValueError(f"checkpoint: {what} weights do not fit ({str(exc).splitlines()[0]})") from exc
 
 
 def plant_forward_net(ckpt: dict, plant, *, device=None, dtype=None):
@@ -452,10 +458,7 @@ def plant_position_net(ckpt: dict, plant, *, device=None, dtype=None):
     width = ckpt["net_args"].get("width", 1.0)
     net = PositionModel(plant.proprio_lower, plant.proprio_upper, joint_mask=plant.proprio_mask, n_basis=n_basis,
                         width=width, device=device, dtype=dtype)
-    try:
-        net.load_state_dict({k: v.to(dtype) if v.is_floating_point() else v for k, v in state.items()})
-    except RuntimeError as exc:
-        raise ValueError(f"checkpoint: position-model weights do not fit ({str(exc).splitlines()[0]})") from exc
+    _load_weights(net, state, dtype, "position-model")
     return net
 
 
@@ -470,10 +473,7 @@ def _forward_net(ckpt: dict, lower, upper, mask, n_space: int, *, device=None, d
         args["n_basis"] = int(state["mu"].shape[-2])  # its own K (``forward_basis``), not G's
     kind = (ckpt.get("config") or {}).get("forward_kind")
     net = forward_model_net(kind, lower, upper, n_space=n_space, joint_mask=mask, device=device, dtype=dtype, **args)
-    try:
-        net.load_state_dict({k: v.to(dtype) if v.is_floating_point() else v for k, v in state.items()})
-    except RuntimeError as exc:
-        raise ValueError(f"checkpoint: forward-model weights do not fit ({str(exc).splitlines()[0]})") from exc
+    _load_weights(net, state, dtype, "forward-model")
     return net
 
 
@@ -547,10 +547,7 @@ def hand_and_net(ckpt: dict, *, urdf: str | Path | None = None, device=None, dty
         raise ValueError(f"checkpoint: net_args has unknown field(s) {', '.join(map(str, unknown))}")
     net = DirectNet(hand.lower, hand.upper, joint_mask=hand.joint_mask, device=device, dtype=dtype,
                     **ckpt["net_args"])
-    try:
-        net.load_state_dict({k: v.to(dtype) if v.is_floating_point() else v for k, v in state.items()})
-    except RuntimeError as exc:
-        raise ValueError(f"checkpoint: network weights do not fit ({str(exc).splitlines()[0]})") from exc
+    _load_weights(net, state, dtype, "network")
     for name, p in net.named_parameters():
         if not bool(torch.isfinite(p).all()):
             raise ValueError(f"checkpoint: network parameter {name} holds NaN/inf")
