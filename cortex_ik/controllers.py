@@ -10,6 +10,9 @@ observers of :mod:`cortex_ik.perturb` ask the controller, never its type.
   pseudo-inverse G⁺ = (GᵀG)⁻¹Gᵀ ≈ J — the network has no Jacobian.
 * :class:`PinvController`: the Moore–Penrose pseudoinverse J⁺ of the plant's Jacobian; forward model J.
 * :class:`DLSController`: damped least squares Jᵀ(JJᵀ + λ²I)⁻¹; forward model J, re-plans damped by its λ.
+* :class:`ForwardModelController`: the damped inverse of a learned forward model A(θ); forward model A.
+* :class:`CorrectedController`: G corrected by a learned forward model, G + A⁺(I − A G): A's accuracy in the
+  fingertip's space, G's choice among the joint rotations that give it; forward model A.
 
 Shapes follow the plant: (..., n) for a :class:`~cortex_ik.kinematics.Finger`, (..., F, W) for a
 :class:`~cortex_ik.hand.Hand`, whose padded joint slots get zero rows.
@@ -26,6 +29,7 @@ __all__ = [
     "PinvController",
     "DLSController",
     "ForwardModelController",
+    "CorrectedController",
     "DLS_DAMPING_M",
     "FORWARD_DAMPING_M",
     "LEARNED_DAMPING_M",
@@ -129,8 +133,7 @@ class DirectController:
         ``fingers`` → (B, F', 3, W); None where the forward model cannot be evaluated for a subset."""
         if self.forward_net is None:
             return learned_forward_model(gain)
-        subset = getattr(self.forward_net, "fingers_forward", None)
-        return None if subset is None else subset(q, fingers)
+        return _fingers_forward(self.forward_net, q, fingers)
 
 
 class _JacobianController:
@@ -203,8 +206,64 @@ class ForwardModelController:
 
     def forward_model_of_fingers(self, q: torch.Tensor, gain: torch.Tensor, fingers: torch.Tensor):
         """A(θ) of some of a hand's fingers (see :meth:`DirectController.forward_model_of_fingers`)."""
-        subset = getattr(self.net, "fingers_forward", None)
-        return None if subset is None else subset(q, fingers)
+        return _fingers_forward(self.net, q, fingers)
+
+
+class CorrectedController:
+    """G(θ) corrected by a learned forward model A(θ): M = G + A⁺_λ (I − A G), A⁺_λ = Aᵀ(AAᵀ + λ²I)⁻¹.
+
+    A learned correction stage after the DIRECT map. G proposes a joint rotation for a spatial command; the
+    forward model predicts what that rotation does, A G u, and the residual (I − A G) u is made up by A's damped
+    inverse. Where A = J and λ → 0, J M = I exactly, whatever G is (the task-space accuracy is A's), while the
+    part of the rotation that moves no fingertip, (I − A⁺A) G u, is still G's: the joint coordination babbling
+    gave the network is kept. The smooth network cannot follow J⁺'s large gains near a singularity (its ‖JG − I‖
+    stays 0.4–0.7 on the Shadow and LEAP fingers whatever its size); A, a smooth function's derivative, can.
+
+    Args:
+        net: the DIRECT network G, (..., n) → (..., n, 3).
+        forward_net: the forward model babbled alongside it, (..., n) → (..., 3, n) (a URDF run's position model's
+            Jacobian, a command plant's displacement model of its commands).
+        damping: λ of A's inverse, metres (default :data:`FORWARD_DAMPING_M`, :class:`ForwardModelController`'s).
+
+    Raises:
+        ValueError: a net that is not callable, or a negative damping; at a call, G and A of different joints.
+    """
+
+    name = "corrected"
+
+    def __init__(self, net, forward_net, damping: float = FORWARD_DAMPING_M):
+        for what, value in (("net", net), ("forward_net", forward_net)):
+            if not callable(value):
+                raise ValueError(f"{what}: expected a DirectNet (a callable q -> matrix), got {type(value).__name__}")
+        check_positive("damping", damping)
+        self.net, self.forward_net, self.damping = net, forward_net, float(damping)
+
+    def __call__(self, q: torch.Tensor) -> torch.Tensor:
+        gain, model = self.net(q), self.forward_net(q)  # (..., n, 3), (..., 3, n)
+        if gain.shape[:-2] != model.shape[:-2] or gain.shape[-2:] != model.shape[-2:][::-1]:
+            want = (*gain.shape[:-2], gain.shape[-1], gain.shape[-2])
+            raise ValueError(f"forward_net: expected a model A of shape {want} for G of shape {tuple(gain.shape)}, "
+                             f"got {tuple(model.shape)}")
+        return self.correct(gain, model)
+
+    def correct(self, gain: torch.Tensor, model: torch.Tensor) -> torch.Tensor:
+        """G + A⁺_λ(I − A G), (..., n, 3), for a (..., n, 3) G and a (..., 3, n) A."""
+        eye = torch.eye(model.shape[-2], dtype=model.dtype, device=model.device)
+        return gain + damped_inverse(model, self.damping) @ (eye - model @ gain)
+
+    def forward_model(self, q: torch.Tensor, gain: torch.Tensor | None = None) -> torch.Tensor:
+        """A(θ), (..., 3, n)."""
+        return self.forward_net(q)
+
+    def forward_model_of_fingers(self, q: torch.Tensor, gain: torch.Tensor, fingers: torch.Tensor):
+        """A(θ) of some of a hand's fingers (see :meth:`DirectController.forward_model_of_fingers`)."""
+        return _fingers_forward(self.forward_net, q, fingers)
+
+
+def _fingers_forward(net, q: torch.Tensor, fingers: torch.Tensor):
+    """A forward model's A(θ) at some of a hand's fingers (``net.fingers_forward``), or None where it has none."""
+    subset = getattr(net, "fingers_forward", None)
+    return None if subset is None else subset(q, fingers)
 
 
 def forward_model(controller, q: torch.Tensor, gain: torch.Tensor | None = None) -> torch.Tensor:

@@ -429,6 +429,18 @@ def phase_summary(history: list[dict], total_movements: int, key: str = "reach_e
     return out
 
 
+def _final_of(rec: dict, prefix: str, finger: int) -> dict:
+    """One finger's final numbers of a controller measured at the end of a run (``<prefix>_reach_error_mm``, ...)."""
+    err, ol = rec[f"{prefix}_reach_error_mm"][..., finger], rec[f"{prefix}_open_loop_error_mm"][..., finger]
+    out = {"reach_error_mm_mean": float(err.mean()), "reach_error_mm_max": float(err.max()),
+           "open_loop_error_mm_mean": float(ol.mean()),
+           "inverse_error": float(rec[f"{prefix}_inverse_error_fingers"][finger])}
+    if f"{prefix}_blind_error_mm" in rec:
+        blind = rec[f"{prefix}_blind_error_mm"][..., finger]
+        out.update(blind_error_mm_mean=float(blind.mean()), blind_error_mm_max=float(blind.max()))
+    return out
+
+
 @dataclass
 class Trainer:
     """One babbling run: build everything from a config, then :meth:`run` it.
@@ -696,15 +708,17 @@ class Trainer:
         measured = cfg.forward_model or (cfg.forward_model is None
                                          and (cfg.plant != "urdf" or cfg.forward_kind == "position"))
         if self.forward_learner is not None and measured and self.movements >= cfg.movements:
-            from cortex_ik.controllers import ForwardModelController
+            from cortex_ik.controllers import CorrectedController, ForwardModelController
 
-            self.forward_learner.sync()  # the forward model is measured once, at the end of the run
-            ctrl = ForwardModelController(self.forward_net)
-            fwd = self.evaluator(None, controller=ctrl)
-            keys = ("reach_error_mm", "open_loop_error_mm", "reach_error_after_mm", "inverse_error_fingers")
-            rec.update({f"forward_{k}": fwd[k] for k in keys if k in fwd})
-            if isinstance(self.forward_net, PositionModel):  # and without vision: the loop closed on P alone
-                rec["forward_blind_error_mm"] = self.evaluator.blind_errors(ctrl, self.forward_net)
+            self.forward_learner.sync()  # the forward model is measured once, at the end of the run: its damped
+            # inverse, and G corrected by it (the learned correction stage)
+            for prefix, ctrl in (("forward", ForwardModelController(self.forward_net)),
+                                 ("corrected", CorrectedController(self.net, self.forward_net))):
+                res = self.evaluator(None, controller=ctrl)
+                keys = ("reach_error_mm", "open_loop_error_mm", "reach_error_after_mm", "inverse_error_fingers")
+                rec.update({f"{prefix}_{k}": res[k] for k in keys if k in res})
+                if isinstance(self.forward_net, PositionModel):  # and without vision: the loop closed on P alone
+                    rec[f"{prefix}_blind_error_mm"] = self.evaluator.blind_errors(ctrl, self.forward_net)
         if self.position_learner is not None and self.movements >= cfg.movements:
             self.position_learner.sync()  # measured once, at the end: G's loop without vision, closed on P
             rec["blind_error_mm"] = self.evaluator.blind_errors(self.controller(), self.position_net)
@@ -781,16 +795,9 @@ class Trainer:
                 fingers[tip]["final"].update(reach_error_after_mm_mean=float(after.mean()),
                                              reach_error_after_mm_max=float(after.max()),
                                              within_0_1_mm=int((err <= 0.1).sum()))
-            if "forward_reach_error_mm" in last:
-                fe, fo = last["forward_reach_error_mm"][..., i], last["forward_open_loop_error_mm"][..., i]
-                fingers[tip]["final"]["forward"] = {"reach_error_mm_mean": float(fe.mean()),
-                                                    "reach_error_mm_max": float(fe.max()),
-                                                    "open_loop_error_mm_mean": float(fo.mean()),
-                                                    "inverse_error": float(last["forward_inverse_error_fingers"][i])}
-                if "forward_blind_error_mm" in last:
-                    fb = last["forward_blind_error_mm"][..., i]
-                    fingers[tip]["final"]["forward"].update(blind_error_mm_mean=float(fb.mean()),
-                                                            blind_error_mm_max=float(fb.max()))
+            for prefix in ("forward", "corrected"):  # the forward model's inverse, G corrected by it
+                if f"{prefix}_reach_error_mm" in last:
+                    fingers[tip]["final"][prefix] = _final_of(last, prefix, i)
         return {
             "plant": self.config.plant,
             "phases": phase_summary(self.history, m),

@@ -23,7 +23,8 @@ when the first value is negative). ``--urdf`` replaces the robot file recorded i
 the same file (its SHA-256 is checked). The pinv and dls baselines need no trained network: without
 ``--checkpoint`` they use ``--urdf`` (default the shipped finger), ``--tip`` (comma-separated for a hand) and
 ``--base``. ``--controller forward`` reaches with the damped inverse of the forward model the run babbled beside
-G (every hand run has one, a one-finger run with ``--forward-model``).
+G (every hand run has one, a one-finger run with ``--forward-model``); ``--controller corrected`` with G corrected by
+that forward model, G + A⁺(I − A G) (:class:`cortex_ik.controllers.CorrectedController`; on command plants too).
 
 A checkpoint of a command plant (``train/babble.py --mjcf`` or ``--plant``) re-creates its plant (the model file's
 SHA-256 is checked; ``--mjcf``/``--plant`` name a moved one) and reaches every row in it from its start state,
@@ -76,14 +77,14 @@ from cortex_ik.checkpoint import (  # noqa: E402
     load_checkpoint,
     plant_kind,
 )
-from cortex_ik.controllers import ForwardModelController  # noqa: E402
+from cortex_ik.controllers import CorrectedController, ForwardModelController  # noqa: E402
 from cortex_ik.direct import PositionModel  # noqa: E402
 from cortex_ik.hand import Hand  # noqa: E402
 from cortex_ik.kinematics import DEFAULT_URDF, RobotModel  # noqa: E402
 from cortex_ik.reach import DirectController, DLSController, PinvController, reach  # noqa: E402
 
 PROG = "reach.py"
-CONTROLLERS = ("direct", "pinv", "dls", "mujoco", "forward")
+CONTROLLERS = ("direct", "pinv", "dls", "mujoco", "forward", "corrected")
 TARGET_COLUMNS = ("x", "y", "z")
 
 
@@ -97,8 +98,8 @@ def build_parser() -> ArgumentParser:
     p.add_argument("--controller", choices=CONTROLLERS, default=None,
                    help="the learned map G (default on a URDF), the pseudoinverse J+, damped least squares, the "
                         "learned forward model inverted (forward: a URDF hand run's, or a --forward-model run's; the "
-                        "default on a command plant that babbled one) or MuJoCo's own Jacobian (mujoco, command "
-                        "plants)")
+                        "default on a command plant that babbled one), G corrected by that forward model "
+                        "(corrected: G + A+(I - AG)) or MuJoCo's own Jacobian (mujoco, command plants)")
     p.add_argument("--start", default=None, metavar="JOINT=DEG,...",
                    help="start angles by joint name, degrees (default: the checkpoint's start posture)")
     p.add_argument("--urdf", type=Path, default=None,
@@ -188,7 +189,7 @@ def load_plant_and_controller(args, ckpt: dict | None = None) -> tuple[Hand, obj
     """The hand, controller and start posture (F, W) the options ask for (float64 CPU without a checkpoint;
     ``ckpt``: the checkpoint of ``--checkpoint`` if already loaded)."""
     if args.checkpoint is None:
-        if args.controller in ("direct", "forward"):
+        if args.controller in ("direct", "forward", "corrected"):
             raise ValueError(f"--checkpoint: required for --controller {args.controller} (pinv and dls can do "
                              "without)")
         urdf = args.urdf or DEFAULT_URDF
@@ -204,12 +205,14 @@ def load_plant_and_controller(args, ckpt: dict | None = None) -> tuple[Hand, obj
     if args.controller == "direct":
         forward = hand_forward_net(ckpt, hand) if limit_plan(ckpt)["limit_model"] == "forward" else None
         controller = DirectController(net, forward)  # planning around limits as the run's evaluations did
-    elif args.controller == "forward":
+    elif args.controller in ("forward", "corrected"):
         forward = hand_forward_net(ckpt, hand)
         if forward is None:
-            raise ValueError("--controller forward: this checkpoint has no forward model (a hand run babbles one; "
-                             "train a finger with --forward-model)")
-        controller = ForwardModelController(forward.eval().requires_grad_(False))
+            raise ValueError(f"--controller {args.controller}: this checkpoint has no forward model (a hand run "
+                             "babbles one; train a finger with --forward-model)")
+        forward.eval().requires_grad_(False)
+        controller = (ForwardModelController(forward) if args.controller == "forward"
+                      else CorrectedController(net, forward))
     elif args.controller == "pinv":
         controller = PinvController(hand)
     else:
@@ -402,10 +405,11 @@ def plant_controller(args, ckpt: dict, plant, net):
         args.controller = "forward" if fnet is not None and not (args.delay or args.noise) else "direct"
     if args.controller == "direct":
         return DirectController(net, forward_net=fnet)  # its efference copy uses the forward model, if babbled
-    if args.controller == "forward":
+    if args.controller in ("forward", "corrected"):
         if fnet is None:
-            raise ValueError("--controller forward: this checkpoint has no forward model (trained without one)")
-        return ForwardModelController(fnet)
+            raise ValueError(f"--controller {args.controller}: this checkpoint has no forward model (trained without "
+                             "one)")
+        return ForwardModelController(fnet) if args.controller == "forward" else CorrectedController(net, fnet)
     if args.controller == "mujoco":
         return simulator_controller(plant)
     urdf = args.urdf or Path(__file__).resolve().parent.parent / "robots" / "shadow_hand.urdf"

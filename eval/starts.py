@@ -7,7 +7,8 @@ from the paper's start its ±15 mm planes leave the workspace, so there the targ
 the fingertips of 18 seeded postures within ±0.3 rad of the start, clamped to the limits
 (:func:`cortex_ik.protocol.posture_targets`, as every non-Shadow finger is evaluated). Each start is reached by the
 learned map G, where the run babbled a forward model A (``--forward-model``, or the one a hand plans with)
-by G planning around blocked joints with A ("G+A", as a hand's training evaluations do) and by A's damped inverse,
+by G planning around blocked joints with A ("G+A", as a hand's training evaluations do), by A's damped inverse
+("forward") and by G corrected by A ("corrected", G + A⁺(I − A G), :class:`cortex_ik.controllers.CorrectedController`),
 and by the URDF pseudoinverse in the same loop (``--limit-method``: how they all plan around joints blocked at a
 limit; by default the checkpoint's own, as its training evaluations planned: ``replan`` for a hand run,
 ``project`` for a finger, as ``eval/reach.py`` does), so a
@@ -55,7 +56,7 @@ def starts(hand, q0: torch.Tensor, n_random: int, seed: int) -> list[tuple[str, 
     return out
 
 
-CONTROLLERS = ("G", "G+A", "forward", "pinv")
+CONTROLLERS = ("G", "G+A", "forward", "corrected", "pinv")
 
 
 def measure(path: Path, n_random: int, seed: int, limit_method: str | None = None, submovements: int = 0,
@@ -63,7 +64,7 @@ def measure(path: Path, n_random: int, seed: int, limit_method: str | None = Non
     """The table's rows and maps (``limit_method`` None: the checkpoint's own plan, :func:`limit_plan`)."""
     from cortex_ik import protocol
     from cortex_ik.checkpoint import hand_and_net, hand_forward_net, limit_plan, plant_kind
-    from cortex_ik.controllers import ForwardModelController
+    from cortex_ik.controllers import CorrectedController, ForwardModelController
     from cortex_ik.direct import PositionModel
     from cortex_ik.reach import DirectController, PinvController, reach
     from cortex_ik.training import Evaluator
@@ -79,7 +80,8 @@ def measure(path: Path, n_random: int, seed: int, limit_method: str | None = Non
     if fnet is not None:
         fnet.requires_grad_(False)
         # G whose limit-aware plan uses the forward model (a hand's training evaluations), and A's own inverse
-        controllers += [("G+A", DirectController(net, fnet)), ("forward", ForwardModelController(fnet))]
+        controllers += [("G+A", DirectController(net, fnet)), ("forward", ForwardModelController(fnet)),
+                        ("corrected", CorrectedController(net, fnet))]
     controllers.append(("pinv", PinvController(hand)))
     if no_vision and not isinstance(fnet, PositionModel):
         raise ValueError(f"--no-vision: {str(path)!r} has no position model to close the loop on (every URDF hand run "

@@ -312,7 +312,10 @@ def test_starts_runs_only_the_controllers_asked_for(run_dir, tmp_path, capsys):
     err = capsys.readouterr().err.strip().splitlines()
     assert len(err) == 1 and "--controllers: forward need(s) a forward model" in err[0]
     assert starts.run_cli(starts.main, "starts.py", ["--checkpoint", path, "--controllers", "G,exact"]) == 2
-    assert "--controllers: expected names from G, G+A, forward, pinv, got 'G,exact'" in capsys.readouterr().err
+    expected = "--controllers: expected names from G, G+A, forward, corrected, pinv, got 'G,exact'"
+    assert expected in capsys.readouterr().err
+    assert starts.run_cli(starts.main, "starts.py", ["--checkpoint", path, "--controllers", "corrected"]) == 2
+    assert "--controllers: corrected need(s) a forward model" in capsys.readouterr().err
 
 
 def test_starts_with_submovements_never_ends_farther_and_counts_them(run_dir, tmp_path, capsys):

@@ -243,6 +243,20 @@ def test_the_simulator_jacobian_baseline_reaches_in_the_toy_finger(toy_run, tmp_
     assert rows[0]["reached"] == "true" and float(rows[0]["error_mm"]) < 0.1
 
 
+def test_g_corrected_by_the_forward_model_reaches_in_the_toy_finger(toy_run, tmp_path, capsys):
+    """--controller corrected, G + A+(I - AG) with the run's forward model of the commands; the run measured it."""
+    out = tmp_path / "out.csv"
+    rc = reach_script.cli(["--checkpoint", str(toy_run / "checkpoint.pt"), "--targets",
+                           str(targets_csv(tmp_path / "t.csv", [REACHABLE])), "--out", str(out), "--controller",
+                           "corrected"])
+    assert rc == 0, capsys.readouterr().err
+    assert "(corrected, mujoco plant)" in capsys.readouterr().out
+    _, rows = read_rows(out)
+    assert rows[0]["reached"] == "true" and float(rows[0]["error_mm"]) < 0.1
+    final = json.loads((toy_run / "metrics.json").read_text())["fingers"]["fftip"]["final"]
+    assert set(final["corrected"]) >= {"reach_error_mm_mean", "open_loop_error_mm_mean", "inverse_error"}
+
+
 def test_urdf_baselines_refuse_a_urdf_without_the_plants_tip_or_joints(toy_run, tmp_path, capsys):
     """toy_finger.xml names its joints J4..J1 and its tip fftip, which no shipped URDF has."""
     targets = targets_csv(tmp_path / "t.csv", [REACHABLE])

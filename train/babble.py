@@ -328,14 +328,15 @@ def main(argv: list[str] | None = None) -> int:
     f = summary["final"]
     print(f"final: reach {f['reach_error_mm_mean']:.4f} mm (max {f['reach_error_mm_max']:.4f}), open loop "
           f"{f['open_loop_error_mm_mean']:.3f} mm, inverse error ||JG-I|| {f['inverse_error']:.3f}")
-    measured = {tip: row["final"]["forward"] for tip, row in summary["fingers"].items() if "forward" in row["final"]}
-    if measured:  # a displacement model babbled only to plan with is not measured: no table
-        blind = all("blind_error_mm_mean" in fw for fw in measured.values())
-        print("forward model (babbled alongside, its damped inverse as the controller): closed loop / open loop"
-              + (" / without vision" if blind else "") + " (mm), ||JG-I||")
-        for tip, fw in measured.items():
-            print(f"  {tip:<10} {fw['reach_error_mm_mean']:.4f}  {fw['open_loop_error_mm_mean']:.3f}  "
-                  + (f"{fw['blind_error_mm_mean']:.3f}  " if blind else "") + f"{fw['inverse_error']:.3f}")
+    for key, title in (("forward", "forward model (babbled alongside, its damped inverse as the controller)"),
+                       ("corrected", "G corrected by the forward model, G + A+(I - AG)")):
+        measured = {tip: row["final"][key] for tip, row in summary["fingers"].items() if key in row["final"]}
+        if measured:  # a displacement model babbled only to plan with is not measured: no table
+            blind = all("blind_error_mm_mean" in fw for fw in measured.values())
+            print(f"{title}: closed loop / open loop" + (" / without vision" if blind else "") + " (mm), ||JG-I||")
+            for tip, fw in measured.items():
+                print(f"  {tip:<10} {fw['reach_error_mm_mean']:.4f}  {fw['open_loop_error_mm_mean']:.3f}  "
+                      + (f"{fw['blind_error_mm_mean']:.3f}  " if blind else "") + f"{fw['inverse_error']:.3f}")
     if trainer.plant is not None:
         t = summary["timing"]
         blind = all("blind_error_mm_mean" in row["final"] for row in summary["fingers"].values())
