@@ -20,6 +20,8 @@ central 80 % of every joint's range, :class:`cortex_ik.training.Evaluator`) and 
 checkpoint's start (the direction planned once, no feedback), per finger; and, where the run babbled a position
 model P (every URDF run's default forward model), the closed loop from that start without vision: the loop sees the
 fingertip where P puts it at the joint angles (``reach(..., internal_model=P)``), the error is the true fingertip's.
+Last, with G among the controllers, how far each other controller's final postures from the checkpoint's start lie
+from G's (mean |θ − θ_G| per joint, degrees): the joint coordination it shares with the network.
 
 ``--submovements N`` lets each reach make up to N corrective submovements (:func:`cortex_ik.reach.reach`): a
 finger that ends farther than 0.01 mm from its target moves in joint space to the remembered posture whose
@@ -93,7 +95,7 @@ def measure(path: Path, n_random: int, seed: int, limit_method: str | None = Non
             raise ValueError(f"--controllers: {', '.join(missing)} need(s) a forward model, which "
                              f"{str(path)!r} has not (train with --forward-model)")
         controllers = [(name, ctrl) for name, ctrl in controllers if name in only]
-    rows = []
+    rows, postures = [], {}  # postures: each controller's final postures from the checkpoint's start, (18, F, W)
     for name, start in starts(hand, q0, n_random, seed):
         if name == "start":
             per = [protocol.finger_targets(f, start[i, : f.n_joints])[0] for i, f in enumerate(hand.fingers)]
@@ -105,6 +107,8 @@ def measure(path: Path, n_random: int, seed: int, limit_method: str | None = Non
                 result = reach(hand, ctrl, targets, start, limit_method=limit_method, submovements=submovements,
                                tol_mm=tol_mm, internal_model=fnet if no_vision else None)
             err = result.error_mm  # (18, F)
+            if name == "start":
+                postures[cname] = result.q[-1]
             rows.append({"start": name, "controller": cname, "submovements": int(result.submovements.sum()),
                          count: {tip: int((err[:, f] <= tol_mm).sum()) for f, tip in enumerate(hand.tips)},
                          "max_mm": {tip: float(err[:, f].max()) for f, tip in enumerate(hand.tips)}})
@@ -119,9 +123,15 @@ def measure(path: Path, n_random: int, seed: int, limit_method: str | None = Non
             if isinstance(fnet, PositionModel):
                 blind = reach(hand, ctrl, evaluator.targets, q0, limit_method=limit_method,
                               internal_model=fnet).error_mm.mean(0)  # (F,)
+        from_g = None
+        if "G" in postures and cname != "G":  # how far its answers lie from G's: mean |θ − θ_G| per joint, degrees
+            mask = hand.joint_mask.to(q0.dtype)
+            gap = ((postures[cname] - postures["G"]).abs() * mask).sum(-1) / mask.sum(-1)  # (18, F) rad
+            from_g = dict(zip(hand.tips, map(float, torch.rad2deg(gap.mean(0))), strict=True))
         maps.append({"controller": cname, "inverse_error": dict(zip(hand.tips, map(float, inverse), strict=True)),
                      "open_loop_mm": dict(zip(hand.tips, map(float, open_loop), strict=True)),
-                     "blind_mm": None if blind is None else dict(zip(hand.tips, map(float, blind), strict=True))})
+                     "blind_mm": None if blind is None else dict(zip(hand.tips, map(float, blind), strict=True)),
+                     "from_g_deg": from_g})
     return {"checkpoint": str(path), "tips": list(hand.tips), "limit_method": limit_method,
             "submovements": submovements, "no_vision": no_vision, "tol_mm": tol_mm, "rows": rows,
             "maps": maps}
@@ -186,6 +196,12 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{m['controller']:<19} " + " ".join(
             f"{m['inverse_error'][t]:>5.3f} /{m['open_loop_mm'][t]:>6.3f}"
             + (f" /{m['blind_mm'][t]:>6.3f}" if blind else "") for t in tips))
+    apart = [m for m in result["maps"] if m["from_g_deg"] is not None]
+    if apart:
+        print(f"\n{'posture from G':<19} " + " ".join(f"{t[-12:]:>12}" for t in tips)
+              + "   (mean |θ − θ_G| per joint at the end of the reaches from the start, degrees)")
+        for m in apart:
+            print(f"{m['controller']:<19} " + " ".join(f"{m['from_g_deg'][t]:>12.3f}" for t in tips))
     if args.json is not None:
         write_json(args.json, result)
     if args.figure is not None:

@@ -135,6 +135,8 @@ def test_reach_and_starts_scripts_take_the_corrected_map(hand_run, tmp_path, cap
     assert starts.main(["--checkpoint", str(path), "--random", "0", "--controllers", "G,corrected",
                         "--json", str(js)]) == 0
     maps = {m["controller"]: m for m in json.loads(js.read_text())["maps"]}
+    assert maps["G"]["from_g_deg"] is None
     for tip in trainer.hand.tips:
         assert maps["corrected"]["inverse_error"][tip] < 0.5 * maps["G"]["inverse_error"][tip], tip
+        assert 0 <= maps["corrected"]["from_g_deg"][tip] < 90, tip
     assert "corrected" in capsys.readouterr().out
