@@ -111,7 +111,7 @@ def test_a_hand_run_measures_g_corrected_by_its_position_model(hand_run):
         final, corrected = row["final"], row["final"]["corrected"]
         assert corrected["inverse_error"] < 0.5 * final["inverse_error"], tip  # ‖JM − I‖ against ‖JG − I‖
         assert corrected["inverse_error"] <= final["forward"]["inverse_error"] + 0.02, tip
-        assert 0 < corrected["blind_error_mm_mean"] <= corrected["blind_error_mm_max"] < 5, tip
+        assert "blind_error_mm_mean" in final["forward"] and "blind_error_mm_mean" not in corrected, tip
         assert corrected["reach_error_mm_max"] < 0.1, tip
 
 

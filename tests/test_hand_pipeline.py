@@ -118,6 +118,9 @@ def test_the_shadow_hand_trains_every_finger_and_logs_each(tmp_path, capsys):
     events = EventAccumulator(str(out)).Reload()
     scalars = set(events.Tags()["scalars"])
     assert {f"reach_error_mm/{t}" for t in tips} | {"reach_error_mm/all", "forward_model/without_vision_mm"} <= scalars
+    assert {"corrected/reach_error_mm", "corrected/open_loop_mm"} <= scalars  # G corrected by the forward model
+    corrected = printed.split("G corrected by the forward model")[1]
+    assert all(f"  {tip}" in corrected for tip in tips)
     assert "without vision" in table  # the forward-model table's column
     assert "figures/hand" in events.Tags()["images"]
     ckpt = load_checkpoint(out / "checkpoint.pt")
