@@ -3,9 +3,11 @@
 For a checkpoint trained on a MuJoCo plant (``train/babble.py --mjcf FILE``), every finger reaches its 18
 evaluation targets (:class:`cortex_ik.training.PlantEvaluator`: the paper's construction around each Shadow
 finger's sensed start fingertip, sensed postures for any other finger) in the same physics and the same GO-gated
-loop (:func:`cortex_ik.plant_reach.reach_plant`, the evaluator's settings) with four controllers:
+loop (:func:`cortex_ik.plant_reach.reach_plant`, the evaluator's settings) with these controllers:
 
 * ``direct``: the learned map, which reads only what the plant senses (joint angles, fingertips);
+* ``forward`` / ``corrected``: where the run babbled a forward model of its commands (the default), that model's
+  damped inverse, and G corrected by it, G + A⁺(I − A G) (:class:`cortex_ik.controllers.CorrectedController`);
 * ``urdf-pinv`` / ``urdf-dls``: the URDF's Jacobian (``--urdf``, default robots/shadow_hand.urdf) at the sensed
   joints, pseudoinverse / damped least squares, mapped onto the actuators through the plant's transmission
   (:func:`~cortex_ik.plant_reach.urdf_controller`); skipped, with a note, when the URDF lacks the plant's joints;
@@ -47,11 +49,12 @@ PROG = "physics.py"
 REPO = Path(__file__).resolve().parent.parent
 DEFAULT_URDF = REPO / "robots" / "shadow_hand.urdf"
 #: Every controller, in table order: the learned map first, then the baselines.
-CONTROLLERS = ("direct", "forward", "urdf-pinv", "urdf-dls", "mujoco-pinv")
+CONTROLLERS = ("direct", "forward", "corrected", "urdf-pinv", "urdf-dls", "mujoco-pinv")
 #: Tolerances of the "within" columns, mm.
 WITHIN_MM = (0.1, 0.05)
 #: What each controller reads besides the sensed joints and fingertips.
 READS = {"direct": "sensing only", "forward": "sensing only (the forward model babbled alongside)",
+         "corrected": "sensing only (G corrected by that forward model)",
          "urdf-pinv": "the URDF's Jacobian", "urdf-dls": "the URDF's Jacobian",
          "mujoco-pinv": "the simulator's Jacobian (ground truth)"}
 
@@ -59,7 +62,7 @@ READS = {"direct": "sensing only", "forward": "sensing only (the forward model b
 # ---------------------------------------------------------------------------------------------- controllers
 def make_controllers(plant, net, urdf: Path, wanted, forward_net=None) -> tuple[dict, list[str]]:
     """The controllers named in ``wanted`` ({name: controller}) and notes on any that had to be skipped."""
-    from cortex_ik.controllers import DirectController, ForwardModelController
+    from cortex_ik.controllers import CorrectedController, DirectController, ForwardModelController
     from cortex_ik.plant_reach import simulator_controller, urdf_controller
 
     out, skipped, why = {}, [], ""
@@ -69,6 +72,9 @@ def make_controllers(plant, net, urdf: Path, wanted, forward_net=None) -> tuple[
         elif name == "forward":
             if forward_net is not None:
                 out[name] = ForwardModelController(forward_net)
+        elif name == "corrected":
+            if forward_net is not None:
+                out[name] = CorrectedController(net, forward_net)
         elif name in ("urdf-pinv", "urdf-dls"):
             try:
                 out[name] = urdf_controller(plant, urdf, name.split("-")[1])

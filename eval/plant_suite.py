@@ -14,7 +14,8 @@ For a checkpoint of ``train/babble.py --mjcf`` or ``--plant`` (the plant is re-c
   efference copy runs the commands through each finger's servo lag, measured from a step response
   (:func:`cortex_ik.plant_reach.measure_lag`), as eval/reach.py does.
 
-Each is measured for the learned map, the learned forward model inverted (``forward``, if the run babbled one) and,
+Each is measured for the learned map, the learned forward model inverted (``forward``, if the run babbled one), G
+corrected by that model (``corrected``, G + A⁺(I − A G)) and,
 where the URDF (``--urdf``, default robots/shadow_hand.urdf) has the
 plant's joints, the URDF pseudoinverse mapped onto the actuators. Writes ``DIR/plant_suite.json`` and
 ``DIR/plant_suite.md``. Errors are read from the sensed fingertips (a simulator's ground truth).
@@ -59,7 +60,7 @@ def hidden_targets(plant, n: int, seed: int):
 def run(path: Path, out: Path, *, urdf: Path, n_hidden: int, seed: int) -> dict:
     from cortex_ik import perturb as P
     from cortex_ik.checkpoint import load_checkpoint, plant_and_net, plant_forward_net, plant_kind, plant_position_net
-    from cortex_ik.controllers import DirectController, ForwardModelController
+    from cortex_ik.controllers import CorrectedController, DirectController, ForwardModelController
     from cortex_ik.plant_reach import measure_lag, reach_plant, urdf_controller
     from cortex_ik.training import PlantEvaluator
 
@@ -77,6 +78,7 @@ def run(path: Path, out: Path, *, urdf: Path, n_hidden: int, seed: int) -> dict:
     controllers = {"direct": lambda p: DirectController(net, forward_net=fnet)}
     if fnet is not None:
         controllers["forward"] = lambda p: ForwardModelController(fnet)
+        controllers["corrected"] = lambda p: CorrectedController(net, fnet)
     note = ""
     try:
         urdf_controller(plant, urdf, "pinv")
