@@ -411,6 +411,10 @@ def test_track_script_writes_one_row_per_sample_and_refuses_bad_paths(trained, t
     assert track_script.cli(["--checkpoint", str(path), "--path", str(tmp_path / "not.csv"), "--out",
                              str(tmp_path / "b.csv")]) == 2
     assert "lacks column(s) t" in capsys.readouterr().err
+    for controller in ("forward", "corrected"):  # the forward model of a command plant's commands
+        assert track_script.cli(["--checkpoint", str(path), "--path", str(tmp_path / "p.csv"), "--out",
+                                 str(tmp_path / "c.csv"), "--controller", controller]) == 2
+        assert "needs a checkpoint trained on a command plant" in capsys.readouterr().err
 
 
 def test_track_script_takes_the_perturbation_options(trained, tmp_path, capsys):

@@ -481,6 +481,11 @@ def test_track_follows_a_path_in_the_plant_with_perturbations(toy_run, tmp_path,
     assert len({r["A_J4"] for r in rows}) == 1  # the locked command never moved
     assert track_script.cli([*args[:-1], str(tmp_path / "x.csv"), "--tool", "0,0,0.01"]) == 2
     assert "--tool" in capsys.readouterr().err and not (tmp_path / "x.csv").exists()
+    corrected = tmp_path / "corrected.csv"  # G corrected by the run's forward model of its commands
+    assert track_script.cli([*args[:-1], str(corrected), "--controller", "corrected"]) == 0
+    assert "corrected, mujoco plant" in capsys.readouterr().out
+    late = [float(r["error_mm"]) for r in read_rows(corrected)[1] if float(r["t"]) > 0.5]
+    assert late and max(late) < 1.0
 
 
 def test_reach_without_vision_in_physics_and_its_refusals(mujoco, toy_run, tmp_path, capsys):
