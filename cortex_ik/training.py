@@ -713,9 +713,9 @@ class Trainer:
             self.forward_learner.sync()  # the forward model is measured once, at the end of the run: its damped
             # inverse, and G corrected by it (the learned correction stage)
             inverse = ForwardModelController(self.forward_net)
+            keys = ("reach_error_mm", "open_loop_error_mm", "reach_error_after_mm", "inverse_error_fingers")
             for prefix, ctrl in (("forward", inverse), ("corrected", CorrectedController(self.net, self.forward_net))):
                 res = self.evaluator(None, controller=ctrl)
-                keys = ("reach_error_mm", "open_loop_error_mm", "reach_error_after_mm", "inverse_error_fingers")
                 rec.update({f"{prefix}_{k}": res[k] for k in keys if k in res})
             if isinstance(self.forward_net, PositionModel):  # and without vision: the loop closed on P alone (not
                 # for the corrected map too, whose loop ends at P's own error as A's inverse's does: eval/starts.py)

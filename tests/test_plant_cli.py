@@ -232,27 +232,25 @@ def test_replaying_the_trace_with_mujoco_alone_gives_the_reported_fingertips(muj
 
 
 # ------------------------------------------------------------------------------------------------ baselines
-def test_the_simulator_jacobian_baseline_reaches_in_the_toy_finger(toy_run, tmp_path, capsys):
+def _reaches_the_reachable_target(toy_run, tmp_path, capsys, controller: str, label: str) -> None:
+    """eval/reach.py --controller ``controller`` in the toy finger: it says ``label`` and reaches REACHABLE."""
     out = tmp_path / "out.csv"
     rc = reach_script.cli(["--checkpoint", str(toy_run / "checkpoint.pt"), "--targets",
                            str(targets_csv(tmp_path / "t.csv", [REACHABLE])), "--out", str(out), "--controller",
-                           "mujoco"])
+                           controller])
     assert rc == 0, capsys.readouterr().err
-    assert "(mujoco-pinv, mujoco plant)" in capsys.readouterr().out
+    assert f"({label}, mujoco plant)" in capsys.readouterr().out
     _, rows = read_rows(out)
     assert rows[0]["reached"] == "true" and float(rows[0]["error_mm"]) < 0.1
+
+
+def test_the_simulator_jacobian_baseline_reaches_in_the_toy_finger(toy_run, tmp_path, capsys):
+    _reaches_the_reachable_target(toy_run, tmp_path, capsys, "mujoco", "mujoco-pinv")
 
 
 def test_g_corrected_by_the_forward_model_reaches_in_the_toy_finger(toy_run, tmp_path, capsys):
     """--controller corrected, G + A+(I - AG) with the run's forward model of the commands; the run measured it."""
-    out = tmp_path / "out.csv"
-    rc = reach_script.cli(["--checkpoint", str(toy_run / "checkpoint.pt"), "--targets",
-                           str(targets_csv(tmp_path / "t.csv", [REACHABLE])), "--out", str(out), "--controller",
-                           "corrected"])
-    assert rc == 0, capsys.readouterr().err
-    assert "(corrected, mujoco plant)" in capsys.readouterr().out
-    _, rows = read_rows(out)
-    assert rows[0]["reached"] == "true" and float(rows[0]["error_mm"]) < 0.1
+    _reaches_the_reachable_target(toy_run, tmp_path, capsys, "corrected", "corrected")
     final = json.loads((toy_run / "metrics.json").read_text())["fingers"]["fftip"]["final"]
     assert set(final["corrected"]) >= {"reach_error_mm_mean", "open_loop_error_mm_mean", "inverse_error"}
 
