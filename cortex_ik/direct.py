@@ -20,7 +20,7 @@ from torch import nn
 
 from cortex_ik._validate import as_float_tensor, check_finite, check_int, check_last_dim
 
-__all__ = ["DirectNet", "PositionModel", "forward_model_net"]
+__all__ = ["DirectNet", "PositionModel", "forward_model_net", "stack_networks"]
 
 _SIGMA_FLOOR = 1e-4  # rad; keeps c = (θ − μ)/σ finite whatever the raw parameter does
 
@@ -515,3 +515,41 @@ def forward_model_net(kind: str, lower, upper, *, n_space: int, joint_mask=None,
     outputs = torch.ones(lower.shape[0], 3, dtype=torch.bool, device=device)
     return DirectNet(lower, upper, joint_mask=joint_mask, n_space=n_space, output_mask=outputs, shared_context=True,
                      device=device, **kwargs)
+
+
+@torch.no_grad()
+def stack_networks(nets) -> DirectNet:
+    """Hand networks of one layout side by side along the finger axis, as one network (copy c's finger i is finger
+    c·F + i, a copy of its parameters): G of the stack at (..., c·F + i, W) is network c's G of finger i, the same
+    products finger by finger. :meth:`cortex_ik.hand.Hand.repeated` is the matching plant; together they run
+    several networks' reaches in one loop (the training's batched evaluations).
+
+    Raises:
+        ValueError: no networks, a network without a finger axis, or networks of different classes or layouts.
+    """
+    nets = list(nets)
+    if not nets:
+        raise ValueError("nets: expected one or more networks, got none")
+    first = nets[0]
+    layout = ("chain_shape", "n_joints", "n_outputs", "n_space", "n_basis", "shared_context", "width")
+    for i, net in enumerate(nets):
+        if not isinstance(net, DirectNet) or not net.chain_shape:
+            raise ValueError(f"nets[{i}]: expected a hand's DirectNet (one with a finger axis), got {net!r}")
+        if type(net) is not type(first) or any(getattr(net, a) != getattr(first, a) for a in layout):
+            raise ValueError(f"nets[{i}]: its class or layout differs from nets[0]'s")
+
+    def cat(name):
+        return torch.cat([getattr(net, name) for net in nets])
+
+    factory = {"generator": torch.Generator().manual_seed(0), "device": first.w.device, "dtype": first.w.dtype}
+    if isinstance(first, PositionModel):
+        out = PositionModel(cat("lower"), cat("upper"), joint_mask=cat("joint_mask"), n_basis=first.n_basis,
+                            width=first.width, **factory)
+    else:
+        outputs = cat("output_mask") if hasattr(first, "output_mask") else None
+        out = DirectNet(cat("lower"), cat("upper"), joint_mask=cat("joint_mask"), output_mask=outputs,
+                        n_basis=first.n_basis, n_space=first.n_space, shared_context=first.shared_context,
+                        width=first.width, **factory)
+    for name in ("mu", "raw_sigma", "w", "z"):
+        getattr(out, name).copy_(cat(name))
+    return out

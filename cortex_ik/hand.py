@@ -92,16 +92,40 @@ class Hand(nn.Module):
         else:
             model.check_link(base, "base")
         self.model_path, self.urdf_hash = model.path, model.sha256
-        self.tips, self.base = tips, base
+        self.base = base
         dtype = dtype or torch.get_default_dtype()
-        self.fingers = nn.ModuleList(Finger(tip=t, base=base, model=model, device=device, dtype=dtype) for t in tips)
+        fingers = [Finger(tip=t, base=base, model=model, device=device, dtype=dtype) for t in tips]
         owner: dict[str, str] = {}
-        for finger in self.fingers:
+        for finger in fingers:
             for name in finger.joint_names:
                 if name in owner:
                     raise ValueError(f"tips: {owner[name]!r} and {finger.tip!r} share the actuated joint {name!r} "
                                      f"below the base {base!r}; choose a lower --base or other tips")
                 owner[name] = finger.tip
+        self._build(fingers, tips, device, dtype)
+
+    def repeated(self, copies: int) -> Hand:
+        """This hand's fingers ``copies`` times over along the finger axis (copy c's finger i is finger c·F + i),
+        sharing their modules, with this hand's limits and geometry as they are now: one reaching loop then moves
+        several networks' hands at once, each copy exactly as the hand alone (the training's batched evaluations,
+        :meth:`cortex_ik.training.Evaluator.evaluate_many`). Its ``joint_names`` repeat too: it is a loop's plant,
+        not a robot to export."""
+        if isinstance(copies, bool) or not isinstance(copies, int) or copies < 1:
+            raise ValueError(f"copies: expected a positive integer, got {copies!r}")
+        out = Hand.__new__(Hand)
+        nn.Module.__init__(out)
+        out.model_path, out.urdf_hash, out.base = self.model_path, self.urdf_hash, self.base
+        out._build(list(self.fingers) * copies, list(self.tips) * copies, self.lower.device, self.lower.dtype,
+                   geometry=self.geometry.repeated(copies))
+        out.lower.copy_(self.lower.repeat(copies, 1))  # this hand's own limits and offsets, as they are now
+        out.upper.copy_(self.upper.repeat(copies, 1))
+        return out
+
+    def _build(self, fingers: list[Finger], tips: list[str], device, dtype, *,
+               geometry: ChainGeometry | None = None) -> None:
+        """The fingers, the padded limits and masks, and the stacked geometry (the tail of the constructor)."""
+        self.tips = tips
+        self.fingers = nn.ModuleList(fingers)
         self.joint_names: list[str] = [name for f in self.fingers for name in f.joint_names]
         self.finger_joint_names: list[list[str]] = [list(f.joint_names) for f in self.fingers]
         n_f, width = len(tips), max(f.n_joints for f in self.fingers)
@@ -119,7 +143,7 @@ class Hand(nn.Module):
         flat = torch.arange(n_f * width).reshape(n_f, width)[mask]  # (n,) slot of each actuated joint
         self.register_buffer("_slots", flat.to(device), persistent=False)
         self.register_buffer("finger_of_joint", torch.nonzero(mask)[:, 0].to(device), persistent=False)
-        self.geometry = self._stack_geometry(device, dtype)
+        self.geometry = self._stack_geometry(device, dtype) if geometry is None else geometry
 
     def _stack_geometry(self, device, dtype) -> ChainGeometry:
         """The fingers' merged offsets stacked along a finger axis, padded with identity joints."""

@@ -338,6 +338,19 @@ class ChainGeometry(nn.Module):
         else:
             self.mimic_map_t = self.mimic_offset = None
 
+    def repeated(self, copies: int) -> ChainGeometry:
+        """These F chains ``copies`` times over, (copies·F) chains finger-major (copy c's chain i is c·F + i), with
+        the offsets as they are now."""
+        out = ChainGeometry.__new__(ChainGeometry)
+        nn.Module.__init__(out)
+        for name, buf in self._buffers.items():
+            out.register_buffer(name, None if buf is None else buf.repeat(copies, *[1] * (buf.ndim - 1)),
+                                persistent=False)
+        if self.mimic_map_t is None:
+            out.mimic_map_t = out.mimic_offset = None
+        out.rotates, out.n_chains, out.n_path = self.rotates, self.n_chains * copies, self.n_path
+        return out
+
     def curvature(self) -> torch.Tensor:
         """(F, n) weights w of each chain's bound on its second-order term: for every posture q and move d of the
         actuated angles, ‖p(q + d) − p(q) − J(q) d‖ ≤ ½ (Σₐ wₐ |dₐ|)², metres (w in √m/rad).
