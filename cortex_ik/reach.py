@@ -734,7 +734,9 @@ def reach_errors(plant, controller, target, q0=None, *, settings: ReachSettings 
     The numbers of ``reach(...).error_mm`` and ``reach(..., open_loop=True).error_mm`` at about half the cost: the
     two movements of every target run side by side in one batch, and no trajectory is kept. Each item moves exactly
     as alone; only the batched kernels' rounding can differ with the batch size (by ~1e-13 mm; on the protocol's 18
-    targets the training evaluations came out bit for bit the same).
+    targets the training evaluations came out bit for bit the same). A reach that does not converge (an early
+    network's finger crawling along a limit, millimetres off) is the exception: its path amplifies that rounding,
+    and it can end a few per cent elsewhere with other items beside it.
 
     Args:
         plant, controller, target, q0, settings: as for :func:`reach`.

@@ -18,6 +18,7 @@ loss or parameter raises :class:`DivergenceError` before anything bad is saved.
 
 from __future__ import annotations
 
+import copy
 import math
 import os
 from dataclasses import asdict, dataclass, field, replace
@@ -27,8 +28,8 @@ import torch
 
 from cortex_ik import protocol
 from cortex_ik._validate import check_int, check_positive
-from cortex_ik.babbling import LEARNERS, Babbler, LeastSquaresLearner, make_learner
-from cortex_ik.direct import DirectNet, PositionModel, forward_model_net
+from cortex_ik.babbling import LEARNERS, Babbler, LeastSquaresLearner, intra_op_threads, make_learner
+from cortex_ik.direct import DirectNet, PositionModel, forward_model_net, stack_networks
 from cortex_ik.hand import Hand
 from cortex_ik.kinematics import DEFAULT_URDF, RobotModel
 from cortex_ik.reach import REACHED_TOL_MM, DirectController, ReachSettings, blind_errors, reach_errors
@@ -79,6 +80,10 @@ class BabbleConfig:
     base: str | None = None  # base link (None: the tips' deepest common ancestor; the root for one tip)
     start: dict[str, float] = field(default_factory=dict)  # start angles by joint name, degrees (others: default)
     checkpoint_every: int = 1  # checkpoint every this many evaluations (0: only at the end of the run)
+    # URDF runs: evaluations run together, in one reaching loop, as blocks of this many (1: each at its own point).
+    # Babbling does not read the evaluations, so only their timing changes (and the last bits of their errors, the
+    # batched kernels' rounding, ~1e-14 mm); a checkpoint is written at the end of a block in which one was due.
+    eval_batch: int = 16
     plant: str = "urdf"  # "urdf" (the kinematic hand of `urdf`), "mujoco" (the MJCF `model`), "user" (a plant file)
     model: str | None = None  # the MJCF or plant file of a "mujoco" or "user" plant
     hold_s: float = 0.3  # command plants: seconds each babbling command is held (servo lag, friction)
@@ -130,7 +135,7 @@ class BabbleConfig:
 
     def validate(self) -> None:
         """Raise ``ValueError`` naming the first field that is out of range."""
-        for name in ("movements", "batch", "n_basis", "eval_points", "probe_size"):
+        for name in ("movements", "batch", "n_basis", "eval_points", "probe_size", "eval_batch"):
             check_int(name, getattr(self, name))
         check_int("seed", self.seed, minimum=0)
         if self.seed >= 2**63:
@@ -219,6 +224,7 @@ class BabbleConfig:
         data.setdefault("forward_ridge", data.get("ridge", cls.ridge))  # saved before it existed: G's ridge
         data.setdefault("forward_kind", "displacement")
         data.setdefault("position_model", False)  # saved before it existed: no position model was babbled
+        data.setdefault("eval_batch", 1)  # saved before it existed: each evaluation at its own point
         cfg = cls(**data)
         cfg.validate()
         return cfg
@@ -322,6 +328,49 @@ class Evaluator:
             "inverse_error": float(inv.mean()),
             "inverse_error_fingers": inv,
         }
+
+
+    @torch.no_grad()
+    def evaluate_many(self, nets, forward_nets=None) -> list[dict]:
+        """What ``self(net, DirectController(net, forward_net))`` gives, for several networks at once: their hands
+        side by side in one reaching loop (:meth:`~cortex_ik.hand.Hand.repeated`,
+        :func:`~cortex_ik.direct.stack_networks`), each as alone to the batched kernels' rounding (~1e-14 mm; a
+        reach that does not converge amplifies it, :func:`~cortex_ik.reach.reach_errors`), the loop's per-step cost
+        paid once. A training run's evaluations do not steer its babbling, so it evaluates the networks of several
+        evaluation points together (``BabbleConfig.eval_batch``).
+
+        Args:
+            nets: E hand networks of this evaluator's hand.
+            forward_nets: None, or E forward models, one per network (the limit plan's, ``limit_model="forward"``).
+
+        Returns:
+            E records, as :meth:`__call__` returns them.
+        """
+        nets = list(nets)
+        copies, n_f = len(nets), self.hand.n_fingers
+        if forward_nets is not None and len(list(forward_nets)) != copies:
+            raise ValueError(f"forward_nets: expected {copies} models, one per network, got {len(list(forward_nets))}")
+        hand = self._repeated(copies)
+        net = stack_networks(nets)
+        ctrl = DirectController(net, None if forward_nets is None else stack_networks(forward_nets))
+        closed, open_ = reach_errors(hand, ctrl, self.targets.repeat(1, copies, 1), self.q0.repeat(copies, 1),
+                                     settings=self.settings)
+        jg = self.probe_jacobian.repeat(1, copies, 1, 1) @ net(self.probe.repeat(1, copies, 1))
+        inv = (jg - self.probe_target.repeat(1, copies, 1, 1)).norm(dim=(-2, -1)).mean(0).cpu()  # (E·F,)
+        closed, open_ = closed.cpu(), open_.cpu()
+        out = []
+        for c in range(copies):
+            part = slice(c * n_f, (c + 1) * n_f)
+            out.append({"reach_error_mm": closed[:, part].clone(), "open_loop_error_mm": open_[:, part].clone(),
+                        "inverse_error": float(inv[part].mean()), "inverse_error_fingers": inv[part].clone()})
+        return out
+
+    def _repeated(self, copies: int) -> Hand:
+        """:attr:`hand` ``copies`` times over (kept for the last count asked)."""
+        cached = getattr(self, "_repeated_hand", None)
+        if cached is None or cached[0] != copies:
+            cached = self._repeated_hand = (copies, self.hand.repeated(copies))
+        return cached[1]
 
 
 class PlantEvaluator:
@@ -553,6 +602,7 @@ class Trainer:
                         self.position_learner):
             if isinstance(learner, LeastSquaresLearner):
                 learner.threads = threads
+        self.solver_threads = threads  # and for a block of evaluations (config.eval_batch), as large a batch
 
     @property
     def finger(self):
@@ -702,6 +752,13 @@ class Trainer:
         self.learner.sync()
         self.check_parameters()
         rec = {"movements": self.movements, "loss": self.last_loss, **self.evaluator(self.net, self.controller())}
+        self._measure_at_end(rec)
+        self.history.append(rec)
+        return rec
+
+    def _measure_at_end(self, rec: dict) -> None:
+        """Add to the record of the run's last evaluation what is measured only there (the forward model's
+        inverse, G corrected by it, the loops without vision); nothing before the last movement."""
         cfg = self.config
         # measured unless it is a displacement model babbled only to plan with (a hand's 16 units with
         # forward_kind="displacement"): what --forward-model asks for, a command plant's, a hand's position model
@@ -723,8 +780,38 @@ class Trainer:
         if self.position_learner is not None and self.movements >= cfg.movements:
             self.position_learner.sync()  # measured once, at the end: G's loop without vision, closed on P
             rec["blind_error_mm"] = self.evaluator.blind_errors(self.controller(), self.position_net)
-        self.history.append(rec)
-        return rec
+
+    def _snapshot(self) -> dict:
+        """What an evaluation now reads, kept for a later block (:meth:`_evaluate_block`): the movements, the loss
+        and copies of the network and of the forward model the limit plan uses (solved now, as :meth:`evaluate`
+        solves them)."""
+        self.learner.sync()
+        self.check_parameters()
+        forward = None
+        if self.config.limit_model == "forward":
+            self.forward_learner.sync()
+            forward = copy.deepcopy(self.forward_net)
+        return {"movements": self.movements, "loss": self.last_loss, "net": copy.deepcopy(self.net),
+                "forward": forward}
+
+    def _evaluate_block(self, snapshots: list[dict], on_eval, on_checkpoint) -> None:
+        """Evaluate the snapshots of a block in one loop (:meth:`Evaluator.evaluate_many`), append their records in
+        order (the last one with :meth:`_measure_at_end`, taken now, at its point), report each, and checkpoint
+        once if one was due in the block."""
+        forward = None if snapshots[0]["forward"] is None else [s["forward"] for s in snapshots]
+        with intra_op_threads(getattr(self, "solver_threads", None)):
+            results = self.evaluator.evaluate_many([s["net"] for s in snapshots], forward)
+        every, due = self.config.checkpoint_every, False
+        for i, (snap, res) in enumerate(zip(snapshots, results, strict=True)):
+            rec = {"movements": snap["movements"], "loss": snap["loss"], **res}
+            if i == len(snapshots) - 1:
+                self._measure_at_end(rec)
+            self.history.append(rec)
+            if on_eval:
+                on_eval(rec)
+            due = due or (every > 0 and (len(self.history) - 1) % every == 0)
+        if on_checkpoint and due:
+            on_checkpoint(self)
 
     def run(self, *, on_eval=None, on_step=None, on_checkpoint=None) -> dict:
         """Babble until ``config.movements``, evaluating at the start and at each scheduled point.
@@ -732,12 +819,17 @@ class Trainer:
         A trainer restored with :meth:`from_checkpoint` continues from its checkpoint: the schedule, the
         history and the last loss carry on as if it had never stopped.
 
+        A URDF run evaluates in blocks of ``config.eval_batch`` points (counted from the start's): at each point it
+        keeps a copy of what the evaluation reads, and at a block's last point (or the run's) it evaluates them all
+        in one reaching loop, several times cheaper than one loop each, since babbling never reads an evaluation.
+        The records then arrive a block at a time, in order.
+
         Args:
             on_eval: called with each evaluation record.
             on_step: called with (movements, loss tensor) after every update (e.g. a progress bar).
             on_checkpoint: called with the trainer after an evaluation, every ``config.checkpoint_every``
                 evaluations (counting the one at the start; never if 0), when its state is consistent and
-                finite: the place to save a checkpoint.
+                finite: the place to save a checkpoint. In blocks, once at the end of a block in which one was due.
 
         Returns:
             :meth:`summary`.
@@ -745,8 +837,21 @@ class Trainer:
         Raises:
             DivergenceError: a non-finite loss or parameter (nothing after the last checkpoint is saved).
         """
+        block = self.config.eval_batch if self.plant is None else 1  # a command plant's evaluator runs one at a time
+        snapshots: list[dict] = []
+
+        def at_point():
+            if block == 1:
+                self._evaluate_and_report(on_eval, on_checkpoint)
+                return
+            snapshots.append(self._snapshot())
+            # blocks are counted from the start's evaluation, so a resumed run has the uninterrupted run's blocks
+            if (len(self.history) + len(snapshots)) % block == 0 or self.movements >= self.config.movements:
+                self._evaluate_block(snapshots, on_eval, on_checkpoint)
+                snapshots.clear()
+
         if not self.history:
-            self._evaluate_and_report(on_eval, on_checkpoint)
+            at_point()
         pending = [m for m in self.schedule if m > self.movements]
         batch = self.config.batch
         while self.movements < self.config.movements:
@@ -760,7 +865,7 @@ class Trainer:
                 while pending and self.movements >= pending[0]:
                     pending.pop(0)
                 self.last_loss = float(loss)
-                self._evaluate_and_report(on_eval, on_checkpoint)
+                at_point()
         return self.summary()
 
     def _evaluate_and_report(self, on_eval, on_checkpoint) -> None:

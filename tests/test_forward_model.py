@@ -54,7 +54,7 @@ def test_a_user_plant_checkpoint_rebuilds_its_forward_model(tmp_path):
 
 def test_a_run_with_a_forward_model_resumes_bit_for_bit_from_its_two_files(tmp_path):
     """The forward model is part of the model (checkpoint.pt); its learner's normal equations are resume state."""
-    cfg = BabbleConfig(movements=800, eval_points=4, batch=100, n_basis=16, seed=3, forward_model=True)
+    cfg = BabbleConfig(movements=800, eval_points=4, batch=100, n_basis=16, seed=3, forward_model=True, eval_batch=1)
     reference = Trainer(cfg)
     reference.run()
     path = tmp_path / "checkpoint.pt"
@@ -82,7 +82,7 @@ def test_planning_with_the_forward_model_uses_it_at_every_evaluation_and_resumes
     import pytest
 
     base = dict(urdf="robots/shadow_hand.urdf", movements=600, eval_points=3, n_basis=16, probe_size=16, seed=2,
-                limit_method="replan")
+                limit_method="replan", eval_batch=1)  # each at its point: on_eval reads the forward model then
     plain = Trainer(BabbleConfig(**base, limit_model="map"))
     plain.run()
     assert plain.forward_net is None

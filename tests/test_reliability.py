@@ -63,9 +63,11 @@ class _Crash(Exception):
     pass
 
 
+@pytest.mark.parametrize("eval_batch", [1, 3])
 @pytest.mark.parametrize("learner", ["lstsq", "adam", "lstsq-adam"])
-def test_trainer_resumed_from_a_checkpoint_continues_bit_for_bit(learner, tmp_path):
-    cfg = dict(learner=learner, movements=800, eval_points=4, batch=50, seed=4)
+def test_trainer_resumed_from_a_checkpoint_continues_bit_for_bit(learner, eval_batch, tmp_path):
+    # eval_batch 3: the first block is the start and two evaluation points, so the crash comes at its end
+    cfg = dict(learner=learner, movements=800, eval_points=4, batch=50, seed=4, eval_batch=eval_batch)
     if learner == "lstsq-adam":
         cfg["switch_after"] = 300  # switches before the crash at 400: the Adam state must survive too
     reference = Trainer(tiny_config(**cfg))
@@ -98,8 +100,9 @@ def test_same_seed_gives_identical_metrics_and_another_seed_does_not(tmp_path):
 
 
 def test_resume_after_sigkill_matches_the_uninterrupted_run(tmp_path):
+    # blocks of two evaluations: checkpoints come at the end of each, a resumed run keeps the uninterrupted one's
     args = ["--movements", "1200", "--batch", "50", "--eval-points", "8", "--n-basis", "16", "--seed", "5",
-            "--no-progress"]
+            "--eval-batch", "2", "--no-progress"]
     assert run_babble(["--out", tmp_path / "whole", *args]) == 0
 
     run = tmp_path / "killed"
@@ -131,12 +134,17 @@ def test_resume_after_sigkill_matches_the_uninterrupted_run(tmp_path):
     assert not list(run.glob(".*.tmp"))
 
 
-def test_checkpoint_every_controls_how_often_it_is_saved(tmp_path):
-    for every, expected in ((1, 4 + 1), (2, 2 + 1), (0, 1)):  # 4 evaluations (start + 3), then the final one
+@pytest.mark.parametrize("block", [1, 3])
+def test_checkpoint_every_controls_how_often_it_is_saved(block, tmp_path):
+    # 4 evaluations (start + 3), then the final one; in blocks of 3 ([0, 1, 2], [3]) one at the end of each block
+    # in which one was due
+    counts = {1: ((1, 4 + 1), (2, 2 + 1), (0, 1)), 3: ((1, 2 + 1), (2, 1 + 1), (3, 2 + 1), (0, 1))}[block]
+    for every, expected in counts:
         out = tmp_path / f"every{every}"
-        assert run_babble(["--out", out, "--checkpoint-every", every, *TINY]) == 0
+        assert run_babble(["--out", out, "--checkpoint-every", every, "--eval-batch", block, *TINY]) == 0
         assert json.loads((out / "metrics.json").read_text())["timing"]["checkpoints"] == expected
-        assert load_checkpoint(out / "checkpoint.pt")["config"]["checkpoint_every"] == every
+        saved = load_checkpoint(out / "checkpoint.pt")["config"]
+        assert saved["checkpoint_every"] == every and saved["eval_batch"] == block
 
 
 # ------------------------------------------------------------------------------------------------------
@@ -155,7 +163,7 @@ def test_nan_loss_stops_training_and_keeps_the_last_good_checkpoint(tmp_path, mo
 
     monkeypatch.setattr(babbling.Babbler, "cycle", poisoned)
     out = tmp_path / "run"
-    assert run_babble(["--out", out, *TINY]) == 3
+    assert run_babble(["--out", out, "--eval-batch", "1", *TINY]) == 3  # a checkpoint at every evaluation
     lines = capsys.readouterr().err.strip().splitlines()
     assert len(lines) == 1 and "diverged" in lines[0] and "nan" in lines[0]
     assert "(200 movements) is kept" in lines[0]
@@ -251,7 +259,7 @@ def test_the_model_loads_without_its_resume_state_and_resuming_says_what_is_miss
 
 
 def test_a_format_3_checkpoint_with_its_state_inside_still_resumes(tmp_path):
-    trainer = Trainer(tiny_config(movements=400, eval_points=2))
+    trainer = Trainer(tiny_config(movements=400, eval_points=2, eval_batch=1))
     trainer.run(on_checkpoint=lambda tr: tr.movements == 200 and save_checkpoint(tmp_path / "c.pt", tr))
     new = load_checkpoint(tmp_path / "c.pt", resume_state=True)
     old = {**{k: v for k, v in new.items() if k != "resume"}, "format": "cortex_ik.checkpoint/3"}

@@ -77,7 +77,12 @@ def build_parser() -> ArgumentParser:
     p.add_argument("--per-pair", action="store_true", help="one context field per (i, j) as in the paper")
     p.add_argument("--eval-points", type=int, default=d.eval_points)
     p.add_argument("--checkpoint-every", type=int, default=d.checkpoint_every, metavar="N",
-                   help="save the checkpoint every N evaluations (0: only at the end)")
+                   help="save the checkpoint every N evaluations (0: only at the end); with --eval-batch, at the "
+                        "end of a block in which one was due")
+    p.add_argument("--eval-batch", type=int, default=d.eval_batch, metavar="N",
+                   help="URDF runs: evaluate in blocks of N points, in one reaching loop (babbling never reads an "
+                        "evaluation, so only the timing changes, and the errors' last bits, ~1e-14 mm); 1: each "
+                        "at its point, as before 2026-12-22")
     p.add_argument("--device", default=d.device)
     p.add_argument("--dtype", choices=("float32", "float64"), default=d.dtype)
     p.add_argument("--urdf", default=None, help=f"robot file: a finger or a whole hand (default {DEFAULT_URDF.name})")
@@ -195,7 +200,7 @@ def _prepare(args, argv: list[str]) -> tuple[Trainer, Path, dict | None]:
         switch_after=args.switch_after,
         shared_context=not args.per_pair, seed=args.seed, eval_points=args.eval_points, dtype=args.dtype,
         device=args.device, urdf=str(Path(args.urdf).resolve()), tips=tips, base=args.base, start=start,
-        checkpoint_every=args.checkpoint_every, plant=kind,
+        checkpoint_every=args.checkpoint_every, eval_batch=args.eval_batch, plant=kind,
         model=None if model is None else str(Path(model).resolve()), hold_s=args.hold, forward_model=args.forward_model,
         limit_method=args.limit_method, limit_model=args.limit_model, forward_basis=args.forward_basis,
         forward_ridge=args.forward_ridge, forward_kind=args.forward_kind, position_model=args.position_model,
