@@ -314,23 +314,28 @@ def timed_run(trainer: Trainer, err_of: Callable[[dict], float]) -> tuple[list[d
     """Run ``trainer``; (one curve point per evaluation, wall seconds, of them seconds in evaluations).
 
     Timed with the trainer's own callbacks: ``Trainer.run`` evaluates at the start and right after the update
-    that reaches a scheduled point, so an evaluation is the time from the last ``on_step`` (or the start) to its
-    ``on_eval``. A point is {movements, err: ``err_of(record)``, babble_s, wall_s}.
+    that reaches a scheduled point, one point at a time or a block of them at the block's last point
+    (``BabbleConfig.eval_batch``), so the evaluations are the time from the last ``on_step`` (or the start) to the
+    ``on_eval`` calls that follow it. A point is {movements, err: ``err_of(record)``, babble_s, wall_s}: the
+    seconds babbling and the wall seconds when training reached it (the evaluations before it included, its own
+    not; the start's point is 0).
     """
     curve: list[dict] = []
     t_start = time.perf_counter()
     clock = {"last": t_start, "eval_s": 0.0}
+    reached = {}  # movements → (wall seconds, evaluation seconds so far) at the update that reached them
 
     def on_step(movements, loss):
-        clock["last"] = time.perf_counter()
+        now = time.perf_counter()
+        clock["last"] = now
+        reached[movements] = (now - t_start, clock["eval_s"])
 
     def on_eval(rec):
         now = time.perf_counter()
         clock["eval_s"] += now - clock["last"]
         clock["last"] = now
-        wall = now - t_start
-        curve.append({"movements": rec["movements"], "err": err_of(rec), "babble_s": wall - clock["eval_s"],
-                      "wall_s": wall})
+        wall, evals = reached.get(rec["movements"], (0.0, 0.0))
+        curve.append({"movements": rec["movements"], "err": err_of(rec), "babble_s": wall - evals, "wall_s": wall})
 
     trainer.run(on_eval=on_eval, on_step=on_step)
     return curve, time.perf_counter() - t_start, clock["eval_s"]
@@ -376,7 +381,7 @@ def training_section(ctx: Context) -> Section:
              ("inverse_error", "‖JG−I‖", ".3f")]
     title = (f"Training to a mean reach error (mm) on the 18 targets ({args.movements} movements, "
              f"{args.eval_points} evaluations; movements when the error first dips below and from when it "
-             "stays below; s = wall seconds incl. evaluation)")
+             "stays below; s = wall seconds when training reached it, earlier evaluations included)")
     return Section({"training": rows}, [Table(title, rows, cols)])
 
 

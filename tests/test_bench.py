@@ -126,26 +126,38 @@ def test_threshold_points_separate_a_first_dip_from_staying_below():
 
 
 def test_training_time_splits_evaluations_from_babbling_by_the_trainers_callbacks(monkeypatch):
-    """An evaluation runs from the last update's on_step (or the start) to its on_eval: a fake clock and a fake
-    trainer that evaluates for 5 ticks and updates for 1 must give exactly 10 evaluation ticks of 13."""
+    """Evaluations run from the last update's on_step (or the start) to the on_eval calls after it: a fake clock and
+    a fake trainer that evaluates for 5 ticks and updates for 1 must give exactly 10 evaluation ticks of 13; a point's
+    time is when training reached it (the start's: 0). In a block (both points evaluated at the end, 6 ticks), the
+    same split, and the points keep the times they were reached at."""
     bench = load_bench()
     clock = [0.0]
     monkeypatch.setattr(bench.time, "perf_counter", lambda: clock[0])
 
     class FakeTrainer:
+        def __init__(self, block: bool):
+            self.block = block
+
         def run(self, *, on_eval, on_step):
-            clock[0] += 5.0  # the evaluation at the start
-            on_eval({"movements": 0, "err": 9.0})
+            if not self.block:
+                clock[0] += 5.0  # the evaluation at the start
+                on_eval({"movements": 0, "err": 9.0})
             for m in (1, 2, 3):
                 clock[0] += 1.0
                 on_step(m, None)
-            clock[0] += 5.0
+            clock[0] += 6.0 if self.block else 5.0
+            if self.block:
+                on_eval({"movements": 0, "err": 9.0})
             on_eval({"movements": 3, "err": 0.5})
 
-    curve, wall, eval_s = bench.timed_run(FakeTrainer(), lambda rec: rec["err"])
+    curve, wall, eval_s = bench.timed_run(FakeTrainer(False), lambda rec: rec["err"])
     assert (wall, eval_s) == (13.0, 10.0)
-    assert [(p["movements"], p["err"], p["babble_s"], p["wall_s"]) for p in curve] == [(0, 9.0, 0.0, 5.0),
-                                                                                       (3, 0.5, 3.0, 13.0)]
+    assert [(p["movements"], p["err"], p["babble_s"], p["wall_s"]) for p in curve] == [(0, 9.0, 0.0, 0.0),
+                                                                                       (3, 0.5, 3.0, 8.0)]
+    clock[0] = 0.0
+    curve, wall, eval_s = bench.timed_run(FakeTrainer(True), lambda rec: rec["err"])
+    assert (wall, eval_s) == (9.0, 6.0)
+    assert [(p["movements"], p["babble_s"], p["wall_s"]) for p in curve] == [(0, 0.0, 0.0), (3, 3.0, 3.0)]
 
 
 def stream_rows(bench, checkpoint: Path, tmp_path: Path) -> tuple[dict, str]:
