@@ -347,15 +347,22 @@ class Evaluator:
             E records, as :meth:`__call__` returns them.
         """
         nets = list(nets)
-        copies, n_f = len(nets), self.hand.n_fingers
+        copies = len(nets)
         if forward_nets is not None and len(list(forward_nets)) != copies:
             raise ValueError(f"forward_nets: expected {copies} models, one per network, got {len(list(forward_nets))}")
+        ctrl = DirectController(stack_networks(nets), None if forward_nets is None else stack_networks(forward_nets))
+        return self.evaluate_copies(ctrl, copies)
+
+    @torch.no_grad()
+    def evaluate_copies(self, controller, copies: int) -> list[dict]:
+        """What :meth:`__call__` gives for ``copies`` controllers at once: ``controller`` steers this hand repeated
+        ``copies`` times along the finger axis (:meth:`~cortex_ik.hand.Hand.repeated`; copy c's finger i is finger
+        c·F + i), e.g. a :class:`~cortex_ik.reach.DirectController` of stacked networks; one record per copy."""
+        n_f = self.hand.n_fingers
         hand = self._repeated(copies)
-        net = stack_networks(nets)
-        ctrl = DirectController(net, None if forward_nets is None else stack_networks(forward_nets))
-        closed, open_ = reach_errors(hand, ctrl, self.targets.repeat(1, copies, 1), self.q0.repeat(copies, 1),
+        closed, open_ = reach_errors(hand, controller, self.targets.repeat(1, copies, 1), self.q0.repeat(copies, 1),
                                      settings=self.settings)
-        jg = self.probe_jacobian.repeat(1, copies, 1, 1) @ net(self.probe.repeat(1, copies, 1))
+        jg = self.probe_jacobian.repeat(1, copies, 1, 1) @ controller(self.probe.repeat(1, copies, 1))
         inv = (jg - self.probe_target.repeat(1, copies, 1, 1)).norm(dim=(-2, -1)).mean(0).cpu()  # (E·F,)
         closed, open_ = closed.cpu(), open_.cpu()
         out = []
@@ -771,8 +778,19 @@ class Trainer:
             # inverse, and G corrected by it (the learned correction stage)
             inverse = ForwardModelController(self.forward_net)
             keys = ("reach_error_mm", "open_loop_error_mm", "reach_error_after_mm", "inverse_error_fingers")
-            for prefix, ctrl in (("forward", inverse), ("corrected", CorrectedController(self.net, self.forward_net))):
-                res = self.evaluator(None, controller=ctrl)
+            if self.plant is None:
+                # both in one loop, side by side: A's damped inverse is G + A⁺(I − AG) with G = 0, exactly
+                zero = copy.deepcopy(self.net)
+                with torch.no_grad():
+                    zero.w.zero_()
+                    zero.z.zero_()
+                both = CorrectedController(stack_networks([zero, self.net]),
+                                           stack_networks([self.forward_net, self.forward_net]))
+                results = zip(("forward", "corrected"), self.evaluator.evaluate_copies(both, 2), strict=True)
+            else:
+                results = ((prefix, self.evaluator(None, controller=ctrl)) for prefix, ctrl in
+                           (("forward", inverse), ("corrected", CorrectedController(self.net, self.forward_net))))
+            for prefix, res in results:
                 rec.update({f"{prefix}_{k}": res[k] for k in keys if k in res})
             if isinstance(self.forward_net, PositionModel):  # and without vision: the loop closed on P alone (not
                 # for the corrected map too, whose loop ends at P's own error as A's inverse's does: eval/starts.py)

@@ -19,16 +19,22 @@ MM = 1e-9  # the batched kernels' rounding is ~1e-14 mm; anything a block change
 UNCONVERGED_MM = 1.0
 
 
+def _errors_match(ra: dict, rb: dict, prefix: str = "") -> None:
+    """Two evaluations' errors: equal to MM, but for the closed-loop reaches that did not converge (by outcome)."""
+    for key in ("open_loop_error_mm", "inverse_error_fingers"):
+        torch.testing.assert_close(ra[prefix + key], rb[key], rtol=0, atol=MM)
+    converged = ra[prefix + "reach_error_mm"] < UNCONVERGED_MM
+    torch.testing.assert_close(ra[prefix + "reach_error_mm"][converged], rb["reach_error_mm"][converged], rtol=0,
+                               atol=MM)
+    assert bool((rb["reach_error_mm"][~converged] > UNCONVERGED_MM / 2).all())
+
+
 def _histories_match(a: list[dict], b: list[dict]) -> None:
     assert [r["movements"] for r in a] == [r["movements"] for r in b]
     for ra, rb in zip(a, b, strict=True):
         assert set(ra) == set(rb)
         assert ra["loss"] == rb["loss"] or (ra["loss"] != ra["loss"] and rb["loss"] != rb["loss"])
-        for key in ("open_loop_error_mm", "inverse_error_fingers"):
-            torch.testing.assert_close(ra[key], rb[key], rtol=0, atol=MM)
-        converged = ra["reach_error_mm"] < UNCONVERGED_MM
-        torch.testing.assert_close(ra["reach_error_mm"][converged], rb["reach_error_mm"][converged], rtol=0, atol=MM)
-        assert bool((rb["reach_error_mm"][~converged] > UNCONVERGED_MM / 2).all())
+        _errors_match(ra, rb)
         assert ra["inverse_error"] == pytest.approx(rb["inverse_error"], abs=1e-12)
 
 
@@ -122,3 +128,16 @@ def test_eval_batch_is_checked_and_old_configs_evaluate_one_at_a_time():
     del saved["eval_batch"]
     assert BabbleConfig.from_dict(saved).eval_batch == 1
     assert BabbleConfig().eval_batch == 16
+
+
+def test_the_end_measures_the_forward_model_and_the_corrected_map_in_one_loop_as_each_alone():
+    """A URDF run's last record measures A's damped inverse and G + A⁺(I − AG) side by side (A⁺ is the corrected map
+    of G = 0): each as its own controller's evaluation gives it."""
+    from cortex_ik.controllers import CorrectedController, ForwardModelController
+
+    trainer = Trainer(BabbleConfig(**HAND))  # a hand: the position model is measured at the end
+    trainer.run()
+    last, ev = trainer.history[-1], trainer.evaluator
+    for prefix, ctrl in (("forward", ForwardModelController(trainer.forward_net)),
+                         ("corrected", CorrectedController(trainer.net, trainer.forward_net))):
+        _errors_match(last, ev(None, controller=ctrl), prefix=f"{prefix}_")
