@@ -329,7 +329,6 @@ class Evaluator:
             "inverse_error_fingers": inv,
         }
 
-
     @torch.no_grad()
     def evaluate_many(self, nets, forward_nets=None) -> list[dict]:
         """What ``self(net, DirectController(net, forward_net))`` gives, for several networks at once: their hands
@@ -516,6 +515,7 @@ class Trainer:
         if not isinstance(cfg, BabbleConfig):
             raise ValueError(f"config: expected a BabbleConfig, got {type(cfg).__name__}")
         cfg.validate()
+        self.solver_threads: int | None = None  # the learners' and evaluation blocks' threads (set_solver_threads)
         device, dtype = torch.device(cfg.device), cfg.torch_dtype
         self.generator = torch.Generator(device=device).manual_seed(cfg.seed)
         if cfg.plant != "urdf":
@@ -817,7 +817,7 @@ class Trainer:
         order (the last one with :meth:`_measure_at_end`, taken now, at its point), report each, and checkpoint
         once if one was due in the block."""
         forward = None if snapshots[0]["forward"] is None else [s["forward"] for s in snapshots]
-        with intra_op_threads(getattr(self, "solver_threads", None)):
+        with intra_op_threads(self.solver_threads):
             results = self.evaluator.evaluate_many([s["net"] for s in snapshots], forward)
         every, due = self.config.checkpoint_every, False
         for i, (snap, res) in enumerate(zip(snapshots, results, strict=True)):
@@ -840,7 +840,8 @@ class Trainer:
         A URDF run evaluates in blocks of ``config.eval_batch`` points (counted from the start's): at each point it
         keeps a copy of what the evaluation reads, and at a block's last point (or the run's) it evaluates them all
         in one reaching loop, several times cheaper than one loop each, since babbling never reads an evaluation.
-        The records then arrive a block at a time, in order.
+        The records then arrive a block at a time, in order, so an ``on_eval`` that reads the trainer (its network,
+        its forward model) sees it as at the block's last point; ``eval_batch=1`` calls it at each point.
 
         Args:
             on_eval: called with each evaluation record.
