@@ -82,7 +82,8 @@ class BabbleConfig:
     checkpoint_every: int = 1  # checkpoint every this many evaluations (0: only at the end of the run)
     # URDF runs: evaluations run together, in one reaching loop, as blocks of this many (1: each at its own point).
     # Babbling does not read the evaluations, so only their timing changes (and the last bits of their errors, the
-    # batched kernels' rounding, ~1e-14 mm); a checkpoint is written at the end of a block in which one was due.
+    # batched kernels' rounding: ~1e-14 mm in float64; in float32 a reach that ends ~3e-4 mm off can end up to ~5e-4
+    # mm elsewhere); a checkpoint is written at the end of a block in which one was due.
     eval_batch: int = 16
     plant: str = "urdf"  # "urdf" (the kinematic hand of `urdf`), "mujoco" (the MJCF `model`), "user" (a plant file)
     model: str | None = None  # the MJCF or plant file of a "mujoco" or "user" plant
@@ -333,8 +334,9 @@ class Evaluator:
     def evaluate_many(self, nets, forward_nets=None) -> list[dict]:
         """What ``self(net, DirectController(net, forward_net))`` gives, for several networks at once: their hands
         side by side in one reaching loop (:meth:`~cortex_ik.hand.Hand.repeated`,
-        :func:`~cortex_ik.direct.stack_networks`), each as alone to the batched kernels' rounding (~1e-14 mm; a
-        reach that does not converge amplifies it, :func:`~cortex_ik.reach.reach_errors`), the loop's per-step cost
+        :func:`~cortex_ik.direct.stack_networks`), each as alone to the batched kernels' rounding (~1e-14 mm in
+        float64; up to ~5e-4 mm in float32, where a converged reach ends ~3e-4 mm off; a reach that does not converge
+        amplifies it, :func:`~cortex_ik.reach.reach_errors`), the loop's per-step cost
         paid once. A training run's evaluations do not steer its babbling, so it evaluates the networks of several
         evaluation points together (``BabbleConfig.eval_batch``).
 

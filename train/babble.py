@@ -81,8 +81,8 @@ def build_parser() -> ArgumentParser:
                         "end of a block in which one was due")
     p.add_argument("--eval-batch", type=int, default=d.eval_batch, metavar="N",
                    help="URDF runs: evaluate in blocks of N points, in one reaching loop (babbling never reads an "
-                        "evaluation, so only the timing changes, and the errors' last bits, ~1e-14 mm); 1: each "
-                        "at its point, as before 2026-12-22")
+                        "evaluation, so only the timing changes, and the errors' last bits: ~1e-14 mm in float64, "
+                        "up to ~5e-4 mm in float32); 1: each at its point, as before 2026-12-22")
     p.add_argument("--device", default=d.device)
     p.add_argument("--dtype", choices=("float32", "float64"), default=d.dtype)
     p.add_argument("--urdf", default=None, help=f"robot file: a finger or a whole hand (default {DEFAULT_URDF.name})")
