@@ -29,7 +29,7 @@ from pathlib import Path
 import torch
 
 from cortex_ik.controllers import damped_inverse, learned_forward_model
-from cortex_ik.reach import ReachSettings, _vision, go_signal
+from cortex_ik.reach import ReachSettings, _check_position_model, _vision, go_signal
 
 __all__ = ["PlantReach", "reach_plant", "MappedJacobianController", "urdf_controller", "simulator_controller",
            "PathTarget", "measure_lag", "OPEN_LOOP_SETTLE_S", "LEAD_S"]
@@ -268,22 +268,6 @@ def _replan(controller, theta: torch.Tensor, gain: torch.Tensor, step: torch.Ten
     return damped_step(a, step, replan_damping(controller))
 
 
-def _check_proprio_model(plant, model) -> None:
-    """``reach_plant``'s ``internal_model``: a PositionModel over this plant's sensed joints, or a ``ValueError``."""
-    from cortex_ik.direct import PositionModel
-
-    if not isinstance(model, PositionModel):
-        raise ValueError("internal_model: expected a PositionModel of the sensed joints (a learned x ≈ P(θ)), got "
-                         f"{type(model).__name__}")
-    want = (plant.n_fingers, plant.proprio_mask.shape[-1])
-    got = (*model.chain_shape, model.n_joints)
-    if tuple(got) != want or not torch.equal(model.joint_mask.to(plant.proprio_mask.device), plant.proprio_mask):
-        raise ValueError(f"internal_model: expected a model of this plant's sensed joints {want}, got one of "
-                         f"{tuple(got)}")
-    if model.w.dtype != plant.dtype:
-        raise ValueError(f"internal_model: expected the plant's dtype {plant.dtype}, got {model.w.dtype}")
-
-
 @torch.no_grad()
 def reach_plant(plant, controller, target: torch.Tensor, *, settings: ReachSettings | None = None,
                 start_state=None, start_commands: torch.Tensor | None = None, open_loop: bool = False,
@@ -333,7 +317,9 @@ def reach_plant(plant, controller, target: torch.Tensor, *, settings: ReachSetti
         if open_loop or perturbations:
             why = "an open-loop reach senses nothing" if open_loop else "the model is of the unperturbed plant"
             raise ValueError(f"internal_model: expected None here ({why})")
-        _check_proprio_model(plant, internal_model)
+        _check_position_model(internal_model, (plant.n_fingers, plant.proprio_mask.shape[-1]), "sensed joints",
+                              plant.dtype, joint_mask=plant.proprio_mask,
+                              kind="of the sensed joints (a learned x ≈ P(θ))")
     dtype, device = plant.dtype, plant.device
     target = torch.as_tensor(target, dtype=dtype, device=device)
     if target.ndim == 2:

@@ -217,18 +217,31 @@ class _SeenPlant:
 def _check_internal_model(plant, model) -> None:
     """``reach``'s ``internal_model``: a :class:`~cortex_ik.direct.PositionModel` of this plant's fingers, or a
     ``ValueError`` naming what is wrong."""
+    _check_position_model(model, (*plant.chain_shape, plant.width), "(fingers, joints)", plant.lower.dtype,
+                          device=plant.lower.device,
+                          kind="(a learned x ≈ P(θ), e.g. a babbled run's forward model of --forward-kind position)")
+
+
+def _check_position_model(model, want: tuple, joints: str, dtype: torch.dtype, *, device=None, joint_mask=None,
+                          kind: str = "(a learned x ≈ P(θ))") -> None:
+    """A loop's ``internal_model``: a :class:`~cortex_ik.direct.PositionModel` of ``want`` = (fingers, joints) (and
+    of ``joint_mask``'s real joints, if given) in ``dtype`` (and on ``device``, if given); else a one-line
+    ``ValueError`` (``joints`` names the plant's joints in it). :func:`reach` and
+    :func:`cortex_ik.plant_reach.reach_plant` check theirs with it."""
     from cortex_ik.direct import PositionModel
 
     if not isinstance(model, PositionModel):
-        raise ValueError("internal_model: expected a PositionModel (a learned x ≈ P(θ), e.g. a babbled run's forward "
-                         f"model of --forward-kind position), got {type(model).__name__}")
-    want, got = (*plant.chain_shape, plant.width), (*model.chain_shape, model.n_joints)
-    if tuple(want) != tuple(got):
-        raise ValueError(f"internal_model: expected a model of this plant's (fingers, joints) {tuple(want)}, "
-                         f"got one of {tuple(got)}")
-    if model.w.dtype != plant.lower.dtype or model.w.device != plant.lower.device:
-        raise ValueError(f"internal_model: expected the plant's dtype and device ({plant.lower.dtype}, "
-                         f"{plant.lower.device}), got {model.w.dtype}, {model.w.device}")
+        raise ValueError(f"internal_model: expected a PositionModel {kind}, got {type(model).__name__}")
+    got = (*model.chain_shape, model.n_joints)
+    if tuple(got) != tuple(want) or (joint_mask is not None and not torch.equal(
+            model.joint_mask.to(joint_mask.device), joint_mask)):
+        raise ValueError(f"internal_model: expected a model of this plant's {joints} {tuple(want)}, got one of "
+                         f"{tuple(got)}")
+    if model.w.dtype != dtype or (device is not None and model.w.device != device):
+        want_on = dtype if device is None else f"{dtype}, {device}"
+        got_on = model.w.dtype if device is None else f"{model.w.dtype}, {model.w.device}"
+        raise ValueError(f"internal_model: expected the plant's dtype{'' if device is None else ' and device'} "
+                         f"({want_on}), got {got_on}")
 
 
 def _check_controller_output(gain, q: torch.Tensor) -> None:
