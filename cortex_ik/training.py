@@ -18,9 +18,11 @@ loss or parameter raises :class:`DivergenceError` before anything bad is saved.
 
 from __future__ import annotations
 
+import contextlib
 import copy
 import math
 import os
+import time
 from dataclasses import asdict, dataclass, field, replace
 from pathlib import Path
 
@@ -507,6 +509,8 @@ class Trainer:
         finger, net, babbler, learner: the pieces it trains.
         history: evaluation records ``{"movements", "loss", "reach_error_mm", "open_loop_error_mm",
             "inverse_error"}`` in order.
+        time_spent: ``{"babbling_s", "learning_s", "evaluation_s"}``, the seconds this process has spent on each
+            (wall-clock; not saved, so a resumed run counts from its resumption).
     """
 
     config: BabbleConfig
@@ -518,6 +522,9 @@ class Trainer:
             raise ValueError(f"config: expected a BabbleConfig, got {type(cfg).__name__}")
         cfg.validate()
         self.solver_threads: int | None = None  # the learners' and evaluation blocks' threads (set_solver_threads)
+        # Seconds this process spent babbling (the plant's movements), learning (the learners' updates and solves)
+        # and evaluating (the reaching loops and the end's measures); wall-clock, so never in a checkpoint.
+        self.time_spent = {"babbling_s": 0.0, "learning_s": 0.0, "evaluation_s": 0.0}
         device, dtype = torch.device(cfg.device), cfg.torch_dtype
         self.generator = torch.Generator(device=device).manual_seed(cfg.seed)
         if cfg.plant != "urdf":
@@ -720,22 +727,34 @@ class Trainer:
         """Babbling movements so far."""
         return self.babbler.movements
 
+    @contextlib.contextmanager
+    def _timed(self, key: str):
+        """Add the wall-clock time of the block to :attr:`time_spent` [key] (on a GPU, kernels still queued count
+        where they are waited for)."""
+        start = time.perf_counter()
+        try:
+            yield
+        finally:
+            self.time_spent[key] += time.perf_counter() - start
+
     def step(self, *, solve: bool = True) -> torch.Tensor:
         """One babbling cycle of every finger and one learner update; the loss (detached scalar).
 
         ``solve=False`` lets a least-squares learner only accumulate this minibatch (see
         :meth:`cortex_ik.babbling.LeastSquaresLearner.step`); :meth:`run` solves before and at every evaluation.
         """
-        q, dq, dx = self.babbler.cycle()
-        loss = self.learner.step(q, dq, dx, solve=solve)
-        if isinstance(self.forward_net, PositionModel):  # where the fingertip is seen: x ≈ P(θ) after the movement
-            q_seen, x_seen = self.babbler.q, self.babbler.x
-            self.forward_learner.step(q_seen, x_seen, torch.ones_like(x_seen[..., :1]), solve=False)
-        elif self.forward_learner is not None:  # the same movements, the other way round: Δx ≈ A(θ)Δu
-            self.forward_learner.step(q, dx, dq, solve=False)
-        if self.position_learner is not None:  # a command plant: the fingertips seen at the sensed joints
-            self.position_learner.step(self.babbler.q, self.babbler.x, torch.ones_like(self.babbler.x[..., :1]),
-                                       solve=False)
+        with self._timed("babbling_s"):
+            q, dq, dx = self.babbler.cycle()
+        with self._timed("learning_s"):
+            loss = self.learner.step(q, dq, dx, solve=solve)
+            if isinstance(self.forward_net, PositionModel):  # where the fingertip is seen: x ≈ P(θ) after the move
+                q_seen, x_seen = self.babbler.q, self.babbler.x
+                self.forward_learner.step(q_seen, x_seen, torch.ones_like(x_seen[..., :1]), solve=False)
+            elif self.forward_learner is not None:  # the same movements, the other way round: Δx ≈ A(θ)Δu
+                self.forward_learner.step(q, dx, dq, solve=False)
+            if self.position_learner is not None:  # a command plant: the fingertips seen at the sensed joints
+                self.position_learner.step(self.babbler.q, self.babbler.x, torch.ones_like(self.babbler.x[..., :1]),
+                                           solve=False)
         if not bool(torch.isfinite(loss)):  # the divergence guard: one scalar check per update
             raise DivergenceError(
                 f"training diverged: the babbling loss is {float(loss)} after {self.movements} movements",
@@ -758,10 +777,13 @@ class Trainer:
         Raises:
             DivergenceError: a parameter is not finite (checked here, once per evaluation).
         """
-        self.learner.sync()
+        with self._timed("learning_s"):
+            self.learner.sync()
+            controller = self.controller()  # (solving the forward model the limit plan uses, if it does)
         self.check_parameters()
-        rec = {"movements": self.movements, "loss": self.last_loss, **self.evaluator(self.net, self.controller())}
-        self._measure_at_end(rec)
+        with self._timed("evaluation_s"):
+            rec = {"movements": self.movements, "loss": self.last_loss, **self.evaluator(self.net, controller)}
+            self._measure_at_end(rec)
         self.history.append(rec)
         return rec
 
@@ -805,12 +827,12 @@ class Trainer:
         """What an evaluation now reads, kept for a later block (:meth:`_evaluate_block`): the movements, the loss
         and copies of the network and of the forward model the limit plan uses (solved now, as :meth:`evaluate`
         solves them)."""
-        self.learner.sync()
+        with self._timed("learning_s"):
+            self.learner.sync()
+            if self.config.limit_model == "forward":
+                self.forward_learner.sync()
         self.check_parameters()
-        forward = None
-        if self.config.limit_model == "forward":
-            self.forward_learner.sync()
-            forward = copy.deepcopy(self.forward_net)
+        forward = copy.deepcopy(self.forward_net) if self.config.limit_model == "forward" else None
         return {"movements": self.movements, "loss": self.last_loss, "net": copy.deepcopy(self.net),
                 "forward": forward}
 
@@ -819,13 +841,14 @@ class Trainer:
         order (the last one with :meth:`_measure_at_end`, taken now, at its point), report each, and checkpoint
         once if one was due in the block."""
         forward = None if snapshots[0]["forward"] is None else [s["forward"] for s in snapshots]
-        with intra_op_threads(self.solver_threads):
+        with self._timed("evaluation_s"), intra_op_threads(self.solver_threads):
             results = self.evaluator.evaluate_many([s["net"] for s in snapshots], forward)
         every, due = self.config.checkpoint_every, False
         for i, (snap, res) in enumerate(zip(snapshots, results, strict=True)):
             rec = {"movements": snap["movements"], "loss": snap["loss"], **res}
             if i == len(snapshots) - 1:
-                self._measure_at_end(rec)
+                with self._timed("evaluation_s"):
+                    self._measure_at_end(rec)
             self.history.append(rec)
             if on_eval:
                 on_eval(rec)

@@ -23,6 +23,12 @@ def test_short_seeded_training_reaches_within_1mm():
     assert trainer.history[0]["movements"] == 0 and trainer.history[-1]["movements"] == 1000
     # Babbling improved the model itself, not only the closed loop.
     assert trainer.history[-1]["inverse_error"] < trainer.history[0]["inverse_error"]
+    # the time spent is counted per part, in this process only: a checkpoint does not carry it
+    assert trainer.time_spent["learning_s"] > 0 and trainer.time_spent["evaluation_s"] > 0
+    assert "time_spent" not in trainer.state_dict()
+    resumed = Trainer(trainer.config)
+    resumed.load_state_dict(trainer.state_dict())
+    assert resumed.time_spent == {"babbling_s": 0.0, "learning_s": 0.0, "evaluation_s": 0.0}
 
 
 def test_phase_summary_pools_targets_and_points():
@@ -58,6 +64,12 @@ def test_babble_writes_metrics_checkpoint_and_figure(babble_run):
     assert (out / "checkpoint.pt").stat().st_size > 0
     assert (out / "center_out.png").stat().st_size > 10_000
     assert "paper" in proc.stdout and "late" in proc.stdout
+    # where the run's time went: babbling, learning and evaluations, within the run's wall time, printed too
+    timing = metrics["timing"]
+    spent = [timing[k] for k in ("babbling_s", "learning_s", "evaluation_s")]
+    assert min(spent) >= 0 and timing["learning_s"] > 0 and timing["evaluation_s"] > 0
+    assert sum(spent) <= timing["wall_time_s"]
+    assert "learning" in proc.stdout and "evaluations" in proc.stdout
 
 
 def test_tensorboard_events_hold_the_tags(babble_run):

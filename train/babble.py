@@ -286,7 +286,7 @@ def main(argv: list[str] | None = None) -> int:
     bar.close()
     # Everything that depends on how the run was executed, not on what it computed, lives under "timing",
     # so two runs with the same config (interrupted and resumed or not) have the same metrics otherwise.
-    summary["timing"] = {"wall_time_s": wall, **timing, "resumed_from_movements": resumed_from}
+    summary["timing"] = {"wall_time_s": wall, **timing, **trainer.time_spent, "resumed_from_movements": resumed_from}
 
     hand, ev = trainer.hand, trainer.evaluator
     with torch.no_grad():
@@ -324,7 +324,9 @@ def main(argv: list[str] | None = None) -> int:
     write_json(out / "metrics.json", summary)
 
     how = f"resumed at {resumed_from}, " if resumed_from is not None else ""
-    print(f"\n{cfg.movements} babbling movements ({cfg.learner}, batch {cfg.batch}; {how}{wall:.1f} s, "
+    spent = trainer.time_spent
+    print(f"\n{cfg.movements} babbling movements ({cfg.learner}, batch {cfg.batch}; {how}{wall:.1f} s: babbling "
+          f"{spent['babbling_s']:.1f}, learning {spent['learning_s']:.1f}, evaluations {spent['evaluation_s']:.1f} s; "
           f"{timing['checkpoints']} checkpoints in {timing['checkpoint_s']:.2f} s) -> {out}")
     print(f"{'phase':<8} {'ours (mm)':>20} {'paper (mm)':>16}")
     for phase, row in summary["phases"].items():
