@@ -211,13 +211,27 @@ def intra_op_threads(n: int | None):
         torch.set_num_threads(old)
 
 
+def _feature_layouts(net: DirectNet) -> list[tuple[torch.Tensor, int]] | None:
+    """``[(fingers, m)]`` for a hand network whose fingers have fewer joints than its widest: the fingers of each
+    joint count and their m = 1 + n_f real basis slots of the 1 + W (each feature is (space, unit, slot); a
+    finger's real joints are its first n_f, as :class:`~cortex_ik.direct.DirectNet` lays them out); None without a
+    finger axis."""
+    if len(net.chain_shape) != 1:
+        return None
+    layouts: dict[int, list[int]] = {}
+    for f, row in enumerate(net.joint_mask.tolist()):
+        layouts.setdefault(1 + sum(row), []).append(f)
+    return [(torch.tensor(fingers, device=net.w.device), m) for m, fingers in layouts.items()]
+
+
 class LeastSquaresLearner:
     """Exact ridge regression for (w, z) with the context field (μ, σ) fixed.
 
     The model is linear in (w, z) once μ, σ are fixed (DESIGN.md), so the learner accumulates the normal
     equations ΦᵀΦ and ΦᵀΘ^R over every movement seen and solves them after each minibatch: after N
     movements (w, z) is the ridge solution on all N, exactly. Memory is O(F²) with F = 3·K·(1+n),
-    independent of N. A hand network's fingers are solved together: one batched factorisation. Only the lower
+    independent of N. A hand network's fingers are solved together, one batched factorisation per joint count, each
+    over its real features only (the Shadow hand's 4-joint fingers at 960², its 5-joint ones at 1152²). Only the lower
     triangle of :attr:`gram` is accumulated (the solve and :meth:`state_dict` read no other); its strict upper
     triangle holds whatever a loaded state put there.
 
@@ -252,6 +266,9 @@ class LeastSquaresLearner:
         mask = net.feature_mask()  # (*F, n_feat)
         self._padded = not bool(mask.all())
         self._n_real = mask.sum(-1).to(net.w.dtype)[..., None]  # (*F, 1) features each finger really has
+        # a hand's fingers of fewer joints than its widest are solved at their own size (their padded features'
+        # coefficients are 0 either way): the Shadow hand's three 4-joint fingers 960² instead of 1152²
+        self._layouts = _feature_layouts(net) if self._padded else None
         self.context_optimizer = (
             torch.optim.Adam([net.mu, net.raw_sigma], lr=adapt_lr) if adapt_lr > 0 else None
         )
@@ -315,6 +332,8 @@ class LeastSquaresLearner:
         diag = torch.diagonal(self.gram, dim1=-2, dim2=-1)  # (*F, g, X)
         scale = diag.sum(-1) / self._n_real if self._padded else diag.mean(-1)
         scale = scale.clamp_min(torch.finfo(self.gram.dtype).tiny)
+        if self._layouts is not None:
+            return self._outputs(self._solve_layouts(scale))
         if self._work is None:
             self._work = torch.empty_like(self.gram)  # kept: a fresh matrix this size costs more than the copy
         a = self._work.copy_(self.gram)
@@ -325,6 +344,32 @@ class LeastSquaresLearner:
             # factors (5 × 1152², 13 against 42 ms here)
             sol = torch.linalg.solve_triangular(chol.mT, torch.linalg.solve_triangular(chol, self.moment, upper=False),
                                                 upper=True)  # (*F, g, X, n)
+        return self._outputs(sol)
+
+    def _solve_layouts(self, scale: torch.Tensor) -> torch.Tensor:
+        """(F, g, X, n) the solution of a hand's normal equations, the fingers of each feature layout solved
+        together over their real features only (0 on the padded ones), ``scale`` (F, g) the ridge's."""
+        n_f, g, n_feat, n = self.moment.shape
+        slots = self.net.n_joints + 1
+        su = n_feat // slots  # (space, unit) pairs
+        gram = self.gram.view(n_f, g, su, slots, su, slots)
+        moment = self.moment.view(n_f, g, su, slots, n)
+        sol = torch.zeros_like(moment)
+        with intra_op_threads(self.threads):
+            for fingers, m in self._layouts:
+                k = fingers.numel()
+                a = gram[fingers][:, :, :, :m, :, :m].reshape(k, g, su * m, su * m)  # the real rows and columns,
+                # in order (so the lower triangle, the one accumulated, stays the lower one)
+                a.diagonal(dim1=-2, dim2=-1).add_((self.ridge * scale[fingers])[..., None])
+                chol, _ = torch.linalg.cholesky_ex(a)
+                b = moment[fingers][:, :, :, :m].reshape(k, g, su * m, n)
+                x = torch.linalg.solve_triangular(chol.mT, torch.linalg.solve_triangular(chol, b, upper=False),
+                                                  upper=True)
+                sol[fingers, :, :, :m] = x.view(k, g, su, m, n)
+        return sol.view(n_f, g, n_feat, n)
+
+    def _outputs(self, sol: torch.Tensor) -> torch.Tensor:
+        """(*F, n, X) the coefficients of each output from the (*F, g, X, n) solution of the normal equations."""
         if self.net.shared_context:
             return sol[..., 0, :, :].transpose(-1, -2)  # (*F, n, X)
         return torch.diagonal(sol, dim1=-3, dim2=-1).transpose(-1, -2)  # (*F, n, X): output i from group i

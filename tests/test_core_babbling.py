@@ -179,3 +179,28 @@ def test_saved_normal_equations_resume_the_solve_bit_for_bit_even_if_not_exactly
     upper = {"gram_triu": gram[..., rows, cols], "moment": original.moment}
     full = LeastSquaresLearner.saved_gram(upper)
     assert torch.equal(full, full.transpose(-1, -2)) and torch.equal(full.triu(), gram.triu())
+
+
+def test_a_hands_fingers_are_solved_at_their_own_size_each_as_alone():
+    """A padded hand's normal equations are solved per joint count over the real features only: on the Shadow hand
+    the three 4-joint fingers at 960² (not 1152²) and the two 5-joint ones at 1152². Each finger's (w, z) is what a
+    one-finger learner fed that finger's movements solves, and its padded coefficients are exactly 0."""
+    from cortex_ik.hand import Hand
+
+    hand = Hand("robots/shadow_hand.urdf", dtype=torch.float64)
+    net = DirectNet(hand.lower, hand.upper, joint_mask=hand.joint_mask, n_basis=8, dtype=torch.float64,
+                    generator=torch.Generator().manual_seed(2))
+    learner = LeastSquaresLearner(net)
+    assert [(f.tolist(), m) for f, m in learner._layouts] == [([0, 1, 2], 5), ([3, 4], 6)]
+    ff = net.finger(0)
+    alone = LeastSquaresLearner(ff)
+    bab = Babbler(hand, 40, generator=torch.Generator().manual_seed(5))
+    for _ in range(3):
+        q, dq, dx = bab.cycle()
+        learner.step(q, dq, dx, solve=False)
+        alone.step(q[:, 0, :4], dq[:, 0, :4], dx[:, 0], solve=False)
+    solved = learner.solve()  # (F, W, X)
+    padded = ~net.feature_mask()  # (F, X)
+    assert bool(padded[0].any()) and float(solved[0][:, padded[0]].abs().max()) == 0.0
+    assert float(solved[0, 4].abs().max()) == 0.0  # FF has no fifth joint to move
+    torch.testing.assert_close(solved[0, :4][:, ~padded[0]], alone.solve(), rtol=1e-10, atol=1e-13)
