@@ -365,7 +365,7 @@ class LeastSquaresLearner:
                 b = moment[fingers][:, :, :, :m].reshape(k, g, su * m, n)
                 x = torch.linalg.solve_triangular(chol.mT, torch.linalg.solve_triangular(chol, b, upper=False),
                                                   upper=True)
-                sol[fingers, :, :, :m] = x.view(k, g, su, m, n)
+                sol[fingers, :, :, :m] = x.reshape(k, g, su, m, n)
         return sol.view(n_f, g, n_feat, n)
 
     def _outputs(self, sol: torch.Tensor) -> torch.Tensor:
