@@ -432,6 +432,8 @@ def test_existing_run_folder_is_not_overwritten_unless_asked(tmp_path, capsys):
         (["--resume", "EMPTY"], "holds no checkpoint.pt"),
         (["--resume", "EMPTY", "--overwrite"], "at most one of them"),
         (["--resume", "EMPTY", "--seed", "3"], "drop --seed"),
+        (["--resume", "EMPTY", "--eval-batch", "2"], "drop --eval-batch"),
+        (["--eval-batch", "0"], "eval_batch: expected a positive integer, got 0"),
         (["--out", "FILE"], "is a file"),
     ],
 )
