@@ -14,6 +14,7 @@ from __future__ import annotations
 import argparse
 import csv
 import math
+import numbers
 import sys
 from collections.abc import Callable, Sequence
 from pathlib import Path
@@ -109,11 +110,12 @@ def check_interval(name: str, value: float, low: float, high: float, *, open_low
 
 
 def check_int(name: str, value, *, minimum: int = 1) -> int:
-    """Require an ``int`` (not ``bool``) of at least ``minimum`` (0 for a count that may be empty); returns it."""
-    if not isinstance(value, int) or isinstance(value, bool) or value < minimum:
+    """Require an integer (a Python or NumPy one, not ``bool``) of at least ``minimum`` (0 for a count that may be
+    empty); returns it as an ``int``."""
+    if not isinstance(value, numbers.Integral) or isinstance(value, bool) or value < minimum:
         need = "a positive integer" if minimum == 1 else f"an integer >= {minimum}"
         raise ValueError(f"{name}: expected {need}, got {value!r}")
-    return value
+    return int(value)
 
 
 def _csv_rows(path: Path, name: str) -> list[list[str]]:

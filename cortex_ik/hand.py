@@ -22,7 +22,7 @@ from pathlib import Path
 import torch
 from torch import nn
 
-from cortex_ik._validate import as_float_tensor, check_finite
+from cortex_ik._validate import as_float_tensor, check_finite, check_int
 from cortex_ik.kinematics import ChainGeometry, Finger, RobotModel, robot_file
 
 __all__ = ["Hand", "SHADOW_HAND_URDF", "SHADOW_TIPS", "default_tips"]
@@ -110,8 +110,7 @@ class Hand(nn.Module):
         several networks' hands at once, each copy exactly as the hand alone (the training's batched evaluations,
         :meth:`cortex_ik.training.Evaluator.evaluate_many`). Its ``joint_names`` repeat too: it is a loop's plant,
         not a robot to export."""
-        if isinstance(copies, bool) or not isinstance(copies, int) or copies < 1:
-            raise ValueError(f"copies: expected a positive integer, got {copies!r}")
+        copies = check_int("copies", copies)
         out = Hand.__new__(Hand)
         nn.Module.__init__(out)
         out.model_path, out.urdf_hash, out.base = self.model_path, self.urdf_hash, self.base

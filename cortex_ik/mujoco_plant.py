@@ -28,7 +28,7 @@ from pathlib import Path
 
 import numpy as np
 
-from cortex_ik._validate import suggest
+from cortex_ik._validate import check_int, suggest
 from cortex_ik.protocol import START_DEG
 
 __all__ = ["MujocoPlant", "replay", "require_mujoco"]
@@ -264,9 +264,9 @@ class MujocoPlant:
     def __init__(self, path, batch: int = 1, *, tips=None, base: str | None = None, start: dict | None = None,
                  control_period: float = 0.005, threads: int | None = None):
         mujoco = require_mujoco()
-        _check_count("batch", batch)
+        check_int("batch", batch)
         if threads is not None:
-            _check_count("threads", threads)
+            check_int("threads", threads)
         if not (_is_number(control_period) and math.isfinite(control_period) and control_period > 0):
             raise ValueError(f"control_period: expected a finite positive number of seconds, got {control_period!r}")
         self.path, data, file_model, spec = _compile_file(path)
@@ -388,7 +388,7 @@ class MujocoPlant:
 
     def _init_batch(self, batch: int, threads: int | None) -> None:
         mujoco = require_mujoco()
-        _check_count("batch", batch)
+        check_int("batch", batch)
         self.batch = batch
         self.threads = threads if threads is not None else max(1, min(batch, os.cpu_count() or 1))
         # nthread=0 runs on the calling thread (no pool); a pool thread needs its own MjData.
@@ -595,7 +595,7 @@ def replay(path, initial_state, commands, physics_steps_per_command: int, tips, 
         (T, F, 3) the tip sites in the base frame after each row, metres.
     """
     mujoco = require_mujoco()
-    _check_count("physics_steps_per_command", physics_steps_per_command)
+    check_int("physics_steps_per_command", physics_steps_per_command)
     path, _, model, _ = _compile_file(path)
     tip_names = _parse_tips(tips, model)
     bodies = _names(model, "body", model.nbody)
@@ -625,11 +625,6 @@ def replay(path, initial_state, commands, physics_steps_per_command: int, tips, 
 # ------------------------------------------------------------------------------------------------------ helpers
 def _is_number(value) -> bool:
     return isinstance(value, (int, float, np.integer, np.floating)) and not isinstance(value, (bool, np.bool_))
-
-
-def _check_count(name: str, value) -> None:
-    if not isinstance(value, (int, np.integer)) or isinstance(value, (bool, np.bool_)) or value < 1:
-        raise ValueError(f"{name}: expected a positive integer, got {value!r}")
 
 
 def _as_array(name: str, value) -> np.ndarray:

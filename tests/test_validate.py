@@ -36,3 +36,13 @@ def test_check_int_returns_the_count_it_accepts():
         check_int("steps", -1, minimum=0)
     with pytest.raises(ValueError, match=r"^steps: expected a positive integer, got True$"):
         check_int("steps", True)
+
+
+def test_check_int_takes_numpy_integers_as_ints_and_refuses_other_numbers():
+    import numpy as np
+
+    got = check_int("batch", np.int64(4))
+    assert got == 4 and type(got) is int
+    for bad in (np.bool_(True), 2.0, np.float64(2.0), "2"):
+        with pytest.raises(ValueError, match=r"^batch: expected a positive integer, got "):
+            check_int("batch", bad)

@@ -50,10 +50,10 @@ CHECKPOINT = "checkpoint.pt"
 RUN_FILES = (CHECKPOINT, "metrics.json", "center_out.png", "hand.png")
 #: Options that define the run; with ``--resume`` they come from the checkpoint and may not be given.
 RUN_OPTIONS = ("--seed", "--movements", "--batch", "--learner", "--lr", "--switch-after", "--n-basis", "--per-pair",
-               "--eval-points", "--eval-batch", "--device", "--dtype", "--urdf", "--tip", "--base", "--start", "--checkpoint-every",
-               "--mjcf", "--plant", "--hold", "--forward-model", "--no-forward-model", "--limit-method",
-               "--limit-model", "--forward-basis", "--forward-ridge", "--forward-kind", "--position-model",
-               "--no-position-model")
+               "--eval-points", "--eval-batch", "--device", "--dtype", "--urdf", "--tip", "--base", "--start",
+               "--checkpoint-every", "--mjcf", "--plant", "--hold", "--forward-model", "--no-forward-model",
+               "--limit-method", "--limit-model", "--forward-basis", "--forward-ridge", "--forward-kind",
+               "--position-model", "--no-position-model")
 
 
 def build_parser() -> ArgumentParser:
