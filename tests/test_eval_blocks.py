@@ -60,6 +60,22 @@ def test_a_hand_run_in_blocks_records_what_it_records_at_each_point(limit_model)
     assert blocks.history[2]["reach_error_mm"].shape == (18, 5)
 
 
+
+@pytest.mark.parametrize("config", [dict(shared_context=False, learner="sgd", batch=10),  # the paper's regime
+                                    dict(learner="adam", batch=20)], ids=["per-pair-sgd", "adam"])
+def test_a_finger_run_of_gradient_learners_in_blocks_records_what_it_records_at_each_point(config):
+    """The default finger (a hand of one finger) with the paper's per-(i, j) fields and a gradient learner, whose
+    networks change at every step: blocks of 4 record what one evaluation at a time records."""
+    cfg = dict(movements=200, eval_points=5, n_basis=16, probe_size=16, seed=2, **config)
+    one = Trainer(BabbleConfig(**cfg, eval_batch=1))
+    one.run()
+    blocks = Trainer(BabbleConfig(**cfg, eval_batch=4))
+    blocks.run()
+    assert len(blocks.history) == 6
+    _histories_match(one.history, blocks.history)
+    for (name, p), q in zip(blocks.net.named_parameters(), one.net.parameters(), strict=True):
+        assert torch.equal(p, q), name
+
 def test_evaluate_many_is_each_network_evaluated_alone():
     """Three different networks (an untrained one and two stages of a run), with their forward models: each record
     of one loop equals that network's own evaluation."""
