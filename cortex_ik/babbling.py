@@ -187,6 +187,12 @@ class GradientLearner:
         self.optimizer.step()
         return loss.detach()
 
+    def loss(self, q: torch.Tensor, dq: torch.Tensor, dx: torch.Tensor) -> torch.Tensor:
+        """The loss :meth:`step` would return on this minibatch now, bit for bit, without the update."""
+        _check_batch(self.net, q, dq, dx)
+        with torch.enable_grad():  # the step's own forward pass
+            return babble_loss(self.net, q, dq, dx).detach()
+
     def sync(self) -> None:
         """Nothing to do: every step updates the network."""
 
@@ -280,18 +286,15 @@ class LeastSquaresLearner:
 
         With ``solve=False`` the normal equations are only accumulated and the network keeps its (w, z) until a
         later step solves them (or :meth:`sync`): the result at the next solve is the same, and the returned
-        loss is then the loss under the last solution. A trainer that reads the network and the loss only at
-        evaluation points solves just before and at them (``cortex_ik.training.Trainer``).
+        loss is then the loss under the last solution. A trainer that reads the network only at evaluation
+        points solves only at them (``cortex_ik.training.Trainer``; on a command plant also just before, for the
+        loss it records).
         """
         _check_batch(self.net, q, dq, dx)
         solve = solve or self.context_optimizer is not None  # the context's step needs the current (w, z)
         with torch.no_grad():
             feats = self.net.features(q, dx)  # (B, *F, g, X), g = 1 (shared) or n
-            theta = self.net.linear_parameters()  # (*F, n, X)
-            pred = torch.einsum("...gx,...ix->...gi", feats, theta)  # (B, *F, g, n)
-            pred = pred[..., 0, :] if self.net.shared_context else torch.diagonal(pred, dim1=-2, dim2=-1)
-            err = ((pred - dq) ** 2).sum(-1)  # (B, *F)
-            loss = err.reshape(err.shape[0], -1).sum(-1).mean()
+            loss = self._loss_of(feats, dq)
             if self.forgetting != 1.0:
                 self.gram.mul_(self.forgetting)
                 self.moment.mul_(self.forgetting)
@@ -319,6 +322,22 @@ class LeastSquaresLearner:
             self.net.w.grad = self.net.z.grad = None
             self.context_optimizer.step()
         return loss
+
+    @torch.no_grad()
+    def loss(self, q: torch.Tensor, dq: torch.Tensor, dx: torch.Tensor) -> torch.Tensor:
+        """The loss :meth:`step` would return on this minibatch now (under the network's current (w, z)), bit for bit,
+        without adding it to the normal equations."""
+        _check_batch(self.net, q, dq, dx)
+        return self._loss_of(self.net.features(q, dx), dq)
+
+    def _loss_of(self, feats: torch.Tensor, dq: torch.Tensor) -> torch.Tensor:
+        """Mean over the batch of ‖G(θ)Δx − θ^R‖² from the minibatch's features (B, *F, g, X), as :func:`babble_loss`
+        but through the linear form the learner solves."""
+        theta = self.net.linear_parameters()  # (*F, n, X)
+        pred = torch.einsum("...gx,...ix->...gi", feats, theta)  # (B, *F, g, n)
+        pred = pred[..., 0, :] if self.net.shared_context else torch.diagonal(pred, dim1=-2, dim2=-1)
+        err = ((pred - dq) ** 2).sum(-1)  # (B, *F)
+        return err.reshape(err.shape[0], -1).sum(-1).mean()
 
     @torch.no_grad()
     def sync(self) -> None:
@@ -463,6 +482,14 @@ class HybridLearner:
             loss = self.adam.step(q, dq, dx)
         self.seen += q.shape[0]
         return loss
+
+    def loss(self, q: torch.Tensor, dq: torch.Tensor, dx: torch.Tensor) -> torch.Tensor:
+        """The loss :meth:`step` would return on this minibatch now, without the update (past the switch, the
+        least-squares phase is solved into the network first, as the step would)."""
+        if self.seen < self.switch_after:
+            return self.least_squares.loss(q, dq, dx)
+        self.least_squares.sync()
+        return self.adam.loss(q, dq, dx)
 
     def sync(self) -> None:
         """Solve the least-squares phase into the network if it is behind."""

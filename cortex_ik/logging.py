@@ -4,7 +4,8 @@ Scalars (step = babbling movements so far):
 ``reach_error_mm/all``, ``/back``, ``/middle``, ``/front`` (closed-loop mean over the plane's targets, every
 finger pooled), ``reach_error_mm/<tip>`` (each finger's own mean), ``reach_error_mm/all_sd``,
 ``reach_error_mm/open_loop``, ``inverse_error/jg_minus_i`` (mean over fingers), ``inverse_error/<tip>``,
-``babbling/loss``; at the end of a run that measures it, the closed loop without vision
+``babbling/loss`` (the record's ``loss``: the next babbling minibatch's under the evaluated network,
+:class:`~cortex_ik.training.Trainer`); at the end of a run that measures it, the closed loop without vision
 (``reach_error_mm/without_vision``: a command plant's G on its position model; ``forward_model/without_vision_mm``:
 a URDF run's forward model on itself), G corrected by the forward model (``corrected/reach_error_mm``,
 ``corrected/open_loop_mm``; :class:`~cortex_ik.controllers.CorrectedController`),
@@ -68,7 +69,7 @@ class RunLogger:
                          ("corrected_open_loop_error_mm", "corrected/open_loop_mm")):
             if key in rec:  # measured once, at the end of the run
                 w.add_scalar(tag, float(rec[key].mean()), step)
-        if rec["loss"] == rec["loss"]:  # NaN before the first update
+        if rec["loss"] == rec["loss"]:  # NaN at a command plant's start (no movement yet)
             w.add_scalar("babbling/loss", rec["loss"], step)
 
     def log_summary(self, summary: dict, step: int, hparams: dict) -> None:

@@ -508,7 +508,10 @@ class Trainer:
         config: the run's :class:`BabbleConfig`.
         finger, net, babbler, learner: the pieces it trains.
         history: evaluation records ``{"movements", "loss", "reach_error_mm", "open_loop_error_mm",
-            "inverse_error"}`` in order.
+            "inverse_error"}`` in order. ``loss`` is the babbling loss (mean ‖G(θ)Δx − θ^R‖², rad²) of the
+            minibatch babbling draws next, under the network the record evaluates (:meth:`_next_loss`); on a
+            command plant, whose movements cannot be rehearsed, that of the point's last minibatch under the
+            network before it (NaN at the start).
         time_spent: ``{"babbling_s", "learning_s", "evaluation_s"}``, the seconds this process has spent on each
             (wall-clock; not saved, so a resumed run counts from its resumption).
     """
@@ -741,7 +744,8 @@ class Trainer:
         """One babbling cycle of every finger and one learner update; the loss (detached scalar).
 
         ``solve=False`` lets a least-squares learner only accumulate this minibatch (see
-        :meth:`cortex_ik.babbling.LeastSquaresLearner.step`); :meth:`run` solves before and at every evaluation.
+        :meth:`cortex_ik.babbling.LeastSquaresLearner.step`); :meth:`run` solves at every evaluation (on a command plant
+        also at the step before it).
         """
         with self._timed("babbling_s"):
             q, dq, dx = self.babbler.cycle()
@@ -894,23 +898,44 @@ class Trainer:
                 self._evaluate_block(snapshots, on_eval, on_checkpoint)
                 snapshots.clear()
 
+        rehearse = self.plant is None  # a kinematic babbler's next minibatch can be drawn ahead (_next_loss)
         if not self.history:
+            if rehearse:
+                self.last_loss = self._next_loss()
             at_point()
         pending = [m for m in self.schedule if m > self.movements]
         batch = self.config.batch
         while self.movements < self.config.movements:
-            # The network is read at an evaluation and by the loss of the step before it: solve only for those.
+            # The network is read at an evaluation (and, on a command plant, by the loss of the step before it):
+            # solve only for those.
             after = self.movements + batch
-            solve = bool(pending) and (after >= pending[0] or after + batch >= pending[0])
+            solve = bool(pending) and (after >= pending[0] or (not rehearse and after + batch >= pending[0]))
             loss = self.step(solve=solve)
             if on_step:
                 on_step(self.movements, loss)
             if pending and self.movements >= pending[0]:
                 while pending and self.movements >= pending[0]:
                     pending.pop(0)
-                self.last_loss = float(loss)
+                self.last_loss = self._next_loss() if rehearse else float(loss)
                 at_point()
         return self.summary()
+
+    def _next_loss(self) -> float:
+        """The babbling loss of the minibatch babbling draws next, under the network as it is now, the one an
+        evaluation here reads: what the next :meth:`step` returns, bit for bit, computed without moving the
+        babbler or its generator (a URDF run's record's ``loss``; so the network needs no solve before the step
+        that reaches an evaluation point, only at it)."""
+        babbler = self.babbler
+        rng, q, x, movements = self.generator.get_state(), babbler.q, babbler.x, babbler.movements
+        try:
+            with self._timed("babbling_s"):
+                batch = babbler.cycle()
+            with self._timed("learning_s"):
+                self.learner.sync()
+                return float(self.learner.loss(*batch))
+        finally:
+            self.generator.set_state(rng)
+            babbler.q, babbler.x, babbler.movements = q, x, movements
 
     def _evaluate_and_report(self, on_eval, on_checkpoint) -> None:
         rec = self.evaluate()

@@ -31,6 +31,37 @@ def test_short_seeded_training_reaches_within_1mm():
     assert resumed.time_spent == {"babbling_s": 0.0, "learning_s": 0.0, "evaluation_s": 0.0}
 
 
+
+@pytest.mark.parametrize("config", [dict(), dict(learner="adam", batch=50),
+                                    dict(learner="lstsq-adam", switch_after=300)], ids=["lstsq", "adam", "lstsq-adam"])
+def test_a_records_loss_is_the_next_minibatchs_under_the_evaluated_network_and_one_solve_per_point(config):
+    """A URDF run's record's loss is the one the next step returns (the next minibatch under the network the record
+    evaluates), drawn ahead without moving the babbling; the least-squares learner solves once per point."""
+    cfg = BabbleConfig(movements=600, eval_points=5, n_basis=16, probe_size=16, seed=2, **config)
+    trainer = Trainer(cfg)
+    solves = []
+    if cfg.learner == "lstsq":
+        original = trainer.learner.solve
+        trainer.learner.solve = lambda: solves.append(trainer.movements) or original()
+    steps = {}
+    trainer.run(on_step=lambda movements, loss: steps.setdefault(movements, float(loss)))
+    records = trainer.history
+    assert len(records) == 6
+    for rec in records[:-1]:
+        assert rec["loss"] == steps[rec["movements"] + cfg.batch]  # bit for bit, the start's too (no NaN)
+    assert records[-1]["loss"] > 0
+    if cfg.learner == "lstsq":
+        assert solves == [r["movements"] for r in records[1:]]  # only at the points, none at the steps before
+    # drawing ahead moved nothing: the same babbling and network as plain steps without any evaluation
+    plain = Trainer(cfg)
+    for _ in range(600 // cfg.batch):
+        plain.step()
+    plain.learner.sync()
+    for (name, p), q in zip(plain.net.named_parameters(), trainer.net.parameters(), strict=True):
+        assert torch.equal(p, q), name
+    assert torch.equal(plain.babbler.q, trainer.babbler.q)
+    assert torch.equal(plain.generator.get_state(), trainer.generator.get_state())
+
 def test_phase_summary_pools_targets_and_points():
     hist = [{"movements": m, "reach_error_mm": torch.full((2,), float(m))} for m in (0, 10, 20, 30, 40, 50, 60)]
     ph = phase_summary(hist, 60)
