@@ -351,8 +351,9 @@ class Evaluator:
         """
         nets = list(nets)
         copies = len(nets)
-        if forward_nets is not None and len(list(forward_nets)) != copies:
-            raise ValueError(f"forward_nets: expected {copies} models, one per network, got {len(list(forward_nets))}")
+        forward_nets = None if forward_nets is None else list(forward_nets)  # once: an iterator is read only once
+        if forward_nets is not None and len(forward_nets) != copies:
+            raise ValueError(f"forward_nets: expected {copies} models, one per network, got {len(forward_nets)}")
         ctrl = DirectController(stack_networks(nets), None if forward_nets is None else stack_networks(forward_nets))
         return self.evaluate_copies(ctrl, copies)
 

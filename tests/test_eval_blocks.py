@@ -89,7 +89,7 @@ def test_evaluate_many_is_each_network_evaluated_alone():
         nets.append(copy.deepcopy(trainer.net))
         forwards.append(copy.deepcopy(trainer.forward_net))
     ev = trainer.evaluator
-    many = ev.evaluate_many(nets, forwards)
+    many = ev.evaluate_many(iter(nets), iter(forwards))  # any iterables, each read once
     from cortex_ik.reach import DirectController
 
     alone = [ev(n, DirectController(n, f)) for n, f in zip(nets, forwards, strict=True)]
