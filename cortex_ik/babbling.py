@@ -377,11 +377,11 @@ class LeastSquaresLearner:
         with intra_op_threads(self.threads):
             for fingers, m in self._layouts:
                 k = fingers.numel()
-                a = gram[fingers][:, :, :, :m, :, :m].reshape(k, g, su * m, su * m)  # the real rows and columns,
+                a = gram[fingers, :, :, :m, :, :m].reshape(k, g, su * m, su * m)  # the real rows and columns,
                 # in order (so the lower triangle, the one accumulated, stays the lower one)
                 a.diagonal(dim1=-2, dim2=-1).add_((self.ridge * scale[fingers])[..., None])
                 chol, _ = torch.linalg.cholesky_ex(a)
-                b = moment[fingers][:, :, :, :m].reshape(k, g, su * m, n)
+                b = moment[fingers, :, :, :m].reshape(k, g, su * m, n)
                 x = torch.linalg.solve_triangular(chol.mT, torch.linalg.solve_triangular(chol, b, upper=False),
                                                   upper=True)
                 sol[fingers, :, :, :m] = x.reshape(k, g, su, m, n)
