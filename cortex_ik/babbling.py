@@ -120,6 +120,23 @@ class Babbler:
         self.movements += self.batch
         return q, dq, dx
 
+    def peek(self) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """What the next :meth:`cycle` will return, bit for bit, without moving: the postures, the movement count
+        and the generator are as before the call."""
+        q, x, movements = self.q, self.x, self.movements
+        if self.generator is None:  # torch's default generator of the device, forked and restored
+            cuda = [q.device] if q.device.type == "cuda" else []
+            with torch.random.fork_rng(devices=cuda):
+                out = self.cycle()
+        else:
+            rng = self.generator.get_state()
+            try:
+                out = self.cycle()
+            finally:
+                self.generator.set_state(rng)
+        self.q, self.x, self.movements = q, x, movements
+        return out
+
 
 def _check_batch(net: DirectNet, q, dq, dx) -> None:
     """Shapes of a babbling minibatch: q, dq (B, *F, n), dx (B, *F, 3); metadata only, no host sync."""

@@ -924,19 +924,13 @@ class Trainer:
     def _next_loss(self) -> float:
         """The babbling loss of the minibatch babbling draws next, under the network as it is now, the one an
         evaluation here reads: what the next :meth:`step` returns, bit for bit, computed without moving the
-        babbler or its generator (a URDF run's record's ``loss``; so the network needs no solve before the step
-        that reaches an evaluation point, only at it)."""
-        babbler = self.babbler
-        rng, q, x, movements = self.generator.get_state(), babbler.q, babbler.x, babbler.movements
-        try:
-            with self._timed("babbling_s"):
-                batch = babbler.cycle()
-            with self._timed("learning_s"):
-                self.learner.sync()
-                return float(self.learner.loss(*batch))
-        finally:
-            self.generator.set_state(rng)
-            babbler.q, babbler.x, babbler.movements = q, x, movements
+        babbler or its generator (:meth:`~cortex_ik.babbling.Babbler.peek`; a URDF run's record's ``loss``; so the
+        network needs no solve before the step that reaches an evaluation point, only at it)."""
+        with self._timed("babbling_s"):
+            batch = self.babbler.peek()
+        with self._timed("learning_s"):
+            self.learner.sync()
+            return float(self.learner.loss(*batch))
 
     def _evaluate_and_report(self, on_eval, on_checkpoint) -> None:
         rec = self.evaluate()

@@ -30,6 +30,19 @@ def test_same_seed_same_babbling(finger64):
     torch.testing.assert_close(runs[0], runs[1], rtol=0, atol=0)
 
 
+
+@pytest.mark.parametrize("seeded", [True, False], ids=["generator", "default-rng"])
+def test_peek_is_the_next_cycle_without_moving(finger64, seeded):
+    gen = torch.Generator().manual_seed(5) if seeded else None
+    babbler = Babbler(finger64, batch=8, generator=gen)
+    babbler.cycle()
+    q, movements = babbler.q.clone(), babbler.movements
+    peeked = babbler.peek()
+    assert torch.equal(babbler.q, q) and babbler.movements == movements
+    for a, b in zip(peeked, babbler.cycle(), strict=True):
+        assert torch.equal(a, b)
+    assert babbler.movements == movements + 8
+
 @pytest.mark.parametrize(
     "name,batch,cycles,ratio", [("lstsq", 50, 40, 0.6), ("adam", 50, 60, 0.6), ("sgd", 1, 600, 0.75)]
 )
