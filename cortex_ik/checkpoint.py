@@ -354,10 +354,19 @@ def load_checkpoint(path: str | Path, *, resume_state: bool = False) -> dict:
                 f"checkpoint: {str(path)!r} refused: it holds Python objects beyond tensors and plain data, "
                 f"which could run code when loaded ({detail})"
             ) from exc
-        first = (text.strip().splitlines() or [type(exc).__name__])[0][:200]
+        with path.open("rb") as f:
+            head = f.read(4)
+        if head and head != b"PK\x03\x04":  # not the zip archive torch.save writes: JSON, text, another format
+            raise ValueError(f"checkpoint: {str(path)!r} is not a checkpoint file (it is not the zip archive "
+                             f"torch.save writes; babble.py writes checkpoint.pt)") from exc
+        first = (text.strip().splitlines() or [type(exc).__name__])[0].split(". ")[0][:200]
         raise ValueError(f"checkpoint: {str(path)!r} is truncated or corrupt ({first})") from exc
     if isinstance(ckpt, dict) and ckpt.get("format") in OLD_FORMATS:
         ckpt = _upgrade(ckpt)
+    if isinstance(ckpt, dict) and ckpt.get("format") == RESUME_FORMAT:
+        model = path.name.split(".resume-")[0] + ".pt"
+        raise ValueError(f"checkpoint: {str(path)!r} is a resume file, which only resuming reads; load the "
+                         f"model {model!r} beside it")
     if not isinstance(ckpt, dict) or ckpt.get("format") != FORMAT:
         raise ValueError(f"checkpoint: {str(path)!r} is not a {FORMAT} file")
     missing = [k for k in _REQUIRED if k not in ckpt]

@@ -229,7 +229,7 @@ def _bad_inputs(tmp: Path, checkpoint: Path, targets_csv: Path) -> dict:
         "missing checkpoint": (["--checkpoint", str(tmp / "nope.pt"), *good], "checkpoint: no such file"),
         "checkpoint is a folder": (["--checkpoint", str(tmp / "a_folder"), *good], "is a folder"),
         "truncated checkpoint": (["--checkpoint", str(tmp / "truncated.pt"), *good], "truncated or corrupt"),
-        "corrupt checkpoint": (["--checkpoint", str(tmp / "corrupt.pt"), *good], "truncated or corrupt"),
+        "not a checkpoint": (["--checkpoint", str(tmp / "corrupt.pt"), *good], "is not a checkpoint file"),
         "empty checkpoint": (["--checkpoint", str(tmp / "empty.pt"), *good], "truncated or corrupt"),
         "not a cortex_ik checkpoint": (["--checkpoint", str(tmp / "foreign.pt"), *good], "is not a cortex_ik"),
         "checkpoint that runs code": (["--checkpoint", str(tmp / "evil.pt"), *good], "could run code"),
@@ -267,7 +267,7 @@ def _bad_inputs(tmp: Path, checkpoint: Path, targets_csv: Path) -> dict:
 
 
 BAD_NAMES = [
-    "missing checkpoint", "checkpoint is a folder", "truncated checkpoint", "corrupt checkpoint", "empty checkpoint",
+    "missing checkpoint", "checkpoint is a folder", "truncated checkpoint", "not a checkpoint", "empty checkpoint",
     "not a cortex_ik checkpoint", "checkpoint that runs code", "missing urdf", "missing targets", "empty csv",
     "header only", "missing column", "non-numeric cell", "NaN cell", "inf cell", "short row", "binary targets",
     "start: 3 angles", "start: text", "start: NaN", "start: outside limits", "direct without checkpoint",

@@ -240,6 +240,8 @@ def test_the_model_loads_without_its_resume_state_and_resuming_says_what_is_miss
     assert checkpoint.resume_files(path) == first
     resume_file = first[0]
     assert path.stat().st_size < resume_file.stat().st_size
+    with pytest.raises(ValueError, match="is a resume file, which only resuming reads; load the model 'checkpoint.pt'"):
+        load_checkpoint(resume_file)  # the resume file named instead of the model
     moved = resume_file.rename(tmp_path / "elsewhere.pt")
     DirectIK.from_checkpoint(path)  # using the model never reads it
     with pytest.raises(ValueError, match="cannot be resumed: its resume state .* is missing"):
@@ -429,6 +431,7 @@ def test_existing_run_folder_is_not_overwritten_unless_asked(tmp_path, capsys):
         (["--resume", "EMPTY", "--limit-model", "forward"], "drop --limit-model"),
         (["--resume", "EMPTY", "--limit-method", "replan"], "drop --limit-method"),
         (["--resume", "NOPE"], "--resume: no such run folder"),
+        (["--resume", "FILE"], "--resume: expected a run folder, got the file"),
         (["--resume", "EMPTY"], "holds no checkpoint.pt"),
         (["--resume", "EMPTY", "--overwrite"], "at most one of them"),
         (["--resume", "EMPTY", "--seed", "3"], "drop --seed"),

@@ -153,6 +153,9 @@ def _prepare(args, argv: list[str]) -> tuple[Trainer, Path, dict | None]:
         if args.overwrite:
             raise ValueError("--resume and --overwrite: expected at most one of them, got both")
         out = args.resume
+        if out.is_file():  # a checkpoint or resume file named instead of its folder
+            raise ValueError(f"--resume: expected a run folder, got the file {str(out)!r} (did you mean --resume "
+                             f"{out.parent}?)")
         if args.out is not None and args.out.resolve() != out.resolve():
             raise ValueError(f"--out: with --resume the run folder is {str(out)!r}, got --out {str(args.out)!r}")
         clash = _given(argv, RUN_OPTIONS)
