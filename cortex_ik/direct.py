@@ -293,16 +293,26 @@ class DirectNet(nn.Module):
         float64). q: (..., *F, n) → (..., *F, U, 3); the fingers are the batch axis of every product.
         """
         n, u, n_space = self.n_joints, self.n_outputs, self.n_space
-        inv2_t, mu_inv2_t, mu2, a_t, zs_p = self._factors()
-        n_f = inv2_t.shape[0]
+        quad, bias, blend = self._g_blend()
+        n_f = quad.shape[0]
         lead = q.shape[: q.ndim - 1 - len(self.chain_shape)]
         qf = q.reshape(-1, n_f, n).transpose(0, 1)  # (F, B, n)
-        log_a = -0.5 * ((qf * qf) @ inv2_t - 2.0 * (qf @ mu_inv2_t) + mu2)  # (F, B, K)
-        phi = torch.softmax(log_a, dim=-1)
-        g = phi @ a_t  # (F, B, U·3)
-        h = (phi @ zs_p).reshape(n_f, -1, n, u * n_space)  # (F, B, n_m, U·3)
-        g = g + (qf[..., None, :] @ h)[..., 0, :]  # Σ_m θ_m h_m
+        phi = torch.softmax(torch.cat([qf * qf, qf], dim=-1) @ quad + bias, dim=-1)  # (F, B, K)
+        both = phi @ blend  # (F, B, U·3 + n_m·U·3): [G₀ | H] in one product
+        cols = u * n_space
+        h = both[..., cols:].reshape(n_f, -1, n, cols)  # (F, B, n_m, U·3)
+        g = both[..., :cols] + (qf[..., :, None] * h).sum(-2)  # Σ_m θ_m h_m (elementwise: n_m is small)
         return g.transpose(0, 1).reshape(*lead, *self.chain_shape, u, n_space)
+
+    def _g_blend(self) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        """:meth:`_factors` laid out for :meth:`_g_factored`'s two products: ``quad`` (F, 2n, K) and ``bias``
+        (F, 1, K), so that [θ², θ] @ quad + bias = log A, and ``blend`` = [a | zs] (F, K, U·3 + n·U·3) (cached like
+        them)."""
+        return self._cached("_blend_cache", self._build_blend)
+
+    def _build_blend(self) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+        inv2_t, mu_inv2_t, mu2, a_t, zs_p = self._factors()
+        return torch.cat([-0.5 * inv2_t, mu_inv2_t], dim=-2), -0.5 * mu2, torch.cat([a_t, zs_p], dim=-1)
 
     def features(self, q, dx) -> torch.Tensor:
         """Regressors of the linear-in-(w, z) model: Δθ_i = ⟨features_i, (w_i, z_i)⟩.
