@@ -185,6 +185,15 @@ def perturbations_from(args, plant) -> list:
     return out
 
 
+def _forward_controller(kind: str, net, forward, why: str):
+    """``--controller forward`` (A's damped inverse) or ``corrected`` (G + A⁺(I − A G)) on the run's forward model
+    ``forward`` (a URDF run's or a command plant's); ``why`` says how to get one where the run has none."""
+    if forward is None:
+        raise ValueError(f"--controller {kind}: this checkpoint has no forward model ({why})")
+    forward.eval().requires_grad_(False)
+    return ForwardModelController(forward) if kind == "forward" else CorrectedController(net, forward)
+
+
 def load_plant_and_controller(args, ckpt: dict | None = None) -> tuple[Hand, object, torch.Tensor]:
     """The hand, controller and start posture (F, W) the options ask for (float64 CPU without a checkpoint;
     ``ckpt``: the checkpoint of ``--checkpoint`` if already loaded)."""
@@ -206,13 +215,8 @@ def load_plant_and_controller(args, ckpt: dict | None = None) -> tuple[Hand, obj
         forward = hand_forward_net(ckpt, hand) if limit_plan(ckpt)["limit_model"] == "forward" else None
         controller = DirectController(net, forward)  # planning around limits as the run's evaluations did
     elif args.controller in ("forward", "corrected"):
-        forward = hand_forward_net(ckpt, hand)
-        if forward is None:
-            raise ValueError(f"--controller {args.controller}: this checkpoint has no forward model (a hand run "
-                             "babbles one; train a finger with --forward-model)")
-        forward.eval().requires_grad_(False)
-        controller = (ForwardModelController(forward) if args.controller == "forward"
-                      else CorrectedController(net, forward))
+        controller = _forward_controller(args.controller, net, hand_forward_net(ckpt, hand),
+                                         "a hand run babbles one; train a finger with --forward-model")
     elif args.controller == "pinv":
         controller = PinvController(hand)
     else:
@@ -406,10 +410,7 @@ def plant_controller(args, ckpt: dict, plant, net):
     if args.controller == "direct":
         return DirectController(net, forward_net=fnet)  # its efference copy uses the forward model, if babbled
     if args.controller in ("forward", "corrected"):
-        if fnet is None:
-            raise ValueError(f"--controller {args.controller}: this checkpoint has no forward model (trained without "
-                             "one)")
-        return ForwardModelController(fnet) if args.controller == "forward" else CorrectedController(net, fnet)
+        return _forward_controller(args.controller, net, fnet, "trained without one")
     if args.controller == "mujoco":
         return simulator_controller(plant)
     urdf = args.urdf or Path(__file__).resolve().parent.parent / "robots" / "shadow_hand.urdf"
