@@ -34,8 +34,11 @@ the true Jacobian J(θ) for the Jacobian baselines (:class:`~cortex_ik.controlle
 has λ = 0, and :class:`~cortex_ik.controllers.DLSController`, with its own λ), and for a learned map, which has no
 Jacobian, the network's own forward-model estimate A = G⁺ = (GᵀG)⁻¹Gᵀ (G ≈ J⁺ ⇒ G⁺ ≈ J). With ``keep_speed``
 the limit-aware rate is never faster (2-norm) than the plain plan's: limit awareness redirects the movement, it
-does not speed it up. Items with no blocked joint
-get exactly dθ₀, so away from the limits a wrapped controller is the plain controller, bit for bit.
+does not speed it up. The reaching loop turns that off for its open-loop movements (``rate(..., keep_speed=...)``,
+per call or per item): there the re-planned free joints must turn faster to deliver the planned line, and a capped
+movement just ends short, with nothing to see it (the Shadow little finger, which starts on its LFJ5 limit, ended
+1.15 mm from its targets on average with the corrected map's open loop, 0.06 mm without the cap). Items with no
+blocked joint get exactly dθ₀, so away from the limits a wrapped controller is the plain controller, bit for bit.
 
 Everything is batched with masks: no per-item Python loop; in eager mode one host sync per step skips the
 planning when no joint is blocked (under torch.compile the masks alone decide), and a hand's batch plans only the
@@ -177,7 +180,8 @@ class LimitAware:
         return torch.where(locked.any(-1)[..., None, None], replanned, gain)
 
     def rate(self, q: torch.Tensor, command: torch.Tensor, gain: torch.Tensor | None = None, *,
-             lower: torch.Tensor | None = None, upper: torch.Tensor | None = None) -> torch.Tensor:
+             lower: torch.Tensor | None = None, upper: torch.Tensor | None = None,
+             keep_speed: bool | torch.Tensor | None = None) -> torch.Tensor:
         """The limit-aware joint rate for a spatial command.
 
         Args:
@@ -186,6 +190,9 @@ class LimitAware:
             gain: G(θ) if the caller already has it.
             lower, upper: (B, *chain, n) per-item joint bounds (default: the plant's limits); a locked joint
                 (``lower = upper``) is blocked whichever way the plan pushes it.
+            keep_speed: this call's ``keep_speed`` (default the wrapper's): True, False, or a bool tensor that
+                broadcasts against (B, *chain, 1), True for the items whose rate is kept to the plain plan's speed
+                (the reaching loop passes False for its open-loop items: nothing there makes up a slower movement).
 
         Returns:
             (B, *chain, n) joint rates dθ/dt, rad/s: G(θ) u where no joint is blocked, otherwise the ``method``'s
@@ -210,6 +217,14 @@ class LimitAware:
         at_lower = q <= (self.finger.lower if lower is None else lower) + self.tol_rad  # (..., n)
         at_upper = q >= (self.finger.upper if upper is None else upper) - self.tol_rad
 
+        keep = self.keep_speed if keep_speed is None else keep_speed
+        if isinstance(keep, torch.Tensor):  # per item: (B, 1, ...) against (B, *chain, 1)
+            keep = keep.to(device=q.device, dtype=torch.bool)
+            keep = keep.reshape(*keep.shape, *[1] * (q.ndim - keep.ndim)) if keep.ndim < q.ndim else keep
+            if not torch.compiler.is_compiling() and bool(keep.all()):
+                keep = True
+        elif not isinstance(keep, bool):
+            raise ValueError(f"keep_speed: expected True, False or a bool tensor, got {keep_speed!r}")
         blocked = _outward(plain, at_lower, at_upper)  # (..., n)
         eager = not torch.compiler.is_compiling()
         if eager and not bool(blocked.any()):
@@ -220,10 +235,13 @@ class LimitAware:
         if subset is not None:  # plan the fingers with a blocked joint only; the others keep the plain plan
             fingers, model = subset
             out = plain.clone()
+            keep_f = keep[:, fingers] if isinstance(keep, torch.Tensor) and keep.shape[1] != 1 else keep
             out[:, fingers] = self._plan(gain[:, fingers], model, command[:, fingers], plain[:, fingers],
-                                         blocked[:, fingers], at_lower[:, fingers], at_upper[:, fingers], eager)
+                                         blocked[:, fingers], at_lower[:, fingers], at_upper[:, fingers], eager,
+                                         keep_f)
             return out
-        return self._plan(gain, self.forward_model(q, gain), command, plain, blocked, at_lower, at_upper, eager)
+        return self._plan(gain, self.forward_model(q, gain), command, plain, blocked, at_lower, at_upper, eager,
+                          keep)
 
     def _blocked_fingers(self, q, gain, blocked):
         """``(fingers, A)`` for a hand's batch where only some fingers have a blocked joint and the controller can
@@ -240,7 +258,8 @@ class LimitAware:
         model = of_fingers(q[:, fingers], gain[:, fingers], fingers)
         return None if model is None else (fingers, model)
 
-    def _plan(self, gain, model, command, plain, blocked, at_lower, at_upper, eager: bool) -> torch.Tensor:
+    def _plan(self, gain, model, command, plain, blocked, at_lower, at_upper, eager: bool,
+              keep: bool | torch.Tensor = True) -> torch.Tensor:
         """The ``method``'s rate where some joint is blocked, the plain plan elsewhere (the tail of :meth:`rate`)."""
         def outward(dq):
             return _outward(dq, at_lower, at_upper)
@@ -261,6 +280,8 @@ class LimitAware:
                 blocked = (blocked & outward(descent)) | outward(dq)
                 dq = self._replan(model, ~blocked, command)
         dq = torch.where(outward(dq), torch.zeros_like(dq), dq)  # whatever still pushes out is stopped
-        if self.keep_speed:
+        if isinstance(keep, torch.Tensor):
+            dq = torch.where(keep, dq * _speed_scale(dq, plain), dq)
+        elif keep:
             dq = dq * _speed_scale(dq, plain)
         return torch.where(outward(plain).any(-1, keepdim=True), dq, plain)

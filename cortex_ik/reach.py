@@ -301,13 +301,18 @@ def _planned_speed(settings: ReachSettings, like: torch.Tensor) -> torch.Tensor:
 
 
 def _rate_fn(plant, controller, settings: ReachSettings):
-    """(q, command, lower, upper) → joint rate (..., n), through :class:`~cortex_ik.limits.LimitAware` if asked for."""
-    if hasattr(controller, "rate"):
-        return lambda q, command, lower, upper: controller.rate(q, command, lower=lower, upper=upper)
+    """(q, command, lower, upper, keep) → joint rate (..., n), through :class:`~cortex_ik.limits.LimitAware` if asked
+    for (``keep``: its ``keep_speed`` for this step, None for its default)."""
+    if isinstance(controller, LimitAware):
+        return lambda q, command, lower, upper, keep: controller.rate(q, command, lower=lower, upper=upper,
+                                                                      keep_speed=keep)
+    if hasattr(controller, "rate"):  # a rate of its own, which knows nothing of keep_speed
+        return lambda q, command, lower, upper, keep: controller.rate(q, command, lower=lower, upper=upper)
     if settings.limit_aware:
         limited = LimitAware(controller, plant, method=settings.limit_method)
-        return lambda q, command, lower, upper: limited.rate(q, command, lower=lower, upper=upper)
-    return lambda q, command, lower, upper: (controller(q) @ command[..., None])[..., 0]
+        return lambda q, command, lower, upper, keep: limited.rate(q, command, lower=lower, upper=upper,
+                                                                   keep_speed=keep)
+    return lambda q, command, lower, upper, keep: (controller(q) @ command[..., None])[..., 0]
 
 
 def _sensing(perturbations, controller, x0: torch.Tensor, dt: float, *, lag_s=None, state=None):
@@ -484,7 +489,10 @@ def rollout(plant, controller, target: torch.Tensor, q: torch.Tensor, settings: 
                 command = torch.where(open_items, planned, command)
         if k == 0:
             _check_controller_output(controller(q), q)
-        dq = rate_of(q, command, lower, upper) * dt  # (B, *C, n)
+        # an open-loop item's re-plan around a limit keeps the planned speed (LimitAware's keep_speed off): with
+        # nothing to see the shortfall, a slower movement would just end short of its target
+        keep = (~open_items) if mixed else (None if not open_loop else False)
+        dq = rate_of(q, command, lower, upper, keep) * dt  # (B, *C, n)
         q_step = q + dq * active
         q_next = plant.clamp(q_step) if lower is None else torch.maximum(torch.minimum(q_step, upper), lower)
         with torch.no_grad():
@@ -637,7 +645,9 @@ def reach(plant, controller, target, q0=None, *, settings: ReachSettings | None 
         q0: (*C, n) or (B, *C, n) start posture, rad (default :func:`cortex_ik.protocol.default_start`: the
             paper's q0 for the Shadow fingers, otherwise the middle of the joint ranges).
         settings: the loop's parameters (default :class:`ReachSettings`).
-        open_loop: plan the spatial direction once at the start; no visual feedback.
+        open_loop: plan the spatial direction once at the start; no visual feedback. Around a joint blocked at a
+            limit its re-plans keep the planned speed along the line (``LimitAware``'s ``keep_speed`` is off
+            for it: nothing would make up a slower movement).
         perturbations: :mod:`cortex_ik.perturb` objects (a clamped joint, a tool, delayed or noisy vision, a target
             jump...); the controller is not re-learned. With a tool, ``x`` and the error are the tool end's.
         submovements: corrective submovements (closed loop only, without perturbations; default 0). A finger whose

@@ -8,7 +8,7 @@ import torch
 from cortex_ik import protocol
 from cortex_ik.controllers import damped_inverse, damped_step
 from cortex_ik.limits import METHODS, LimitAware
-from cortex_ik.reach import DirectController, DLSController, PinvController, go_signal
+from cortex_ik.reach import DirectController, DLSController, PinvController, ReachSettings, go_signal, reach
 
 BEYOND = (1, 2)  # the singular targets the finger cannot reach (1 and 2 mm beyond the outstretched tip)
 BENT = (0.0, 0.0, 0.1, 0.1)  # rad: the posture offset of the stand-in "learned" map
@@ -99,6 +99,55 @@ def test_keep_speed_never_faster_than_plain_plan(finger64, method):
     q, u = blocked_postures(finger64, 64), random_command(64)
     rate = LimitAware(ctrl, finger64, method=method).rate(q, u)
     assert (rate.norm(dim=-1) <= plain_rate(ctrl, q, u).norm(dim=-1) * (1 + 1e-12)).all()
+
+
+def test_keep_speed_per_call_and_per_item(finger64):
+    """rate(keep_speed=...) overrides the wrapper's setting for one call; a bool mask keeps the plain plan's speed
+    on its True items and leaves the others' re-plans unscaled, row by row; anything else is a ValueError. (The
+    pseudoinverse's re-plan over fewer joints is often faster than its plain plan, so the cap binds; a "project"
+    plan only drops part of the command and never does.)"""
+    ctrl, method = controllers(finger64)["pinv"], "replan"
+    q, u = blocked_postures(finger64, 64), random_command(64)
+    kept, free = LimitAware(ctrl, finger64, method=method), LimitAware(ctrl, finger64, method=method, keep_speed=False)
+    capped, uncapped = kept.rate(q, u), free.rate(q, u)
+    assert not torch.equal(capped, uncapped)  # the cap binds on some of these postures
+    assert torch.equal(kept.rate(q, u, keep_speed=False), uncapped)
+    assert torch.equal(free.rate(q, u, keep_speed=True), capped)
+    mask = torch.arange(64) % 2 == 0
+    mixed = kept.rate(q, u, keep_speed=mask)
+    torch.testing.assert_close(mixed[mask], capped[mask], rtol=0, atol=1e-15)
+    torch.testing.assert_close(mixed[~mask], uncapped[~mask], rtol=0, atol=1e-15)
+    assert torch.equal(kept.rate(q, u, keep_speed=torch.ones(64, dtype=torch.bool)), capped)
+    with pytest.raises(ValueError, match="^keep_speed: expected True, False or a bool tensor"):
+        kept.rate(q, u, keep_speed="yes")
+
+
+def test_an_open_loop_reach_keeps_its_planned_speed_around_a_limit(finger64, monkeypatch):
+    """An open-loop reach that re-plans around a joint blocked at its limit does not slow the re-plan to the plain
+    plan's joint speed: with no vision to make up a slower movement, the speed cap only shortened it. From FFJ3 on
+    its lower limit, the pseudoinverse's open loop to the paper's 18 targets ended 12 mm short with the cap and
+    ends within a few tenths of a millimetre without it; the closed loop keeps the cap, bit for bit."""
+    from cortex_ik import limits
+
+    q0 = protocol.start_posture().to(torch.float64).clone()
+    q0[1] = finger64.lower[1]  # FFJ3 on its lower limit
+    targets = protocol.targets(finger64.fk(q0[None])[0])
+    start = q0.expand(18, 4).clone()
+    settings = ReachSettings(limit_method="replan")
+
+    def both():
+        with torch.no_grad():
+            return (reach(finger64, PinvController(finger64), targets, start, open_loop=True, settings=settings),
+                    reach(finger64, PinvController(finger64), targets, start, settings=settings))
+
+    open_now, closed_now = both()
+    plain_rate_call = limits.LimitAware.rate
+    monkeypatch.setattr(limits.LimitAware, "rate", lambda self, *a, keep_speed=None, **k: plain_rate_call(
+        self, *a, keep_speed=True, **k))  # the cap on every step, as before
+    open_capped, closed_capped = both()
+    assert float(open_capped.error_mm.mean()) > 3.0 and float(open_capped.error_mm.max()) > 10.0
+    assert float(open_now.error_mm.mean()) < 0.3 and float(open_now.error_mm.max()) < 2.0
+    assert torch.equal(closed_now.error_mm, closed_capped.error_mm)
 
 
 @pytest.mark.parametrize("method", METHODS)
