@@ -181,27 +181,29 @@ def main(argv: list[str] | None = None) -> int:
                      no_vision=args.no_vision, tol_mm=args.tol_mm)
     count = within_key(args.tol_mm)
     tips = result["tips"]
+    width = max(12, *(len(t) for t in tips))  # whole tip names: a maker's can be longer than the numbers
     print(f"limit method: {result['limit_method']}" + ("" if args.limit_method else " (the checkpoint's own)")
           + ("; every reach without vision, on the run's position model" if args.no_vision else ""))
-    print(f"{'start':<10} {'controller':<8} " + " ".join(f"{t[-12:]:>12}" for t in tips)
+    print(f"{'start':<10} {'controller':<10} " + " ".join(f"{t:>{width}}" for t in tips)
           + f"   (of 18 within {args.tol_mm:g} mm)")
     for r in result["rows"]:
-        print(f"{r['start']:<10} {r['controller']:<8} " + " ".join(f"{r[count][t]:>12}" for t in tips)
+        print(f"{r['start']:<10} {r['controller']:<10} " + " ".join(f"{r[count][t]:>{width}}" for t in tips)
               + f"   max {max(r['max_mm'].values()):.3g} mm"
               + (f", {r['submovements']} submovements" if args.submovements else ""))
     blind = all(m["blind_mm"] is not None for m in result["maps"])
-    print(f"\n{'map':<19} " + " ".join(f"{t[-19:] if blind else t[-12:]:>{19 if blind else 12}}" for t in tips)
+    cell = max(19 if blind else 12, width)
+    print(f"\n{'map':<19} " + " ".join(f"{t:>{cell}}" for t in tips)
           + "   (‖JG − I‖ over the probe / open loop" + (" / without vision" if blind else "") + ", mm)")
     for m in result["maps"]:
         print(f"{m['controller']:<19} " + " ".join(
-            f"{m['inverse_error'][t]:>5.3f} /{m['open_loop_mm'][t]:>6.3f}"
-            + (f" /{m['blind_mm'][t]:>6.3f}" if blind else "") for t in tips))
+            (f"{m['inverse_error'][t]:>5.3f} /{m['open_loop_mm'][t]:>6.3f}"
+             + (f" /{m['blind_mm'][t]:>6.3f}" if blind else "")).rjust(cell) for t in tips))
     apart = [m for m in result["maps"] if m["from_g_deg"] is not None]
     if apart:
-        print(f"\n{'posture from G':<19} " + " ".join(f"{t[-12:]:>12}" for t in tips)
+        print(f"\n{'posture from G':<19} " + " ".join(f"{t:>{width}}" for t in tips)
               + "   (mean |θ − θ_G| per joint at the end of the reaches from the start, degrees)")
         for m in apart:
-            print(f"{m['controller']:<19} " + " ".join(f"{m['from_g_deg'][t]:>12.3f}" for t in tips))
+            print(f"{m['controller']:<19} " + " ".join(f"{m['from_g_deg'][t]:>{width}.3f}" for t in tips))
     if args.json is not None:
         write_json(args.json, result)
     if args.figure is not None:
