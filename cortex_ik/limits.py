@@ -32,13 +32,20 @@ and, where B is not empty, replaces dθ₀ by one of two plans (``method``):
 A (3, n) is the controller's own forward model and λ its own re-plan damping (:mod:`cortex_ik.controllers`):
 the true Jacobian J(θ) for the Jacobian baselines (:class:`~cortex_ik.controllers.PinvController`, whose re-plan
 has λ = 0, and :class:`~cortex_ik.controllers.DLSController`, with its own λ), and for a learned map, which has no
-Jacobian, the network's own forward-model estimate A = G⁺ = (GᵀG)⁻¹Gᵀ (G ≈ J⁺ ⇒ G⁺ ≈ J). With ``keep_speed``
-the limit-aware rate is never faster (2-norm) than the plain plan's: limit awareness redirects the movement, it
-does not speed it up. The reaching loop turns that off for its open-loop movements (``rate(..., keep_speed=...)``,
-per call or per item): there the re-planned free joints must turn faster to deliver the planned line, and a capped
-movement just ends short, with nothing to see it (the Shadow little finger, which starts on its LFJ5 limit, ended
-1.15 mm from its targets on average with the corrected map's open loop, 0.06 mm without the cap). Items with no
-blocked joint get exactly dθ₀, so away from the limits a wrapped controller is the plain controller, bit for bit.
+Jacobian, the network's own forward-model estimate A = G⁺ = (GᵀG)⁻¹Gᵀ (G ≈ J⁺ ⇒ G⁺ ≈ J).
+
+A ``"replan"`` keeps the command's spatial speed (to its damping): the free joints turn faster than the plain plan
+did where they must make up for the blocked ones. With ``keep_speed`` the limit-aware rate is never faster (2-norm)
+than the plain plan's instead. By default that cap is on for ``"project"`` (the one-finger default, the paper's
+regime), where it keeps the learned map's plan next to the outstretched singularity calm (without it the peak joint
+speed 1 mm beyond reach rises from 3.40 to 3.80 rad/s, 0.33 of the pseudoinverse's instead of 0.29), and off for
+``"replan"`` since 2026-12-22: there it slowed every re-plan around a limit, so the closed loop crawled and
+settled short of targets it could reach (LEAP from seven starts: the forward model reached 494 of 504 targets with
+it, 500 without; the pseudoinverse 499 and 503). ``rate(..., keep_speed=...)`` sets it per call or per item, and
+the reaching loop turns it off for its open-loop items whatever the plan: nothing there makes up a slower movement,
+which just ends short (the Shadow little finger, which starts on its LFJ5 limit: 1.15 mm from its targets with the
+corrected map's open loop, 0.06 mm without). Items with no blocked joint get exactly
+dθ₀, so away from the limits a wrapped controller is the plain controller, bit for bit.
 
 Everything is batched with masks: no per-item Python loop; in eager mode one host sync per step skips the
 planning when no joint is blocked (under torch.compile the masks alone decide), and a hand's batch plans only the
@@ -110,7 +117,8 @@ class LimitAware:
         method: ``"project"`` (default) or ``"replan"``, see :data:`METHODS`.
         damping: λ of the ``"replan"`` solves, metres (default: the controller's own, 0 for the pseudoinverse).
         iterations: plans per step (≥ 1); each one after the first refines the blocked set once.
-        keep_speed: scale a limit-aware rate down to the plain plan's 2-norm where it is faster.
+        keep_speed: scale a limit-aware rate down to the plain plan's 2-norm where it is faster (default: on for
+            ``"project"``, off for ``"replan"``; see the module docstring).
         tol_rad: distance from a limit, rad, within which a joint counts as on it.
 
     Calling the wrapper returns the plain controller's G(θ), so a loop that knows nothing of :meth:`rate`
@@ -121,7 +129,7 @@ class LimitAware:
     """
 
     def __init__(self, controller, finger, *, method: str = "project", damping: float | None = None,
-                 iterations: int = 2, keep_speed: bool = True, tol_rad: float = LIMIT_TOL_RAD):
+                 iterations: int = 2, keep_speed: bool | None = None, tol_rad: float = LIMIT_TOL_RAD):
         if not callable(controller):
             raise ValueError(f"controller: expected a callable q -> G(q), got {type(controller).__name__}")
         if not (hasattr(finger, "lower") and hasattr(finger, "upper") and hasattr(finger, "fk")):
@@ -131,14 +139,14 @@ class LimitAware:
         if damping is not None:
             check_positive("damping", damping, allow_zero=True)
         check_int("iterations", iterations)
-        if not isinstance(keep_speed, bool):
-            raise ValueError(f"keep_speed: expected True or False, got {keep_speed!r}")
+        if keep_speed is not None and not isinstance(keep_speed, bool):
+            raise ValueError(f"keep_speed: expected True, False or None, got {keep_speed!r}")
         check_positive("tol_rad", tol_rad, allow_zero=True)
         self.controller = controller
         self.finger = finger
         self.method = method
         self.iterations = int(iterations)
-        self.keep_speed = keep_speed
+        self.keep_speed = (method == "project") if keep_speed is None else keep_speed
         self.tol_rad = float(tol_rad)
         self.damping = replan_damping(controller) if damping is None else float(damping)
         self.name = f"{getattr(controller, 'name', type(controller).__name__)}+limits"
@@ -259,7 +267,7 @@ class LimitAware:
         return None if model is None else (fingers, model)
 
     def _plan(self, gain, model, command, plain, blocked, at_lower, at_upper, eager: bool,
-              keep: bool | torch.Tensor = True) -> torch.Tensor:
+              keep: bool | torch.Tensor = False) -> torch.Tensor:
         """The ``method``'s rate where some joint is blocked, the plain plan elsewhere (the tail of :meth:`rate`)."""
         def outward(dq):
             return _outward(dq, at_lower, at_upper)

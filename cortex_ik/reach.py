@@ -301,18 +301,26 @@ def _planned_speed(settings: ReachSettings, like: torch.Tensor) -> torch.Tensor:
 
 
 def _rate_fn(plant, controller, settings: ReachSettings):
-    """(q, command, lower, upper, keep) → joint rate (..., n), through :class:`~cortex_ik.limits.LimitAware` if asked
-    for (``keep``: its ``keep_speed`` for this step, None for its default)."""
+    """(q, command, lower, upper, open_items) → joint rate (..., n), through :class:`~cortex_ik.limits.LimitAware` if
+    asked for. ``open_items``: None in a closed loop, True when every item moves open loop, else a bool mask of the
+    open-loop items; a re-plan of an open-loop item is never slowed to the plain plan's speed (``keep_speed``)."""
+    def keep(limited, open_items):
+        if open_items is None:
+            return None  # the wrapper's own keep_speed
+        if open_items is True or not limited.keep_speed:
+            return False
+        return ~open_items
+
     if isinstance(controller, LimitAware):
-        return lambda q, command, lower, upper, keep: controller.rate(q, command, lower=lower, upper=upper,
-                                                                      keep_speed=keep)
+        return lambda q, command, lower, upper, open_items: controller.rate(
+            q, command, lower=lower, upper=upper, keep_speed=keep(controller, open_items))
     if hasattr(controller, "rate"):  # a rate of its own, which knows nothing of keep_speed
-        return lambda q, command, lower, upper, keep: controller.rate(q, command, lower=lower, upper=upper)
+        return lambda q, command, lower, upper, open_items: controller.rate(q, command, lower=lower, upper=upper)
     if settings.limit_aware:
         limited = LimitAware(controller, plant, method=settings.limit_method)
-        return lambda q, command, lower, upper, keep: limited.rate(q, command, lower=lower, upper=upper,
-                                                                   keep_speed=keep)
-    return lambda q, command, lower, upper, keep: (controller(q) @ command[..., None])[..., 0]
+        return lambda q, command, lower, upper, open_items: limited.rate(
+            q, command, lower=lower, upper=upper, keep_speed=keep(limited, open_items))
+    return lambda q, command, lower, upper, open_items: (controller(q) @ command[..., None])[..., 0]
 
 
 def _sensing(perturbations, controller, x0: torch.Tensor, dt: float, *, lag_s=None, state=None):
@@ -489,10 +497,9 @@ def rollout(plant, controller, target: torch.Tensor, q: torch.Tensor, settings: 
                 command = torch.where(open_items, planned, command)
         if k == 0:
             _check_controller_output(controller(q), q)
-        # an open-loop item's re-plan around a limit keeps the planned speed (LimitAware's keep_speed off): with
-        # nothing to see the shortfall, a slower movement would just end short of its target
-        keep = (~open_items) if mixed else (None if not open_loop else False)
-        dq = rate_of(q, command, lower, upper, keep) * dt  # (B, *C, n)
+        # an open-loop item's re-plan around a limit keeps the planned speed (LimitAware's keep_speed off even if
+        # the caller's wrapper asks for it): with nothing to see the shortfall, a slower movement just ends short
+        dq = rate_of(q, command, lower, upper, open_items if mixed else (True if open_loop else None)) * dt
         q_step = q + dq * active
         q_next = plant.clamp(q_step) if lower is None else torch.maximum(torch.minimum(q_step, upper), lower)
         with torch.no_grad():

@@ -6,7 +6,7 @@ import pytest
 import torch
 
 from cortex_ik import protocol
-from cortex_ik.reach import DLSController, PinvController, go_signal, reach
+from cortex_ik.reach import DLSController, PinvController, ReachSettings, go_signal, reach
 
 
 @pytest.fixture(scope="module")
@@ -118,6 +118,13 @@ def test_reach_errors_is_both_reaches():
     assert int(alone.steps.min()) < int(alone.steps.max())  # the fingers settled at different times
     single = reach_errors(hand, ctrl, target[0], q0)  # an unbatched target: B = 1, as reach gives
     torch.testing.assert_close(single[0], reach(hand, ctrl, target[0], q0).error_mm.detach(), **same)
+    # re-planning around the limits with the exact Jacobian, whose re-plans are faster than its plain plan: the
+    # closed-loop items of the batch are not slowed to the plain plan's speed either (keep_speed is off)
+    replan = ReachSettings(limit_method="replan")
+    pinv = PinvController(hand)
+    closed, open_ = reach_errors(hand, pinv, target, q0, settings=replan)
+    torch.testing.assert_close(closed, reach(hand, pinv, target, q0, settings=replan).error_mm, **same)
+    torch.testing.assert_close(open_, reach(hand, pinv, target, q0, settings=replan, open_loop=True).error_mm, **same)
 
 
 def test_reach_errors_rejects_bad_input(finger64, targets):

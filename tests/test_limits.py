@@ -97,18 +97,17 @@ def test_joint_on_a_limit_never_pushed_outward(finger64, name, method):
 def test_keep_speed_never_faster_than_plain_plan(finger64, method):
     ctrl = bent_map(finger64)
     q, u = blocked_postures(finger64, 64), random_command(64)
-    rate = LimitAware(ctrl, finger64, method=method).rate(q, u)
+    rate = LimitAware(ctrl, finger64, method=method, keep_speed=True).rate(q, u)
     assert (rate.norm(dim=-1) <= plain_rate(ctrl, q, u).norm(dim=-1) * (1 + 1e-12)).all()
 
 
 def test_keep_speed_per_call_and_per_item(finger64):
     """rate(keep_speed=...) overrides the wrapper's setting for one call; a bool mask keeps the plain plan's speed
     on its True items and leaves the others' re-plans unscaled, row by row; anything else is a ValueError. (The
-    pseudoinverse's re-plan over fewer joints is often faster than its plain plan, so the cap binds; a "project"
-    plan only drops part of the command and never does.)"""
+    pseudoinverse's re-plan over fewer joints is often faster than its plain plan, so the cap binds here.)"""
     ctrl, method = controllers(finger64)["pinv"], "replan"
     q, u = blocked_postures(finger64, 64), random_command(64)
-    kept, free = LimitAware(ctrl, finger64, method=method), LimitAware(ctrl, finger64, method=method, keep_speed=False)
+    kept, free = LimitAware(ctrl, finger64, method=method, keep_speed=True), LimitAware(ctrl, finger64, method=method)
     capped, uncapped = kept.rate(q, u), free.rate(q, u)
     assert not torch.equal(capped, uncapped)  # the cap binds on some of these postures
     assert torch.equal(kept.rate(q, u, keep_speed=False), uncapped)
@@ -120,13 +119,17 @@ def test_keep_speed_per_call_and_per_item(finger64):
     assert torch.equal(kept.rate(q, u, keep_speed=torch.ones(64, dtype=torch.bool)), capped)
     with pytest.raises(ValueError, match="^keep_speed: expected True, False or a bool tensor"):
         kept.rate(q, u, keep_speed="yes")
+    # the default: the cap on for a projection (the paper's regime), off for a re-plan
+    assert LimitAware(ctrl, finger64, method="project").keep_speed is True and free.keep_speed is False
+    with pytest.raises(ValueError, match="^keep_speed: expected True, False or None"):
+        LimitAware(ctrl, finger64, keep_speed=1)
 
 
-def test_an_open_loop_reach_keeps_its_planned_speed_around_a_limit(finger64, monkeypatch):
-    """An open-loop reach that re-plans around a joint blocked at its limit does not slow the re-plan to the plain
-    plan's joint speed: with no vision to make up a slower movement, the speed cap only shortened it. From FFJ3 on
-    its lower limit, the pseudoinverse's open loop to the paper's 18 targets ended 12 mm short with the cap and
-    ends within a few tenths of a millimetre without it; the closed loop keeps the cap, bit for bit."""
+def test_a_reach_keeps_its_planned_speed_around_a_limit(finger64, monkeypatch):
+    """A reach that re-plans around a joint blocked at its limit does not slow the re-plan to the plain plan's joint
+    speed (keep_speed is off by default for a re-plan). From FFJ3 on its lower limit, the pseudoinverse's open loop
+    to the paper's 18 targets ended 12 mm short with that cap (nothing there makes up a slower movement) and ends
+    within a few tenths of a millimetre without it; its closed loop reaches as many targets and settles sooner."""
     from cortex_ik import limits
 
     q0 = protocol.start_posture().to(torch.float64).clone()
@@ -147,7 +150,8 @@ def test_an_open_loop_reach_keeps_its_planned_speed_around_a_limit(finger64, mon
     open_capped, closed_capped = both()
     assert float(open_capped.error_mm.mean()) > 3.0 and float(open_capped.error_mm.max()) > 10.0
     assert float(open_now.error_mm.mean()) < 0.3 and float(open_now.error_mm.max()) < 2.0
-    assert torch.equal(closed_now.error_mm, closed_capped.error_mm)
+    assert int((closed_now.error_mm < 0.01).sum()) >= int((closed_capped.error_mm < 0.01).sum()) >= 15
+    assert float(closed_now.steps.double().mean()) < 0.9 * float(closed_capped.steps.double().mean())
 
 
 @pytest.mark.parametrize("method", METHODS)
