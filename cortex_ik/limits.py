@@ -229,8 +229,6 @@ class LimitAware:
         if isinstance(keep, torch.Tensor):  # per item: (B, 1, ...) against (B, *chain, 1)
             keep = keep.to(device=q.device, dtype=torch.bool)
             keep = keep.reshape(*keep.shape, *[1] * (q.ndim - keep.ndim)) if keep.ndim < q.ndim else keep
-            if not torch.compiler.is_compiling() and bool(keep.all()):
-                keep = True
         elif not isinstance(keep, bool):
             raise ValueError(f"keep_speed: expected True, False or a bool tensor, got {keep_speed!r}")
         blocked = _outward(plain, at_lower, at_upper)  # (..., n)
