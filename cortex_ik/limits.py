@@ -44,8 +44,8 @@ settled short of targets it could reach (LEAP from seven starts: the forward mod
 it, 500 without; the pseudoinverse 499 and 503). ``rate(..., keep_speed=...)`` sets it per call or per item, and
 the reaching loop turns it off for its open-loop items whatever the plan: nothing there makes up a slower movement,
 which just ends short (the Shadow little finger, which starts on its LFJ5 limit: 1.15 mm from its targets with the
-corrected map's open loop, 0.06 mm without). Items with no blocked joint get exactly
-dθ₀, so away from the limits a wrapped controller is the plain controller, bit for bit.
+corrected map's open loop, 0.06 mm without). Items with no blocked joint get exactly dθ₀, so away from the limits
+a wrapped controller is the plain controller, bit for bit.
 
 Everything is batched with masks: no per-item Python loop; in eager mode one host sync per step skips the
 planning when no joint is blocked (under torch.compile the masks alone decide), and a hand's batch plans only the
@@ -265,7 +265,7 @@ class LimitAware:
         return None if model is None else (fingers, model)
 
     def _plan(self, gain, model, command, plain, blocked, at_lower, at_upper, eager: bool,
-              keep: bool | torch.Tensor = False) -> torch.Tensor:
+              keep: bool | torch.Tensor) -> torch.Tensor:
         """The ``method``'s rate where some joint is blocked, the plain plan elsewhere (the tail of :meth:`rate`)."""
         def outward(dq):
             return _outward(dq, at_lower, at_upper)

@@ -311,13 +311,12 @@ def _rate_fn(plant, controller, settings: ReachSettings):
             return False
         return ~open_items
 
-    if isinstance(controller, LimitAware):
-        return lambda q, command, lower, upper, open_items: controller.rate(
-            q, command, lower=lower, upper=upper, keep_speed=keep(controller, open_items))
-    if hasattr(controller, "rate"):  # a rate of its own, which knows nothing of keep_speed
+    own_rate = hasattr(controller, "rate") and not isinstance(controller, LimitAware)
+    if own_rate:  # a rate of its own, which knows nothing of keep_speed
         return lambda q, command, lower, upper, open_items: controller.rate(q, command, lower=lower, upper=upper)
-    if settings.limit_aware:
-        limited = LimitAware(controller, plant, method=settings.limit_method)
+    if isinstance(controller, LimitAware) or settings.limit_aware:
+        limited = controller if isinstance(controller, LimitAware) else LimitAware(controller, plant,
+                                                                                  method=settings.limit_method)
         return lambda q, command, lower, upper, open_items: limited.rate(
             q, command, lower=lower, upper=upper, keep_speed=keep(limited, open_items))
     return lambda q, command, lower, upper, open_items: (controller(q) @ command[..., None])[..., 0]
