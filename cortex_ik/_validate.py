@@ -96,6 +96,12 @@ def check_positive(name: str, value: float, *, allow_zero: bool = False) -> None
         raise ValueError(f"{name}: expected a finite {need} number, got {value!r}")
 
 
+def check_bool(name: str, value) -> None:
+    """Require ``True`` or ``False`` (not a number or a tensor that would read as one)."""
+    if not isinstance(value, bool):
+        raise ValueError(f"{name}: expected True or False, got {value!r}")
+
+
 def check_interval(name: str, value: float, low: float, high: float, *, open_low: bool = False,
                    open_high: bool = False) -> None:
     """Require a real scalar (not ``bool``) in the interval [low, high], open at the ends asked for.

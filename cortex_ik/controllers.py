@@ -22,7 +22,7 @@ from __future__ import annotations
 
 import torch
 
-from cortex_ik._validate import check_positive
+from cortex_ik._validate import check_bool, check_positive
 
 __all__ = [
     "DirectController",
@@ -33,6 +33,9 @@ __all__ = [
     "DLS_DAMPING_M",
     "FORWARD_DAMPING_M",
     "LEARNED_DAMPING_M",
+    "DAMPING_SPEED_M_S",
+    "DAMPING_FLOOR",
+    "command_damping",
     "damped_step",
     "damped_inverse",
     "learned_forward_model",
@@ -46,35 +49,59 @@ DLS_DAMPING_M = 0.005
 #: Damping λ, metres, of a learned map's re-plan over fewer joints: the DLS baseline's, so the re-plan stays
 #: bounded where the free joints lose rank.
 LEARNED_DAMPING_M = DLS_DAMPING_M
+#: Command-scaled damping (:func:`command_damping`): a command this fast, m/s, gets the full λ; a slower one less, in
+#: proportion. 0.04 m/s is the closed loop's command 1 mm from its target (u = g0·e, g0 = 40/s).
+DAMPING_SPEED_M_S = 0.04
+#: ... and never less than this share of λ (so a rank-deficient model's solve stays well posed).
+DAMPING_FLOOR = 0.01
 
 
-def _damped_solve(jac: torch.Tensor, rhs: torch.Tensor, damping: float) -> torch.Tensor:
+def command_damping(damping: float, command: torch.Tensor) -> torch.Tensor:
+    """λ(u) = λ·clip(‖u‖ / :data:`DAMPING_SPEED_M_S`, :data:`DAMPING_FLOOR`, 1), (..., 1, 1), for commands u (..., 3).
+
+    A damping that shrinks with the command, as the Levenberg–Marquardt damping of Sugihara (2011, "Solvability-
+    unconcerned inverse kinematics by the Levenberg–Marquardt method") shrinks with the error. A fixed λ bounds the
+    joint rate, ‖Aᵀ(AAᵀ + λ²I)⁻¹u‖ ≤ ‖u‖/(2λ), but it also cuts the gain to s²/(s² + λ²) along every direction whose
+    singular value s is below λ, however small the command: near the outstretched finger (s ~ 1e-4 m/rad against
+    λ = 2 mm) the closed loop then crawls, and it settles (fingertip slower than 1e-5 m/s) up to 0.03 mm short of a
+    reachable target. λ(u) keeps the full λ for the fast commands of a movement and lets the last millimetre close
+    at the loop's own gain; the rate stays bounded, by max(‖u‖, :data:`DAMPING_SPEED_M_S`)/(2λ) (10 rad/s at λ = 2
+    mm, 4 rad/s at 5 mm). The Shadow, LEAP and Allegro forward models from seven starts: 1,631 of 1,638 targets
+    within 0.01 mm with a fixed λ, 1,636 with λ(u) (docs/hands.md).
+    """
+    speed = torch.linalg.vector_norm(command, dim=-1)[..., None, None]  # (..., 1, 1)
+    return damping * (speed / DAMPING_SPEED_M_S).clamp(DAMPING_FLOOR, 1.0)
+
+
+def _damped_solve(jac: torch.Tensor, rhs: torch.Tensor, damping: float | torch.Tensor) -> torch.Tensor:
     """(JJᵀ + λ²I)⁻¹ rhs, (..., 3, k), for a (..., 3, n) J and a (..., 3, k) right-hand side: the one damped
-    least-squares solve that :func:`damped_step` and :func:`damped_inverse` (and so every caller) share."""
+    least-squares solve that :func:`damped_step` and :func:`damped_inverse` (and so every caller) share. λ: a float,
+    or a tensor that broadcasts against (..., 1, 1) (:func:`command_damping`)."""
     eye = torch.eye(jac.shape[-2], dtype=jac.dtype, device=jac.device)
     return torch.linalg.solve(jac @ jac.transpose(-1, -2) + damping**2 * eye, rhs)  # JJᵀ + λ²I: (..., 3, 3)
 
 
-def damped_step(jac: torch.Tensor, err: torch.Tensor, damping: float) -> torch.Tensor:
+def damped_step(jac: torch.Tensor, err: torch.Tensor, damping: float | torch.Tensor) -> torch.Tensor:
     """The damped least-squares step Jᵀ(JJᵀ + λ²I)⁻¹ e; λ = 0 gives its limit, the pseudoinverse step J⁺ e.
 
     Args:
         jac: (..., 3, n) Jacobian or forward model, m/rad, of any rank (masked columns included).
         err: (..., 3) spatial error or command.
-        damping: λ, metres (≥ 0).
+        damping: λ, metres (≥ 0), or per item a positive (..., 1, 1) tensor (:func:`command_damping`).
 
     Returns:
         (..., n) joint step.
     """
-    if damping == 0.0:
+    if not isinstance(damping, torch.Tensor) and damping == 0.0:
         return (torch.linalg.pinv(jac) @ err[..., None])[..., 0]
     return (jac.transpose(-1, -2) @ _damped_solve(jac, err[..., None], damping))[..., 0]
 
 
-def damped_inverse(jac: torch.Tensor, damping: float) -> torch.Tensor:
+def damped_inverse(jac: torch.Tensor, damping: float | torch.Tensor) -> torch.Tensor:
     """The damped least-squares inverse Jᵀ(JJᵀ + λ²I)⁻¹, (..., n, 3), of a (..., 3, n) Jacobian or forward model
-    (λ ≥ 0 in metres, 0 giving the pseudoinverse J⁺; the matrix form of :func:`damped_step`)."""
-    if damping == 0.0:
+    (λ ≥ 0 in metres, 0 giving the pseudoinverse J⁺, or a positive (..., 1, 1) tensor; the matrix form of
+    :func:`damped_step`)."""
+    if not isinstance(damping, torch.Tensor) and damping == 0.0:
         return torch.linalg.pinv(jac)
     return _damped_solve(jac, jac, damping).transpose(-1, -2)  # (JJᵀ + λ²I) is symmetric
 
@@ -189,16 +216,26 @@ class ForwardModelController:
     Args:
         net: a :class:`~cortex_ik.direct.DirectNet` with 3 outputs and ``n_space`` = U (sensed joints → (3, U)).
         damping: λ, metres (default :data:`FORWARD_DAMPING_M`).
+        scale_damping: in the reaching loop (:meth:`gain_for`), damp the inverse by :func:`command_damping`'s
+            λ(u), which shrinks with the command, instead of λ (default True).
     """
 
     name = "forward"
 
-    def __init__(self, net, damping: float = FORWARD_DAMPING_M):
+    def __init__(self, net, damping: float = FORWARD_DAMPING_M, *, scale_damping: bool = True):
         check_positive("damping", damping)
-        self.net, self.damping = net, float(damping)
+        check_bool("scale_damping", scale_damping)
+        self.net, self.damping, self.scale_damping = net, float(damping), scale_damping
 
     def __call__(self, q: torch.Tensor) -> torch.Tensor:
         return damped_inverse(self.net(q), self.damping)  # (..., U, 3) from A (..., 3, U)
+
+    def gain_for(self, q: torch.Tensor, command: torch.Tensor) -> torch.Tensor:
+        """The matrix the loop applies to the command u (..., 3): A's inverse damped by λ(u) (:func:`command_damping`;
+        with ``scale_damping`` off, :meth:`__call__`'s)."""
+        if not self.scale_damping:
+            return self(q)
+        return damped_inverse(self.net(q), command_damping(self.damping, command))
 
     def forward_model(self, q: torch.Tensor, gain: torch.Tensor | None = None) -> torch.Tensor:
         """A(θ), (..., 3, U)."""
@@ -224,6 +261,8 @@ class CorrectedController:
         forward_net: the forward model babbled alongside it, (..., n) → (..., 3, n) (a URDF run's position model's
             Jacobian, a command plant's displacement model of its commands).
         damping: λ of A's inverse, metres (default :data:`FORWARD_DAMPING_M`, :class:`ForwardModelController`'s).
+        scale_damping: in the reaching loop (:meth:`gain_for`), damp A's inverse by :func:`command_damping`'s λ(u)
+            instead of λ (default True).
 
     Raises:
         ValueError: a net that is not callable, or a negative damping; at a call, G and A of different joints.
@@ -231,25 +270,37 @@ class CorrectedController:
 
     name = "corrected"
 
-    def __init__(self, net, forward_net, damping: float = FORWARD_DAMPING_M):
+    def __init__(self, net, forward_net, damping: float = FORWARD_DAMPING_M, *, scale_damping: bool = True):
         for what, value in (("net", net), ("forward_net", forward_net)):
             if not callable(value):
                 raise ValueError(f"{what}: expected a DirectNet (a callable q -> matrix), got {type(value).__name__}")
         check_positive("damping", damping)
+        check_bool("scale_damping", scale_damping)
         self.net, self.forward_net, self.damping = net, forward_net, float(damping)
+        self.scale_damping = scale_damping
 
     def __call__(self, q: torch.Tensor) -> torch.Tensor:
+        return self.correct(*self._gain_and_model(q))
+
+    def gain_for(self, q: torch.Tensor, command: torch.Tensor) -> torch.Tensor:
+        """The matrix the loop applies to the command u (..., 3): M with A's inverse damped by λ(u)
+        (:func:`command_damping`; with ``scale_damping`` off, :meth:`__call__`'s)."""
+        damping = command_damping(self.damping, command) if self.scale_damping else None
+        return self.correct(*self._gain_and_model(q), damping=damping)
+
+    def _gain_and_model(self, q: torch.Tensor) -> tuple[torch.Tensor, torch.Tensor]:
         gain, model = self.net(q), self.forward_net(q)  # (..., n, 3), (..., 3, n)
         if gain.shape[:-2] != model.shape[:-2] or gain.shape[-2:] != model.shape[-2:][::-1]:
             want = (*gain.shape[:-2], gain.shape[-1], gain.shape[-2])
             raise ValueError(f"forward_net: expected a model A of shape {want} for G of shape {tuple(gain.shape)}, "
                              f"got {tuple(model.shape)}")
-        return self.correct(gain, model)
+        return gain, model
 
-    def correct(self, gain: torch.Tensor, model: torch.Tensor) -> torch.Tensor:
-        """G + A⁺_λ(I − A G), (..., n, 3), for a (..., n, 3) G and a (..., 3, n) A."""
+    def correct(self, gain: torch.Tensor, model: torch.Tensor, damping: torch.Tensor | None = None) -> torch.Tensor:
+        """G + A⁺_λ(I − A G), (..., n, 3), for a (..., n, 3) G and a (..., 3, n) A (``damping``: λ per item, (..., 1,
+        1), instead of the controller's)."""
         eye = torch.eye(model.shape[-2], dtype=model.dtype, device=model.device)
-        return gain + damped_inverse(model, self.damping) @ (eye - model @ gain)
+        return gain + damped_inverse(model, self.damping if damping is None else damping) @ (eye - model @ gain)
 
     def forward_model(self, q: torch.Tensor, gain: torch.Tensor | None = None) -> torch.Tensor:
         """A(θ), (..., 3, n)."""

@@ -29,7 +29,10 @@ and, where B is not empty, replaces dθ₀ by one of two plans (``method``):
   refining the blocked set ``iterations − 1`` times (a free joint the re-plan pushes out joins it; a blocked
   joint along which the remaining error pulls inward, (Aᵀ(u − A dθ))_i, leaves it).
 
-A (3, n) is the controller's own forward model and λ its own re-plan damping (:mod:`cortex_ik.controllers`):
+A (3, n) is the controller's own forward model and λ its own re-plan damping (:mod:`cortex_ik.controllers`),
+scaled down for slow commands by :func:`~cortex_ik.controllers.command_damping` (``scale_damping``, on by default
+since 2026-12-22: the full λ for commands faster than 0.04 m/s, a closed loop 1 mm from its target, proportionally
+less below, so a re-plan near the target no longer crawls where the free joints have a small singular value):
 the true Jacobian J(θ) for the Jacobian baselines (:class:`~cortex_ik.controllers.PinvController`, whose re-plan
 has λ = 0, and :class:`~cortex_ik.controllers.DLSController`, with its own λ), and for a learned map, which has no
 Jacobian, the network's own forward-model estimate A = G⁺ = (GᵀG)⁻¹Gᵀ (G ≈ J⁺ ⇒ G⁺ ≈ J).
@@ -61,8 +64,15 @@ from __future__ import annotations
 
 import torch
 
-from cortex_ik._validate import check_int, check_positive
-from cortex_ik.controllers import LEARNED_DAMPING_M, damped_inverse, damped_step, forward_model, replan_damping
+from cortex_ik._validate import check_bool, check_int, check_positive
+from cortex_ik.controllers import (
+    LEARNED_DAMPING_M,
+    command_damping,
+    damped_inverse,
+    damped_step,
+    forward_model,
+    replan_damping,
+)
 
 __all__ = ["LimitAware", "METHODS", "LEARNED_DAMPING_M", "PROJECTION_DAMPING_M", "LIMIT_TOL_RAD"]
 
@@ -120,6 +130,8 @@ class LimitAware:
         keep_speed: scale a limit-aware rate down to the plain plan's 2-norm where it is faster (default: on for
             ``"project"``, off for ``"replan"``; see the module docstring).
         tol_rad: distance from a limit, rad, within which a joint counts as on it.
+        scale_damping: damp each ``"replan"`` solve by :func:`~cortex_ik.controllers.command_damping`'s λ(u), which
+            shrinks with the command, instead of λ (default True; nothing changes where λ = 0).
 
     Calling the wrapper returns the plain controller's G(θ), so a loop that knows nothing of :meth:`rate`
     behaves exactly as with the plain controller.
@@ -129,7 +141,8 @@ class LimitAware:
     """
 
     def __init__(self, controller, finger, *, method: str = "project", damping: float | None = None,
-                 iterations: int = 2, keep_speed: bool | None = None, tol_rad: float = LIMIT_TOL_RAD):
+                 iterations: int = 2, keep_speed: bool | None = None, tol_rad: float = LIMIT_TOL_RAD,
+                 scale_damping: bool = True):
         if not callable(controller):
             raise ValueError(f"controller: expected a callable q -> G(q), got {type(controller).__name__}")
         if not (hasattr(finger, "lower") and hasattr(finger, "upper") and hasattr(finger, "fk")):
@@ -142,7 +155,9 @@ class LimitAware:
         if keep_speed is not None and not isinstance(keep_speed, bool):
             raise ValueError(f"keep_speed: expected True, False or None, got {keep_speed!r}")
         check_positive("tol_rad", tol_rad, allow_zero=True)
+        check_bool("scale_damping", scale_damping)
         self.controller = controller
+        self.scale_damping = scale_damping
         self.finger = finger
         self.method = method
         self.iterations = int(iterations)
@@ -169,9 +184,10 @@ class LimitAware:
         return (gain @ reachable)[..., 0] * s
 
     def _replan(self, model, free, command) -> torch.Tensor:
-        """dθ = S Aᵀ(A S Aᵀ + λ²I)⁻¹ u (λ = 0: (A S)⁺ u), (..., n)."""
+        """dθ = S Aᵀ(A S Aᵀ + λ²I)⁻¹ u (λ = 0: (A S)⁺ u; with ``scale_damping``, λ(u)), (..., n)."""
         masked = model * free[..., None, :].to(model.dtype)  # (..., 3, n) A·S
-        return damped_step(masked, command, self.damping)
+        scaled = self.scale_damping and self.damping > 0
+        return damped_step(masked, command, command_damping(self.damping, command) if scaled else self.damping)
 
     def _without_locked(self, q: torch.Tensor, gain: torch.Tensor, locked: torch.Tensor) -> torch.Tensor:
         """G for the joints that are not locked: S Aᵀ(A S Aᵀ + λ²I)⁻¹ where an item has a locked joint, else G.
@@ -195,7 +211,9 @@ class LimitAware:
         Args:
             q: (B, *chain, n) joint angles, rad (``*chain`` = the hand's finger axis, if any).
             command: (B, *chain, 3) spatial velocity command u, m/s (in the loop, g(t)(x_T − x)).
-            gain: G(θ) if the caller already has it.
+            gain: G(θ) if the caller already has it (else the controller's ``gain_for(q, command)`` where it has
+                one, a matrix damped for this command, :class:`~cortex_ik.controllers.ForwardModelController`; else
+                ``controller(q)``).
             lower, upper: (B, *chain, n) per-item joint bounds (default: the plant's limits); a locked joint
                 (``lower = upper``) is blocked whichever way the plan pushes it.
             keep_speed: this call's ``keep_speed`` (default the wrapper's): True, False, or a bool tensor that
@@ -216,7 +234,9 @@ class LimitAware:
         if tuple(command.shape) != (*q.shape[:-1], 3):
             raise ValueError(f"command: expected shape {(*q.shape[:-1], 3)} (spatial velocity, m/s), "
                              f"got {tuple(command.shape)}")
-        gain = self.controller(q) if gain is None else gain  # (..., n, 3)
+        if gain is None:  # (..., n, 3); a controller whose matrix depends on the command (its damping) says so
+            gain_for = getattr(self.controller, "gain_for", None)
+            gain = self.controller(q) if gain_for is None else gain_for(q, command)
         if lower is not None and upper is not None:
             locked = upper - lower <= self.tol_rad
             real = getattr(self.finger, "joint_mask", None)  # a hand's padding slots (lower = upper = 0) are no joints

@@ -36,6 +36,7 @@ import torch
 from cortex_ik._validate import (
     NonFiniteError,
     as_float_tensor,
+    check_bool,
     check_finite,
     check_int,
     check_last_dim,
@@ -119,8 +120,7 @@ class ReachSettings:
             check_positive(name, getattr(self, name))
         for name in ("min_duration", "beta"):
             check_positive(name, getattr(self, name), allow_zero=True)
-        if not isinstance(self.limit_aware, bool):
-            raise ValueError(f"limit_aware: expected True or False, got {self.limit_aware!r}")
+        check_bool("limit_aware", self.limit_aware)
         if self.limit_method not in LIMIT_METHODS:
             raise ValueError(f"limit_method: expected one of {', '.join(LIMIT_METHODS)}, "
                              f"got {self.limit_method!r}")

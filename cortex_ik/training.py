@@ -29,7 +29,7 @@ from pathlib import Path
 import torch
 
 from cortex_ik import protocol
-from cortex_ik._validate import check_int, check_positive
+from cortex_ik._validate import check_bool, check_int, check_positive
 from cortex_ik.babbling import LEARNERS, Babbler, LeastSquaresLearner, intra_op_threads, make_learner
 from cortex_ik.direct import DirectNet, PositionModel, forward_model_net, stack_networks
 from cortex_ik.hand import Hand
@@ -154,8 +154,7 @@ class BabbleConfig:
         if self.position_model and self.plant == "urdf":
             raise ValueError("position_model: a URDF run's forward model is a position model already (forward_kind "
                              "'position'); position_model is for command plants")
-        if not isinstance(self.shared_context, bool):
-            raise ValueError(f"shared_context: expected True or False, got {self.shared_context!r}")
+        check_bool("shared_context", self.shared_context)
         for name in ("urdf", "device"):
             if not isinstance(getattr(self, name), str) or not getattr(self, name):
                 raise ValueError(f"{name}: expected a non-empty string, got {getattr(self, name)!r}")
