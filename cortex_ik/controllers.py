@@ -35,6 +35,7 @@ __all__ = [
     "LEARNED_DAMPING_M",
     "DAMPING_SPEED_M_S",
     "DAMPING_FLOOR",
+    "DAMPING_FLOOR_DEFAULT",
     "command_damping",
     "damped_step",
     "damped_inverse",
@@ -52,12 +53,16 @@ LEARNED_DAMPING_M = DLS_DAMPING_M
 #: Command-scaled damping (:func:`command_damping`): a command this fast, m/s, gets the full λ; a slower one less, in
 #: proportion. 0.04 m/s is the closed loop's command 1 mm from its target (u = g0·e, g0 = 40/s).
 DAMPING_SPEED_M_S = 0.04
-#: ... and never less than this share of λ (so a rank-deficient model's solve stays well posed).
-DAMPING_FLOOR = 0.01
+#: ... and never less than this share of λ, by dtype, so a rank-deficient model's solve stays well posed: float64
+#: 0.01; other dtypes 0.1 (in float32 λ²I at 0.01·λ no longer registers beside AAᵀ, and a one-joint finger's AAᵀ +
+#: λ²I is singular to the solver).
+DAMPING_FLOOR = {torch.float64: 0.01}
+DAMPING_FLOOR_DEFAULT = 0.1
 
 
 def command_damping(damping: float, command: torch.Tensor) -> torch.Tensor:
-    """λ(u) = λ·clip(‖u‖ / :data:`DAMPING_SPEED_M_S`, :data:`DAMPING_FLOOR`, 1), (..., 1, 1), for commands u (..., 3).
+    """λ(u) = λ·clip(‖u‖ / :data:`DAMPING_SPEED_M_S`, floor, 1), (..., 1, 1), for commands u (..., 3) (floor:
+    :data:`DAMPING_FLOOR` of u's dtype).
 
     A damping that shrinks with the command, as the Levenberg–Marquardt damping of Sugihara (2011, "Solvability-
     unconcerned inverse kinematics by the Levenberg–Marquardt method") shrinks with the error. A fixed λ bounds the
@@ -70,7 +75,8 @@ def command_damping(damping: float, command: torch.Tensor) -> torch.Tensor:
     within 0.01 mm with a fixed λ, 1,636 with λ(u) (docs/hands.md).
     """
     speed = torch.linalg.vector_norm(command, dim=-1)[..., None, None]  # (..., 1, 1)
-    return damping * (speed / DAMPING_SPEED_M_S).clamp(DAMPING_FLOOR, 1.0)
+    floor = DAMPING_FLOOR.get(command.dtype, DAMPING_FLOOR_DEFAULT)
+    return damping * (speed / DAMPING_SPEED_M_S).clamp(floor, 1.0)
 
 
 def _damped_solve(jac: torch.Tensor, rhs: torch.Tensor, damping: float | torch.Tensor) -> torch.Tensor:

@@ -10,6 +10,7 @@ import torch
 from cortex_ik import protocol
 from cortex_ik.controllers import (
     DAMPING_FLOOR,
+    DAMPING_FLOOR_DEFAULT,
     DAMPING_SPEED_M_S,
     CorrectedController,
     DLSController,
@@ -32,31 +33,41 @@ CURLED = (0.012341596109160746, 0.8597726401896032, 0.6128565967954123, 0.845751
 
 def test_the_damping_is_full_for_fast_commands_proportional_below_and_floored():
     lam = 0.002
-    speeds = torch.tensor([2.0, 1.0, 0.5, 0.1, DAMPING_FLOOR / 2, 0.0], dtype=F64) * DAMPING_SPEED_M_S
+    floor = DAMPING_FLOOR[F64]
+    speeds = torch.tensor([2.0, 1.0, 0.5, 0.1, floor / 2, 0.0], dtype=F64) * DAMPING_SPEED_M_S
     command = torch.stack([speeds, torch.zeros_like(speeds), torch.zeros_like(speeds)], -1)  # (6, 3)
     got = command_damping(lam, command)
     assert got.shape == (6, 1, 1)
-    want = torch.tensor([1.0, 1.0, 0.5, 0.1, DAMPING_FLOOR, DAMPING_FLOOR], dtype=F64) * lam
+    want = torch.tensor([1.0, 1.0, 0.5, 0.1, floor, floor], dtype=F64) * lam
     torch.testing.assert_close(got[:, 0, 0], want, rtol=1e-14, atol=0)
+    # float32's floor is higher: its solve must still see λ²I beside AAᵀ
+    low = command_damping(lam, command.float())[-1, 0, 0]
+    assert float(low) == pytest.approx(DAMPING_FLOOR_DEFAULT * lam, rel=1e-6) and DAMPING_FLOOR_DEFAULT > floor
     hand = torch.full((2, 5, 3), 0.01, dtype=F64)  # (B, F, 3) → (B, F, 1, 1)
     assert command_damping(lam, hand).shape == (2, 5, 1, 1)
 
 
+@pytest.mark.parametrize("dtype", [torch.float64, torch.float32])
 @pytest.mark.parametrize("n", [1, 3, 4])
-def test_the_joint_rate_stays_bounded_however_small_the_command(n):
-    """‖Aᵀ(AAᵀ + λ(u)²I)⁻¹u‖ ≤ max(‖u‖, U)/(2λ) for any A, rank-deficient and nearly singular ones included."""
+def test_the_joint_rate_stays_bounded_however_small_the_command(n, dtype):
+    """‖Aᵀ(AAᵀ + λ(u)²I)⁻¹u‖ ≤ max(‖u‖, U)/(2λ) for any A, rank-deficient and nearly singular ones included, and the
+    solve never fails (float32 included: a one-joint finger's AAᵀ has rank 1)."""
     gen = torch.Generator().manual_seed(0)
-    lam = 0.005
+    lam = 0.002
     a = torch.randn(64, 3, n, generator=gen, dtype=F64) * 0.05
     a[::4, :, -1] = 0.0  # a blocked column
     a[1::4] *= torch.tensor([1.0, 1.0, 1e-4], dtype=F64)[:, None]  # a nearly singular row space
     direction = torch.nn.functional.normalize(torch.randn(64, 3, generator=gen, dtype=F64), dim=-1)
+    a, direction = a.to(dtype), direction.to(dtype)
+    slack = 1e-9 if dtype == torch.float64 else 1e-2
     for speed in torch.logspace(-9, 0, 10, dtype=F64):
-        u = direction * speed
+        u = direction * float(speed)
         dq = damped_step(a, u, command_damping(lam, u))
         bound = max(float(speed), DAMPING_SPEED_M_S) / (2 * lam)
-        assert float(dq.norm(dim=-1).max()) <= bound * (1 + 1e-9)
+        assert float(dq.norm(dim=-1).max()) <= bound * (1 + slack)
         assert bool(torch.isfinite(dq).all())
+    if dtype == torch.float32:
+        return
     # and the matrix form is the same solve
     u = direction * 1e-4
     torch.testing.assert_close((damped_inverse(a, command_damping(lam, u)) @ u[..., None])[..., 0],
