@@ -131,7 +131,9 @@ class LimitAware:
             ``"project"``, off for ``"replan"``; see the module docstring).
         tol_rad: distance from a limit, rad, within which a joint counts as on it.
         scale_damping: damp each ``"replan"`` solve by :func:`~cortex_ik.controllers.command_damping`'s λ(u), which
-            shrinks with the command, instead of λ (default True; nothing changes where λ = 0).
+            shrinks with the command, instead of λ, and take the controller's matrix from its ``gain_for(q, u)``
+            where it has one (a learned forward model's inverse damped so) (default True; False: every fixed λ, as
+            before 2026-12-22; nothing changes where λ = 0).
 
     Calling the wrapper returns the plain controller's G(θ), so a loop that knows nothing of :meth:`rate`
     behaves exactly as with the plain controller.
@@ -211,9 +213,9 @@ class LimitAware:
         Args:
             q: (B, *chain, n) joint angles, rad (``*chain`` = the hand's finger axis, if any).
             command: (B, *chain, 3) spatial velocity command u, m/s (in the loop, g(t)(x_T − x)).
-            gain: G(θ) if the caller already has it (else the controller's ``gain_for(q, command)`` where it has
-                one, a matrix damped for this command, :class:`~cortex_ik.controllers.ForwardModelController`; else
-                ``controller(q)``).
+            gain: G(θ) if the caller already has it (else, with ``scale_damping``, the controller's ``gain_for(q,
+                command)`` where it has one, a matrix damped for this command,
+                :class:`~cortex_ik.controllers.ForwardModelController`; else ``controller(q)``).
             lower, upper: (B, *chain, n) per-item joint bounds (default: the plant's limits); a locked joint
                 (``lower = upper``) is blocked whichever way the plan pushes it.
             keep_speed: this call's ``keep_speed`` (default the wrapper's): True, False, or a bool tensor that
@@ -235,7 +237,7 @@ class LimitAware:
             raise ValueError(f"command: expected shape {(*q.shape[:-1], 3)} (spatial velocity, m/s), "
                              f"got {tuple(command.shape)}")
         if gain is None:  # (..., n, 3); a controller whose matrix depends on the command (its damping) says so
-            gain_for = getattr(self.controller, "gain_for", None)
+            gain_for = getattr(self.controller, "gain_for", None) if self.scale_damping else None
             gain = self.controller(q) if gain_for is None else gain_for(q, command)
         if lower is not None and upper is not None:
             locked = upper - lower <= self.tol_rad

@@ -114,6 +114,9 @@ class ReachSettings:
     tol_mm: float = REACHED_TOL_MM  # the reached tolerance on the final error, mm
     limit_aware: bool = True  # plan around joints blocked at a limit (cortex_ik.limits.LimitAware)
     limit_method: str = "project"  # how LimitAware plans around them: "project" or "replan" (cortex_ik.limits)
+    # damp a learned forward model's inverse and the re-plans less for slow commands (controllers.command_damping);
+    # False: their fixed λ, as before 2026-12-22
+    scale_damping: bool = True
 
     def __post_init__(self):
         for name in ("dt", "max_duration", "open_loop_duration", "g0", "settle_speed", "tol_mm"):
@@ -121,6 +124,7 @@ class ReachSettings:
         for name in ("min_duration", "beta"):
             check_positive(name, getattr(self, name), allow_zero=True)
         check_bool("limit_aware", self.limit_aware)
+        check_bool("scale_damping", self.scale_damping)
         if self.limit_method not in LIMIT_METHODS:
             raise ValueError(f"limit_method: expected one of {', '.join(LIMIT_METHODS)}, "
                              f"got {self.limit_method!r}")
@@ -315,10 +319,13 @@ def _rate_fn(plant, controller, settings: ReachSettings):
     if own_rate:  # a rate of its own, which knows nothing of keep_speed
         return lambda q, command, lower, upper, open_items: controller.rate(q, command, lower=lower, upper=upper)
     if isinstance(controller, LimitAware) or settings.limit_aware:
-        limited = controller if isinstance(controller, LimitAware) else LimitAware(controller, plant,
-                                                                                  method=settings.limit_method)
+        limited = controller if isinstance(controller, LimitAware) else LimitAware(
+            controller, plant, method=settings.limit_method, scale_damping=settings.scale_damping)
         return lambda q, command, lower, upper, open_items: limited.rate(
             q, command, lower=lower, upper=upper, keep_speed=keep(limited, open_items))
+    gain_for = getattr(controller, "gain_for", None) if settings.scale_damping else None
+    if gain_for is not None:  # a matrix damped for each command (controllers.command_damping)
+        return lambda q, command, lower, upper, open_items: (gain_for(q, command) @ command[..., None])[..., 0]
     return lambda q, command, lower, upper, open_items: (controller(q) @ command[..., None])[..., 0]
 
 

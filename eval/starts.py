@@ -31,6 +31,8 @@ fingertip lay nearest the target, then closes the loop again from there. The tab
 (``reach(..., internal_model=P)``; the counts and the worst error are the true fingertips'), and ``--tol-mm T``
 counts within T mm instead of 0.01 (it is also where submovements are triggered): a loop without vision ends where
 P puts the target, so its counts are read at a coarser tolerance (``--no-vision --tol-mm 0.5``).
+``--fixed-damping`` reaches with the fixed λ of the forward models' inverses and of the re-plans, as before
+2026-12-22 (``reach(..., scale_damping=False)``), to compare with the command-scaled damping of today.
 """
 
 from __future__ import annotations
@@ -62,7 +64,8 @@ CONTROLLERS = ("G", "G+A", "forward", "corrected", "pinv")
 
 
 def measure(path: Path, n_random: int, seed: int, limit_method: str | None = None, submovements: int = 0,
-            only: tuple[str, ...] | None = None, *, no_vision: bool = False, tol_mm: float = TOL_MM) -> dict:
+            only: tuple[str, ...] | None = None, *, no_vision: bool = False, tol_mm: float = TOL_MM,
+            scale_damping: bool = True) -> dict:
     """The table's rows and maps (``limit_method`` None: the checkpoint's own plan, :func:`limit_plan`)."""
     from cortex_ik import protocol
     from cortex_ik.checkpoint import hand_and_net, hand_forward_net, limit_plan, plant_kind
@@ -105,7 +108,8 @@ def measure(path: Path, n_random: int, seed: int, limit_method: str | None = Non
         for cname, ctrl in controllers:
             with torch.no_grad():
                 result = reach(hand, ctrl, targets, start, limit_method=limit_method, submovements=submovements,
-                               tol_mm=tol_mm, internal_model=fnet if no_vision else None)
+                               tol_mm=tol_mm, internal_model=fnet if no_vision else None,
+                               scale_damping=scale_damping)
             err = result.error_mm  # (18, F)
             if name == "start":
                 postures[cname] = result.q[-1]
@@ -117,12 +121,12 @@ def measure(path: Path, n_random: int, seed: int, limit_method: str | None = Non
     for cname, ctrl in controllers:
         with torch.no_grad():
             inverse = evaluator.inverse_errors(net, None if cname in ("G", "G+A") else ctrl)  # (F,)
-            open_loop = reach(hand, ctrl, evaluator.targets, q0, open_loop=True,
-                              limit_method=limit_method).error_mm.mean(0)  # (F,)
+            open_loop = reach(hand, ctrl, evaluator.targets, q0, open_loop=True, limit_method=limit_method,
+                              scale_damping=scale_damping).error_mm.mean(0)  # (F,)
             blind = None
             if isinstance(fnet, PositionModel):
-                blind = reach(hand, ctrl, evaluator.targets, q0, limit_method=limit_method,
-                              internal_model=fnet).error_mm.mean(0)  # (F,)
+                blind = reach(hand, ctrl, evaluator.targets, q0, limit_method=limit_method, internal_model=fnet,
+                              scale_damping=scale_damping).error_mm.mean(0)  # (F,)
         from_g = None
         if "G" in postures and cname != "G":  # how far its answers lie from G's: mean |θ − θ_G| per joint, degrees
             mask = hand.joint_mask.to(q0.dtype)
@@ -133,8 +137,8 @@ def measure(path: Path, n_random: int, seed: int, limit_method: str | None = Non
                      "blind_mm": None if blind is None else dict(zip(hand.tips, map(float, blind), strict=True)),
                      "from_g_deg": from_g})
     return {"checkpoint": str(path), "tips": list(hand.tips), "limit_method": limit_method,
-            "submovements": submovements, "no_vision": no_vision, "tol_mm": tol_mm, "rows": rows,
-            "maps": maps}
+            "scale_damping": scale_damping, "submovements": submovements, "no_vision": no_vision, "tol_mm": tol_mm,
+            "rows": rows, "maps": maps}
 
 
 def within_key(tol_mm: float) -> str:
@@ -159,6 +163,9 @@ def main(argv: list[str] | None = None) -> int:
                    help="every reach without vision, closed on the run's position model (errors: the true fingertips)")
     p.add_argument("--tol-mm", type=float, default=TOL_MM, metavar="T",
                    help="count the targets within T mm, and trigger submovements beyond it (default 0.01)")
+    p.add_argument("--fixed-damping", action="store_true",
+                   help="damp the forward models' inverses and the re-plans by their fixed λ, as before 2026-12-22, "
+                        "not less for slow commands (cortex_ik.controllers.command_damping)")
     p.add_argument("--json", type=Path, default=None)
     p.add_argument("--figure", type=Path, default=None, metavar="FILE.png",
                    help="draw each controller's map from the start: planned once, and without vision where the run "
@@ -178,12 +185,13 @@ def main(argv: list[str] | None = None) -> int:
         if getattr(args, name) < 0:
             raise ValueError(f"--{name}: expected an integer >= 0, got {getattr(args, name)}")
     result = measure(args.checkpoint, args.random, args.seed, args.limit_method, args.submovements, only,
-                     no_vision=args.no_vision, tol_mm=args.tol_mm)
+                     no_vision=args.no_vision, tol_mm=args.tol_mm, scale_damping=not args.fixed_damping)
     count = within_key(args.tol_mm)
     tips = result["tips"]
     width = max(12, *(len(t) for t in tips))  # whole tip names: a maker's can be longer than the numbers
     print(f"limit method: {result['limit_method']}" + ("" if args.limit_method else " (the checkpoint's own)")
-          + ("; every reach without vision, on the run's position model" if args.no_vision else ""))
+          + ("; every reach without vision, on the run's position model" if args.no_vision else "")
+          + ("; fixed damping" if args.fixed_damping else ""))
     print(f"{'start':<10} {'controller':<10} " + " ".join(f"{t:>{width}}" for t in tips)
           + f"   (of 18 within {args.tol_mm:g} mm)")
     for r in result["rows"]:

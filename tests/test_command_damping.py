@@ -173,3 +173,22 @@ def test_bad_flags_are_named():
         with pytest.raises(ValueError, match="^scale_damping: expected True or False, got") as err:
             build()
         assert "\n" not in str(err.value)
+
+
+def test_the_loop_setting_turns_it_off_for_the_whole_loop():
+    """``reach(..., scale_damping=False)`` (``ReachSettings.scale_damping``) reaches as the fixed-λ controllers do,
+    limit-aware or not; on, the loop without ``LimitAware`` uses the command-damped matrix too."""
+    finger = Finger(dtype=F64)
+    start = torch.tensor(CURLED, dtype=F64)
+    targets, q0 = protocol.posture_targets(finger, start), start.expand(18, 4)
+    scaled, fixed = ForwardModelController(_exact(finger)), ForwardModelController(_exact(finger), scale_damping=False)
+    with torch.no_grad():
+        for aware in (True, False):
+            off = reach(finger, scaled, targets, q0, scale_damping=False, limit_aware=aware)
+            was = reach(finger, fixed, targets, q0, limit_aware=aware)
+            torch.testing.assert_close(off.error_mm, was.error_mm, rtol=0, atol=0)
+            assert float(off.error_mm.max()) > 0.02
+            on = reach(finger, scaled, targets, q0, limit_aware=aware)
+            assert float(on.error_mm.max()) < 0.001
+    with pytest.raises(ValueError, match="^scale_damping: expected True or False, got 'no'$"):
+        reach(finger, scaled, targets, q0, scale_damping="no")
