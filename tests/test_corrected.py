@@ -140,3 +140,20 @@ def test_reach_and_starts_scripts_take_the_corrected_map(hand_run, tmp_path, cap
         assert maps["corrected"]["inverse_error"][tip] < 0.5 * maps["G"]["inverse_error"][tip], tip
         assert 0 <= maps["corrected"]["from_g_deg"][tip] < 90, tip
     assert "corrected" in capsys.readouterr().out
+
+
+def test_starts_fixed_damping_is_the_loop_of_before(hand_run, tmp_path):
+    """``--fixed-damping``: every reach of the table with the fixed λ (``reach(..., scale_damping=False)``)."""
+    _, path = hand_run
+    starts = load_eval("starts")
+    out = {}
+    for flag in ((), ("--fixed-damping",)):
+        js = tmp_path / f"s{len(flag)}.json"
+        assert starts.main(["--checkpoint", str(path), "--random", "1", "--controllers", "forward", *flag,
+                            "--json", str(js)]) == 0
+        out[bool(flag)] = json.loads(js.read_text())
+    assert out[False]["scale_damping"] is True and out[True]["scale_damping"] is False
+    open_loop = {k: out[k]["maps"][0]["open_loop_mm"] for k in out}
+    assert open_loop[True] != open_loop[False]  # the open loop's slow commands are damped differently
+    with pytest.raises(SystemExit):
+        starts.main(["--checkpoint", str(path), "--fixed-damping=yes"])
