@@ -67,7 +67,7 @@ def command_damping(damping: float, command: torch.Tensor) -> torch.Tensor:
     A damping that shrinks with the command, as the Levenberg–Marquardt damping of Sugihara (2011, "Solvability-
     unconcerned inverse kinematics by the Levenberg–Marquardt method") shrinks with the error. A fixed λ bounds the
     joint rate, ‖Aᵀ(AAᵀ + λ²I)⁻¹u‖ ≤ ‖u‖/(2λ), but it also cuts the gain to s²/(s² + λ²) along every direction whose
-    singular value s is below λ, however small the command: near the outstretched finger (s ~ 1e-4 m/rad against
+    singular value s is below λ, however small the command: next to a singular posture (s ~ 1e-4 m/rad against
     λ = 2 mm) the closed loop then crawls, and it settles (fingertip slower than 1e-5 m/s) up to 0.03 mm short of a
     reachable target. λ(u) keeps the full λ for the fast commands of a movement and lets the last millimetre close
     at the loop's own gain; the rate stays bounded, by max(‖u‖, :data:`DAMPING_SPEED_M_S`)/(2λ) (10 rad/s at λ = 2
