@@ -41,6 +41,7 @@ __all__ = [
     "damped_inverse",
     "learned_forward_model",
     "forward_model",
+    "command_gain",
     "replan_damping",
 ]
 
@@ -329,6 +330,13 @@ def forward_model(controller, q: torch.Tensor, gain: torch.Tensor | None = None)
     if model is not None:
         return model(q, gain)
     return learned_forward_model(controller(q) if gain is None else gain)
+
+
+def command_gain(controller, q: torch.Tensor, command: torch.Tensor, *, scale_damping: bool = True) -> torch.Tensor:
+    """The matrix (..., n, 3) a loop applies to the command u (..., 3): the controller's ``gain_for(q, u)`` where it
+    has one and ``scale_damping`` (a learned forward model's inverse damped by :func:`command_damping`), else G(θ)."""
+    gain_for = getattr(controller, "gain_for", None) if scale_damping else None
+    return controller(q) if gain_for is None else gain_for(q, command)
 
 
 def replan_damping(controller) -> float:

@@ -68,6 +68,7 @@ from cortex_ik._validate import check_bool, check_int, check_positive
 from cortex_ik.controllers import (
     LEARNED_DAMPING_M,
     command_damping,
+    command_gain,
     damped_inverse,
     damped_step,
     forward_model,
@@ -237,8 +238,7 @@ class LimitAware:
             raise ValueError(f"command: expected shape {(*q.shape[:-1], 3)} (spatial velocity, m/s), "
                              f"got {tuple(command.shape)}")
         if gain is None:  # (..., n, 3); a controller whose matrix depends on the command (its damping) says so
-            gain_for = getattr(self.controller, "gain_for", None) if self.scale_damping else None
-            gain = self.controller(q) if gain_for is None else gain_for(q, command)
+            gain = command_gain(self.controller, q, command, scale_damping=self.scale_damping)
         if lower is not None and upper is not None:
             locked = upper - lower <= self.tol_rad
             real = getattr(self.finger, "joint_mask", None)  # a hand's padding slots (lower = upper = 0) are no joints

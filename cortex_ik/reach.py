@@ -42,7 +42,7 @@ from cortex_ik._validate import (
     check_last_dim,
     check_positive,
 )
-from cortex_ik.controllers import DLS_DAMPING_M, DirectController, DLSController, PinvController
+from cortex_ik.controllers import DLS_DAMPING_M, DirectController, DLSController, PinvController, command_gain
 from cortex_ik.limits import METHODS as LIMIT_METHODS
 from cortex_ik.limits import LimitAware
 
@@ -323,10 +323,9 @@ def _rate_fn(plant, controller, settings: ReachSettings):
             controller, plant, method=settings.limit_method, scale_damping=settings.scale_damping)
         return lambda q, command, lower, upper, open_items: limited.rate(
             q, command, lower=lower, upper=upper, keep_speed=keep(limited, open_items))
-    gain_for = getattr(controller, "gain_for", None) if settings.scale_damping else None
-    if gain_for is not None:  # a matrix damped for each command (controllers.command_damping)
-        return lambda q, command, lower, upper, open_items: (gain_for(q, command) @ command[..., None])[..., 0]
-    return lambda q, command, lower, upper, open_items: (controller(q) @ command[..., None])[..., 0]
+    scale = settings.scale_damping  # a learned forward model's inverse damped for each command, as LimitAware does
+    return lambda q, command, lower, upper, open_items: (
+        command_gain(controller, q, command, scale_damping=scale) @ command[..., None])[..., 0]
 
 
 def _sensing(perturbations, controller, x0: torch.Tensor, dt: float, *, lag_s=None, state=None):
