@@ -30,7 +30,7 @@ from cortex_ik._validate import (
     check_last_dim,
     check_positive,
 )
-from cortex_ik.direct import DirectNet
+from cortex_ik.direct import DirectNet, FourierPositionModel
 
 __all__ = [
     "Babbler",
@@ -238,8 +238,9 @@ def _feature_layouts(net: DirectNet) -> list[tuple[torch.Tensor, int]] | None:
     """``[(fingers, m)]`` for a hand network whose fingers have fewer joints than its widest: the fingers of each
     joint count and their m = 1 + n_f real basis slots of the 1 + W (each feature is (space, unit, slot); a
     finger's real joints are its first n_f, as :class:`~cortex_ik.direct.DirectNet` lays them out); None without a
-    finger axis."""
-    if len(net.chain_shape) != 1:
+    finger axis or for a network not laid out in such slots (a
+    :class:`~cortex_ik.direct.FourierPositionModel`, solved whole, its padded features 0 by the ridge)."""
+    if len(net.chain_shape) != 1 or not isinstance(net, DirectNet):
         return None
     layouts: dict[int, list[int]] = {}
     for f, row in enumerate(net.joint_mask.tolist()):
@@ -271,8 +272,10 @@ class LeastSquaresLearner:
 
     def __init__(self, net: DirectNet, *, ridge: float = 1e-3, forgetting: float = 1.0, adapt_lr: float = 0.0,
                  threads: int | None = None):
-        if not isinstance(net, DirectNet):
-            raise ValueError(f"net: expected a DirectNet, got {type(net).__name__}")
+        if not isinstance(net, (DirectNet, FourierPositionModel)):
+            raise ValueError(f"net: expected a DirectNet or FourierPositionModel, got {type(net).__name__}")
+        if adapt_lr > 0 and not isinstance(net, DirectNet):
+            raise ValueError("adapt_lr: a FourierPositionModel has no centres or widths to adapt; expected 0")
         check_positive("ridge", ridge)
         check_interval("forgetting", forgetting, 0.0, 1.0, open_low=True)
         check_positive("adapt_lr", adapt_lr, allow_zero=True)

@@ -457,16 +457,17 @@ def plant_position_net(ckpt: dict, plant, *, device=None, dtype=None):
     Raises:
         ValueError: weights that do not fit the plant.
     """
-    from cortex_ik.direct import PositionModel
+    from cortex_ik.direct import position_model_net
 
     state = ckpt.get("position_net")
     if not isinstance(state, dict):
         return None
     dtype = dtype or state["w"].dtype
-    n_basis = int(state["mu"].shape[-2])
-    width = ckpt["net_args"].get("width", 1.0)
-    net = PositionModel(plant.proprio_lower, plant.proprio_upper, joint_mask=plant.proprio_mask, n_basis=n_basis,
-                        width=width, device=device, dtype=dtype)
+    basis, order = _position_basis(ckpt)
+    args = {"order": order} if basis == "fourier" else {"n_basis": int(state["mu"].shape[-2]),
+                                                        "width": ckpt["net_args"].get("width", 1.0)}
+    net = position_model_net(basis, plant.proprio_lower, plant.proprio_upper, joint_mask=plant.proprio_mask,
+                             device=device, dtype=dtype, **args)
     _load_weights(net, state, dtype, "position-model")
     return net
 
@@ -481,9 +482,19 @@ def _forward_net(ckpt: dict, lower, upper, mask, n_space: int, *, device=None, d
     if isinstance(state.get("mu"), torch.Tensor) and state["mu"].ndim >= 2:
         args["n_basis"] = int(state["mu"].shape[-2])  # its own K (``forward_basis``), not G's
     kind = (ckpt.get("config") or {}).get("forward_kind")
-    net = forward_model_net(kind, lower, upper, n_space=n_space, joint_mask=mask, device=device, dtype=dtype, **args)
+    basis, order = _position_basis(ckpt)
+    if kind == "position" and basis == "fourier":
+        args = {}  # no Gaussian units
+    net = forward_model_net(kind, lower, upper, n_space=n_space, joint_mask=mask, device=device, dtype=dtype,
+                            basis=basis, order=order, **args)
     _load_weights(net, state, dtype, "forward-model")
     return net
+
+
+def _position_basis(ckpt: dict) -> tuple[str, int]:
+    """A run's position-model basis and Fourier order (``BabbleConfig.position_basis``; "gaussian" before it)."""
+    config = ckpt.get("config") or {}
+    return config.get("position_basis") or "gaussian", int(config.get("fourier_order") or 1)
 
 
 def limit_plan(ckpt: dict | None) -> dict:

@@ -20,7 +20,8 @@ from torch import nn
 
 from cortex_ik._validate import as_float_tensor, check_finite, check_int, check_last_dim
 
-__all__ = ["DirectNet", "PositionModel", "forward_model_net", "stack_networks"]
+__all__ = ["DirectNet", "PositionModel", "FourierPositionModel", "POSITION_MODELS", "POSITION_BASES",
+           "forward_model_net", "position_model_net", "stack_networks"]
 
 _SIGMA_FLOOR = 1e-4  # rad; keeps c = (θ − μ)/σ finite whatever the raw parameter does
 
@@ -516,12 +517,214 @@ class PositionModel(DirectNet):
         return f"{fingers}n_joints={self.n_joints}, n_basis={self.n_basis}, outputs=fingertip position"
 
 
-def forward_model_net(kind: str, lower, upper, *, n_space: int, joint_mask=None, device=None, **kwargs) -> DirectNet:
-    """The network of a babbled forward model: a :class:`PositionModel` (``kind`` "position"), else a model of
-    displacements, a :class:`DirectNet` with one shared context field and 3 outputs over ``n_space`` inputs
-    (Δx ≈ A(θ)Δu). ``lower``/``upper`` are (F, n); ``kwargs`` are :class:`DirectNet`'s (n_basis, width, ...)."""
+class FourierPositionModel(nn.Module):
+    """A forward model of where the fingertip is, x(θ) ≈ P(θ) = W φ(θ), over a product of Fourier terms in the joints.
+
+    φ(θ) is every product, one factor per joint, of (1, cos hθ_m, sin hθ_m), h = 1 … H (``order``): (2H + 1)^n
+    features per finger (81 for four joints and H = 1, 243 for five). The fingertip of a chain of revolute joints is
+    exactly such a sum with H = 1 (each joint's rotation enters its link's pose through cos θ_m and sin θ_m once),
+    whatever the links' lengths and axes, so babbling learns it to the ridge's bias over the whole joint box, the
+    edges included, where :class:`PositionModel`'s local linear models extrapolate (docs/hands.md, "The position
+    model's basis"). What it assumes is revolute joints: a mimic joint turning m times its driver needs H ≥ m, and
+    a prismatic joint is only approximated. It learns by the same least-squares learner as :class:`PositionModel`
+    (``features(q, ones)`` against the seen x), and presents the same interface: calling it gives A(θ) = ∂P/∂θ
+    (..., 3, n) m/rad (a hand's (..., F, 3, W)), :meth:`position` gives P(θ).
+
+    Args:
+        lower, upper: (n,) joint limits in rad, or (F, W) for a hand's model (padded joints ``lower = upper = 0``).
+        joint_mask: (F, W) bool, True on each finger's real joints (padded joints come last; default: all).
+        order: H, the highest harmonic per joint.
+        device, dtype: factory arguments.
+
+    Parameters: ``w`` (*F, 3, (2H + 1)^n), the coefficients of each fingertip coordinate.
+    """
+
+    #: Class-level markers of the interface the learners and loops read (the same as PositionModel's).
+    shared_context = True
+    n_space = 1
+
+    def __init__(self, lower, upper, *, joint_mask=None, order: int = 1, device=None, dtype=None):
+        super().__init__()
+        factory = {"device": device, "dtype": dtype or torch.get_default_dtype()}
+        lower = as_float_tensor("lower", lower).to(**factory)
+        upper = as_float_tensor("upper", upper).to(**factory)
+        if lower.ndim == 0 or lower.ndim > 2:
+            lower, upper = lower.reshape(-1), upper.reshape(-1)
+        check_finite("lower", lower)
+        check_finite("upper", upper)
+        mask = (torch.ones(lower.shape, dtype=torch.bool, device=lower.device) if joint_mask is None
+                else torch.as_tensor(joint_mask, device=lower.device))
+        if mask.dtype != torch.bool or mask.shape != lower.shape:
+            raise ValueError(f"joint_mask: expected a bool tensor of shape {tuple(lower.shape)}, "
+                             f"got {mask.dtype} {tuple(mask.shape)}")
+        if (lower.numel() == 0 or lower.shape != upper.shape or not bool((upper > lower)[mask].all())
+                or not bool(mask.any(-1).all())):
+            raise ValueError(f"lower, upper: expected equal shapes with upper > lower, got {lower} and {upper}")
+        check_int("order", order)
+        n = lower.shape[-1]
+        n_feat = (2 * order + 1) ** n
+        if n_feat > 50_000:
+            raise ValueError(f"order: {order} gives (2·{order} + 1)^{n} = {n_feat} features per finger; "
+                             f"use a smaller order (or the Gaussian basis) for {n} joints")
+        self.chain_shape: tuple[int, ...] = tuple(lower.shape[:-1])
+        self.n_joints, self.order, self.n_outputs = n, int(order), 3
+        self.register_buffer("lower", torch.where(mask, lower, torch.zeros_like(lower)))
+        self.register_buffer("upper", torch.where(mask, upper, torch.zeros_like(upper)))
+        self.register_buffer("joint_mask", mask)
+        self.register_buffer("harmonics", torch.arange(1, order + 1, **factory))
+        half = torch.where(mask, (upper - lower) / 2, torch.zeros_like(lower))[..., None] * self.harmonics  # (*F, n, H)
+        real = half > 0
+        self.register_buffer("centre", torch.where(mask, (upper + lower) / 2, torch.zeros_like(lower)))
+        self.register_buffer("cos_scale", torch.where(real, 1.0 - torch.cos(half.clamp(max=math.pi)), 1.0))
+        self.register_buffer("sin_scale", torch.where(real, torch.sin(half.clamp(max=math.pi / 2)), 1.0))
+        self.w = nn.Parameter(torch.zeros(*self.chain_shape, 3, n_feat, **factory))
+
+    @property
+    def n_features(self) -> int:
+        """(2H + 1)^n, the features per finger (a hand's padded joints' are 0)."""
+        return self.w.shape[-1]
+
+    def _check(self, q) -> torch.Tensor:
+        q = as_float_tensor("q", q)
+        check_last_dim("q", q, self.n_joints, "joint angles, rad")
+        if self.chain_shape and (q.ndim < 2 or q.shape[-2] != self.chain_shape[0]):
+            raise ValueError(f"q: expected shape (..., {self.chain_shape[0]}, {self.n_joints}) (one row per finger, "
+                             f"rad), got {tuple(q.shape)}")
+        return q.to(self.w)
+
+    def _factors(self, q: torch.Tensor, derivative: bool, fingers: torch.Tensor | None = None):
+        """Per joint (..., n, 2H + 1): (1, (1 − cos hu)/c_h, sin hu / s_h) with u = θ − (lower + upper)/2, the same
+        span as (1, cos hθ, sin hθ); c_h and s_h are each term's largest value over the joint's range, so every
+        feature is of order one there and the learner's relative ridge weighs them alike (a joint of a small range
+        has cos θ within a few per cent of 1). With ``derivative`` also their θ-derivatives; ``fingers`` picks a
+        hand's rows of the joints' centres and scales (q then holds those fingers only)."""
+        centre, cos_scale, sin_scale = self.centre, self.cos_scale, self.sin_scale
+        if fingers is not None:
+            centre, cos_scale, sin_scale = (t.index_select(0, fingers) for t in (centre, cos_scale, sin_scale))
+        hu = (q - centre)[..., None] * self.harmonics  # (..., n, H)
+        c, s = torch.cos(hu), torch.sin(hu)
+        one = torch.ones_like(hu[..., :1])
+        b = torch.cat([one, (1.0 - c) / cos_scale, s / sin_scale], dim=-1)
+        if not derivative:
+            return b, None
+        return b, torch.cat([torch.zeros_like(one), self.harmonics * s / cos_scale, self.harmonics * c / sin_scale],
+                            dim=-1)
+
+    @staticmethod
+    def _product(factors: list[torch.Tensor]) -> torch.Tensor:
+        """(..., P^n) the outer product of n (..., P) factors, the first joint's index slowest."""
+        out = factors[0]
+        for b in factors[1:]:
+            out = (out[..., :, None] * b[..., None, :]).flatten(-2)
+        return out
+
+    def _phi(self, q: torch.Tensor) -> torch.Tensor:
+        b, _ = self._factors(q, False)
+        return self._product(list(b.unbind(-2)))
+
+    def _dphi(self, q: torch.Tensor, fingers: torch.Tensor | None = None) -> torch.Tensor:
+        """(..., n, P^n): ∂φ/∂θ_m, joint m's factor replaced by its derivative."""
+        b, db = self._factors(q, True, fingers)
+        n = self.n_joints
+        eye = torch.eye(n, dtype=torch.bool, device=q.device)  # (m, j): joint j's factor in ∂φ/∂θ_m
+        stacked = torch.where(eye[:, :, None], db[..., None, :, :], b[..., None, :, :])  # (..., n, n, P)
+        return self._product(list(stacked.unbind(-2)))
+
+    def feature_mask(self) -> torch.Tensor:
+        """(*F, (2H + 1)^n) bool: True on the features a finger really has (those with the constant factor at every
+        padded joint; the others repeat them, a padded joint being held at 0)."""
+        per = 2 * self.order + 1
+        digits = torch.arange(self.n_features, device=self.w.device)
+        powers = per ** torch.arange(self.n_joints - 1, -1, -1, device=self.w.device)
+        const = (digits[:, None] // powers) % per == 0  # (X, n): joint m's factor is the constant one
+        return (const | self.joint_mask[..., None, :]).all(-1)
+
+    def features(self, q, dx) -> torch.Tensor:
+        """Regressors of x ≈ W φ(θ): (B, *F, 1, (2H + 1)^n), 0 on :meth:`feature_mask`'s padded ones; ``dx`` is the
+        constant input (B, *F, 1) of ones the learner passes for a position model."""
+        q = self._check(q)
+        return (self._phi(q) * self.feature_mask().to(q.dtype))[..., None, :]
+
+    def linear_parameters(self) -> torch.Tensor:
+        """(*F, 3, (2H + 1)^n) the coefficients, laid out as :meth:`features`."""
+        return self.w
+
+    def set_linear_parameters(self, theta: torch.Tensor) -> None:
+        """Write (*F, 3, (2H + 1)^n) solved coefficients into w."""
+        theta = as_float_tensor("theta", theta)
+        if tuple(theta.shape) != tuple(self.w.shape):
+            raise ValueError(f"theta: expected shape {tuple(self.w.shape)}, got {tuple(theta.shape)}")
+        self.w.copy_(theta)
+
+    def position(self, q) -> torch.Tensor:
+        """P(θ): (..., n) joint angles, rad → (..., 3) fingertip, metres (a hand's (..., F, W) → (..., F, 3))."""
+        q = self._check(q)
+        return (self._phi(q)[..., None, :] * self.w).sum(-1)
+
+    def forward(self, q) -> torch.Tensor:
+        """A(θ) = ∂P/∂θ = W ∂φ/∂θ: (..., n) → (..., 3, n) m/rad (a hand's (..., F, W) → (..., F, 3, W))."""
+        q = self._check(q)
+        return self.w @ self._dphi(q).mT
+
+    def fingers_forward(self, q, fingers: torch.Tensor) -> torch.Tensor:
+        """:meth:`forward` of some of a hand's fingers: ``q`` (..., F', W) the postures of fingers ``fingers`` (an
+        (F',) index into the finger axis) → (..., F', 3, W)."""
+        if not self.chain_shape:
+            raise ValueError("fingers_forward: expected a hand's model (one with a finger axis)")
+        q = as_float_tensor("q", q)
+        check_last_dim("q", q, self.n_joints, "joint angles, rad")
+        if q.ndim < 2 or q.shape[-2] != fingers.numel():
+            raise ValueError(f"q: expected shape (..., {fingers.numel()}, {self.n_joints}) (one row per finger "
+                             f"named in fingers), got {tuple(q.shape)}")
+        q = q.to(self.w)
+        return self.w.index_select(0, fingers) @ self._dphi(q, fingers).mT
+
+    def finger(self, index: int) -> FourierPositionModel:
+        """Finger ``index`` of a hand's model as its own single-finger model (a copy, its real joints only)."""
+        if not self.chain_shape:
+            raise ValueError("finger: this is a single finger's model; it has no finger axis")
+        if not (isinstance(index, int) and 0 <= index < self.chain_shape[0]):
+            raise ValueError(f"finger: expected an index in [0, {self.chain_shape[0]}), got {index!r}")
+        n = int(self.joint_mask[index].sum())
+        model = FourierPositionModel(self.lower[index, :n], self.upper[index, :n], order=self.order,
+                                     device=self.w.device, dtype=self.w.dtype)
+        with torch.no_grad():
+            keep = self.feature_mask()[index]  # the real features, in the order a finger of n joints lays them out
+            model.w.copy_(self.w[index][:, keep])
+        return model
+
+    def extra_repr(self) -> str:
+        fingers = f"n_fingers={self.chain_shape[0]}, " if self.chain_shape else ""
+        return (f"{fingers}n_joints={self.n_joints}, order={self.order}, features={self.n_features}, "
+                f"outputs=fingertip position")
+
+
+#: The models of where the fingertip is (``reach(..., internal_model=)``, a URDF run's forward model).
+POSITION_MODELS = (PositionModel, FourierPositionModel)
+#: The bases of a babbled position model (``BabbleConfig.position_basis``): PositionModel's Gaussian units, or
+#: FourierPositionModel's products of Fourier terms.
+POSITION_BASES = ("gaussian", "fourier")
+
+
+def position_model_net(basis: str, lower, upper, *, joint_mask=None, order: int = 1, device=None, **kwargs):
+    """A babbled position model: a :class:`PositionModel` (``basis`` "gaussian"; ``kwargs`` its n_basis, width,
+    generator, dtype) or a :class:`FourierPositionModel` of ``order`` ("fourier"; of ``kwargs`` only dtype)."""
+    if basis == "fourier":
+        return FourierPositionModel(lower, upper, joint_mask=joint_mask, order=order, device=device,
+                                    dtype=kwargs.get("dtype"))
+    if basis != "gaussian":
+        raise ValueError(f"basis: expected one of {', '.join(POSITION_BASES)}, got {basis!r}")
+    return PositionModel(lower, upper, joint_mask=joint_mask, device=device, **kwargs)
+
+
+def forward_model_net(kind: str, lower, upper, *, n_space: int, joint_mask=None, device=None,
+                      basis: str = "gaussian", order: int = 1, **kwargs):
+    """The network of a babbled forward model: a position model (``kind`` "position", :func:`position_model_net` of
+    ``basis`` and ``order``), else a model of displacements, a :class:`DirectNet` with one shared context field and 3
+    outputs over ``n_space`` inputs (Δx ≈ A(θ)Δu). ``lower``/``upper`` are (F, n); ``kwargs`` are
+    :class:`DirectNet`'s (n_basis, width, ...)."""
     if kind == "position":
-        return PositionModel(lower, upper, joint_mask=joint_mask, device=device, **kwargs)
+        return position_model_net(basis, lower, upper, joint_mask=joint_mask, order=order, device=device, **kwargs)
     outputs = torch.ones(lower.shape[0], 3, dtype=torch.bool, device=device)
     return DirectNet(lower, upper, joint_mask=joint_mask, n_space=n_space, output_mask=outputs, shared_context=True,
                      device=device, **kwargs)
@@ -541,6 +744,8 @@ def stack_networks(nets) -> DirectNet:
     if not nets:
         raise ValueError("nets: expected one or more networks, got none")
     first = nets[0]
+    if isinstance(first, FourierPositionModel):
+        return _stack_fourier(nets)
     layout = ("chain_shape", "n_joints", "n_outputs", "n_space", "n_basis", "shared_context", "width")
     for i, net in enumerate(nets):
         if not isinstance(net, DirectNet) or not net.chain_shape:
@@ -562,4 +767,22 @@ def stack_networks(nets) -> DirectNet:
                         width=first.width, **factory)
     for name in ("mu", "raw_sigma", "w", "z"):
         getattr(out, name).copy_(cat(name))
+    return out
+
+
+@torch.no_grad()
+def _stack_fourier(nets) -> FourierPositionModel:
+    """:func:`stack_networks` of :class:`FourierPositionModel` hands."""
+    first = nets[0]
+    for i, net in enumerate(nets):
+        if (not isinstance(net, FourierPositionModel) or not net.chain_shape
+                or (net.n_joints, net.order) != (first.n_joints, first.order)):
+            raise ValueError(f"nets[{i}]: its class or layout differs from nets[0]'s")
+
+    def cat(name):
+        return torch.cat([getattr(net, name) for net in nets])
+
+    out = FourierPositionModel(cat("lower"), cat("upper"), joint_mask=cat("joint_mask"), order=first.order,
+                               device=first.w.device, dtype=first.w.dtype)
+    out.w.copy_(cat("w"))
     return out

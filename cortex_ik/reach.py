@@ -232,9 +232,9 @@ def _check_position_model(model, want: tuple, joints: str, dtype: torch.dtype, *
     of ``joint_mask``'s real joints, if given) in ``dtype`` (and on ``device``, if given); else a one-line
     ``ValueError`` (``joints`` names the plant's joints in it). :func:`reach` and
     :func:`cortex_ik.plant_reach.reach_plant` check theirs with it."""
-    from cortex_ik.direct import PositionModel
+    from cortex_ik.direct import POSITION_MODELS
 
-    if not isinstance(model, PositionModel):
+    if not isinstance(model, POSITION_MODELS):
         raise ValueError(f"internal_model: expected a PositionModel {kind}, got {type(model).__name__}")
     got = (*model.chain_shape, model.n_joints)
     if tuple(got) != tuple(want) or (joint_mask is not None and not torch.equal(

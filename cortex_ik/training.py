@@ -31,7 +31,14 @@ import torch
 from cortex_ik import protocol
 from cortex_ik._validate import check_bool, check_int, check_positive
 from cortex_ik.babbling import LEARNERS, Babbler, LeastSquaresLearner, intra_op_threads, make_learner
-from cortex_ik.direct import DirectNet, PositionModel, forward_model_net, stack_networks
+from cortex_ik.direct import (
+    POSITION_BASES,
+    POSITION_MODELS,
+    DirectNet,
+    forward_model_net,
+    position_model_net,
+    stack_networks,
+)
 from cortex_ik.hand import Hand
 from cortex_ik.kinematics import DEFAULT_URDF, RobotModel
 from cortex_ik.reach import REACHED_TOL_MM, DirectController, ReachSettings, blind_errors, reach_errors
@@ -118,6 +125,13 @@ class BabbleConfig:
     # measured at the end of the run. None: on for a command plant (off in configs saved before this field). A URDF
     # run's forward model is such a model already, so True is refused there.
     position_model: bool | None = None
+    # The basis of the position model x ≈ P(θ) (a URDF run's forward model, a command plant's position model):
+    # "gaussian", a PositionModel of forward_basis units (the network of equations (3)-(4)), or "fourier", a
+    # FourierPositionModel of every product of (1, cos hθ_m, sin hθ_m), h ≤ fourier_order, over the joints: exact
+    # for a chain of revolute joints, (2·fourier_order + 1)^n features a finger (docs/hands.md, "The position
+    # model's basis"). Configs saved before these fields: "gaussian".
+    position_basis: str = "gaussian"
+    fourier_order: int = 1
 
     def resolved(self, n_fingers: int) -> BabbleConfig:
         """This config with the defaults that depend on the plant filled in (``n_fingers``: the tips trained)."""
@@ -155,6 +169,15 @@ class BabbleConfig:
             raise ValueError("position_model: a URDF run's forward model is a position model already (forward_kind "
                              "'position'); position_model is for command plants")
         check_bool("shared_context", self.shared_context)
+        if self.position_basis not in POSITION_BASES:
+            raise ValueError(f"position_basis: expected one of {', '.join(POSITION_BASES)}, "
+                             f"got {self.position_basis!r}")
+        check_int("fourier_order", self.fourier_order)
+        if self.position_basis == "fourier" and (
+                (self.plant == "urdf" and self.forward_kind == "displacement")
+                or (self.plant != "urdf" and self.position_model is False)):
+            raise ValueError("position_basis: 'fourier' is the basis of a position model, and this run babbles none "
+                             "(a URDF run's needs forward_kind 'position', a command plant's position_model)")
         for name in ("urdf", "device"):
             if not isinstance(getattr(self, name), str) or not getattr(self, name):
                 raise ValueError(f"{name}: expected a non-empty string, got {getattr(self, name)!r}")
@@ -227,6 +250,7 @@ class BabbleConfig:
         data.setdefault("forward_kind", "displacement")
         data.setdefault("position_model", False)  # saved before it existed: no position model was babbled
         data.setdefault("eval_batch", 1)  # saved before it existed: each evaluation at its own point
+        data.setdefault("position_basis", "gaussian")  # saved before it existed: the Gaussian units
         cfg = cls(**data)
         cfg.validate()
         return cfg
@@ -569,7 +593,7 @@ class Trainer:
         self.forward_net = forward_model_net(cfg.forward_kind, lower, upper, n_space=n_commands, joint_mask=mask,
                                              n_basis=cfg.forward_basis or cfg.n_basis, width=cfg.width,
                                              generator=torch.Generator().manual_seed(cfg.seed + 1), device=device,
-                                             dtype=dtype)
+                                             dtype=dtype, basis=cfg.position_basis, order=cfg.fourier_order)
         self.forward_learner = LeastSquaresLearner(self.forward_net, ridge=cfg.forward_ridge)
 
     def _init_plant(self, device, dtype) -> None:
@@ -596,10 +620,10 @@ class Trainer:
             self._init_forward(self.plant.proprio_lower, self.plant.proprio_upper, self.plant.proprio_mask,
                                self.plant.command_mask.shape[-1], device, dtype)
         if cfg.position_model:  # where the fingertips are over the sensed joints, with its own generator
-            self.position_net = PositionModel(self.plant.proprio_lower, self.plant.proprio_upper,
-                                              joint_mask=self.plant.proprio_mask, n_basis=cfg.n_basis,
-                                              width=cfg.width, generator=torch.Generator().manual_seed(cfg.seed + 2),
-                                              device=device, dtype=dtype)
+            self.position_net = position_model_net(
+                cfg.position_basis, self.plant.proprio_lower, self.plant.proprio_upper,
+                joint_mask=self.plant.proprio_mask, order=cfg.fourier_order, n_basis=cfg.n_basis, width=cfg.width,
+                generator=torch.Generator().manual_seed(cfg.seed + 2), device=device, dtype=dtype)
             self.position_learner = LeastSquaresLearner(self.position_net, ridge=POSITION_RIDGE[cfg.dtype])
         self.evaluator = PlantEvaluator(self.plant, after_s=cfg.after_s)
         self._init_schedule()
@@ -751,7 +775,7 @@ class Trainer:
             q, dq, dx = self.babbler.cycle()
         with self._timed("learning_s"):
             loss = self.learner.step(q, dq, dx, solve=solve)
-            if isinstance(self.forward_net, PositionModel):  # where the fingertip is seen: x ≈ P(θ) after the move
+            if isinstance(self.forward_net, POSITION_MODELS):  # where the fingertip is seen: x ≈ P(θ) after the move
                 q_seen, x_seen = self.babbler.q, self.babbler.x
                 self.forward_learner.step(q_seen, x_seen, torch.ones_like(x_seen[..., :1]), solve=False)
             elif self.forward_learner is not None:  # the same movements, the other way round: Δx ≈ A(θ)Δu
@@ -820,7 +844,7 @@ class Trainer:
                            (("forward", inverse), ("corrected", CorrectedController(self.net, self.forward_net))))
             for prefix, res in results:
                 rec.update({f"{prefix}_{k}": res[k] for k in keys if k in res})
-            if isinstance(self.forward_net, PositionModel):  # and without vision: the loop closed on P alone (not
+            if isinstance(self.forward_net, POSITION_MODELS):  # and without vision: the loop closed on P alone (not
                 # for the corrected map too, whose loop ends at P's own error as A's inverse's does: eval/starts.py)
                 rec["forward_blind_error_mm"] = self.evaluator.blind_errors(inverse, self.forward_net)
         if self.position_learner is not None and self.movements >= cfg.movements:

@@ -78,7 +78,7 @@ from cortex_ik.checkpoint import (  # noqa: E402
     plant_kind,
 )
 from cortex_ik.controllers import CorrectedController, ForwardModelController  # noqa: E402
-from cortex_ik.direct import PositionModel  # noqa: E402
+from cortex_ik.direct import POSITION_MODELS  # noqa: E402
 from cortex_ik.hand import Hand  # noqa: E402
 from cortex_ik.kinematics import DEFAULT_URDF, RobotModel  # noqa: E402
 from cortex_ik.reach import DirectController, DLSController, PinvController, reach  # noqa: E402
@@ -300,7 +300,7 @@ def main(argv: list[str] | None = None) -> int:
     model = None
     if args.no_vision:
         model = hand_forward_net(ckpt, hand) if ckpt is not None else None
-        if not isinstance(model, PositionModel):
+        if not isinstance(model, POSITION_MODELS):
             raise ValueError("--no-vision: needs a checkpoint whose run babbled a position model (every URDF run's "
                              "forward model since --forward-kind position; a one-finger run with --forward-model)")
         _no_vision_alone(perturbations)

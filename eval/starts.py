@@ -70,7 +70,7 @@ def measure(path: Path, n_random: int, seed: int, limit_method: str | None = Non
     from cortex_ik import protocol
     from cortex_ik.checkpoint import hand_and_net, hand_forward_net, limit_plan, plant_kind
     from cortex_ik.controllers import CorrectedController, ForwardModelController
-    from cortex_ik.direct import PositionModel
+    from cortex_ik.direct import POSITION_MODELS
     from cortex_ik.reach import DirectController, PinvController, reach
     from cortex_ik.training import Evaluator
 
@@ -88,7 +88,7 @@ def measure(path: Path, n_random: int, seed: int, limit_method: str | None = Non
         controllers += [("G+A", DirectController(net, fnet)), ("forward", ForwardModelController(fnet)),
                         ("corrected", CorrectedController(net, fnet))]
     controllers.append(("pinv", PinvController(hand)))
-    if no_vision and not isinstance(fnet, PositionModel):
+    if no_vision and not isinstance(fnet, POSITION_MODELS):
         raise ValueError(f"--no-vision: {str(path)!r} has no position model to close the loop on (every URDF hand run "
                          "babbles one; a finger run with --forward-model)")
     count = within_key(tol_mm)
@@ -124,7 +124,7 @@ def measure(path: Path, n_random: int, seed: int, limit_method: str | None = Non
             open_loop = reach(hand, ctrl, evaluator.targets, q0, open_loop=True, limit_method=limit_method,
                               scale_damping=scale_damping).error_mm.mean(0)  # (F,)
             blind = None
-            if isinstance(fnet, PositionModel):
+            if isinstance(fnet, POSITION_MODELS):
                 blind = reach(hand, ctrl, evaluator.targets, q0, limit_method=limit_method, internal_model=fnet,
                               scale_damping=scale_damping).error_mm.mean(0)  # (F,)
         from_g = None

@@ -31,6 +31,7 @@ from cortex_ik import protocol  # noqa: E402
 from cortex_ik._validate import EXIT_DIVERGED, ArgumentParser, run_cli  # noqa: E402
 from cortex_ik.babbling import LEARNERS  # noqa: E402
 from cortex_ik.checkpoint import CheckpointWriter, load_checkpoint, resume_files, write_json  # noqa: E402
+from cortex_ik.direct import POSITION_BASES  # noqa: E402
 from cortex_ik.kinematics import DEFAULT_URDF, RobotModel  # noqa: E402
 from cortex_ik.limits import METHODS as LIMIT_METHODS  # noqa: E402
 from cortex_ik.training import (  # noqa: E402
@@ -53,7 +54,7 @@ RUN_OPTIONS = ("--seed", "--movements", "--batch", "--learner", "--lr", "--switc
                "--eval-points", "--eval-batch", "--device", "--dtype", "--urdf", "--tip", "--base", "--start",
                "--checkpoint-every", "--mjcf", "--plant", "--hold", "--forward-model", "--no-forward-model",
                "--limit-method", "--limit-model", "--forward-basis", "--forward-ridge", "--forward-kind",
-               "--position-model", "--no-position-model")
+               "--position-model", "--no-position-model", "--position-basis", "--fourier-order")
 
 
 def build_parser() -> ArgumentParser:
@@ -107,6 +108,13 @@ def build_parser() -> ArgumentParser:
                         f"position model, {POSITION_RIDGE['float32']:g} in float32; G's ridge, {d.ridge:g}, for a "
                         "displacement model, where docs/hands.md measures 1e-4: a better open loop, a worse closed "
                         "loop from random starts)")
+    p.add_argument("--position-basis", choices=POSITION_BASES, default=d.position_basis,
+                   help="the position model's basis (a URDF run's forward model, a command plant's position model): "
+                        "Gaussian units, as G's network, or products of Fourier terms in the joints, exact for "
+                        "revolute chains (docs/hands.md, \"The position model's basis\")")
+    p.add_argument("--fourier-order", type=int, default=d.fourier_order, metavar="H",
+                   help="with --position-basis fourier, the highest harmonic per joint: (2H+1)^n features a finger "
+                        "(1 for revolute joints; a mimic joint turning m times its driver needs about m)")
     p.add_argument("--hold", type=float, default=d.hold_s, metavar="S",
                    help="command plants: seconds each babbling command is held")
     p.add_argument("--forward-kind", choices=FORWARD_KINDS, default=None,
@@ -207,6 +215,7 @@ def _prepare(args, argv: list[str]) -> tuple[Trainer, Path, dict | None]:
         model=None if model is None else str(Path(model).resolve()), hold_s=args.hold, forward_model=args.forward_model,
         limit_method=args.limit_method, limit_model=args.limit_model, forward_basis=args.forward_basis,
         forward_ridge=args.forward_ridge, forward_kind=args.forward_kind, position_model=args.position_model,
+        position_basis=args.position_basis, fourier_order=args.fourier_order,
     )
     out = args.out or Path("runs") / time.strftime("%Y%m%d-%H%M%S")
     if out.exists() and not out.is_dir():
