@@ -168,6 +168,11 @@ class Hand(nn.Module):
 
     # ------------------------------------------------------------------------------------------ shapes
     @property
+    def has_mimics(self) -> bool:
+        """Whether some finger's chain has a mimic joint (a path joint that follows its driver)."""
+        return any(f.source_geometry[2] is not None for f in self.fingers)
+
+    @property
     def n_fingers(self) -> int:
         """F, the number of tips."""
         return len(self.tips)

@@ -129,18 +129,25 @@ class BabbleConfig:
     # "gaussian", a PositionModel of forward_basis units (the network of equations (3)-(4)), or "fourier", a
     # FourierPositionModel of every product of (1, cos hθ_m, sin hθ_m), h ≤ fourier_order, over the joints: exact
     # for a chain of revolute joints, (2·fourier_order + 1)^n features a finger (docs/hands.md, "The position
-    # model's basis"). Configs saved before these fields: "gaussian".
-    position_basis: str = "gaussian"
+    # model's basis"). None: "fourier" on a URDF hand without mimic joints (a mimic turning with its driver needs
+    # higher harmonics, which the Gaussian units do without) unless forward_basis asks for Gaussian units, else
+    # "gaussian". Configs saved before these fields: "gaussian".
+    position_basis: str | None = None
     fourier_order: int = 1
 
-    def resolved(self, n_fingers: int) -> BabbleConfig:
-        """This config with the defaults that depend on the plant filled in (``n_fingers``: the tips trained)."""
+    def resolved(self, n_fingers: int, *, mimic: bool = False) -> BabbleConfig:
+        """This config with the defaults that depend on the plant filled in (``n_fingers``: the tips trained;
+        ``mimic``: whether some finger's chain has a mimic joint)."""
         hand = self.plant == "urdf" and n_fingers > 1
         method = self.limit_method or ("replan" if hand else "project")
         model = self.limit_model or ("forward" if hand and self.forward_model is not False else "map")
         kind = self.forward_kind or ("position" if self.plant == "urdf" else "displacement")
+        position_basis = self.position_basis or (
+            "fourier" if self.plant == "urdf" and kind == "position" and not mimic and self.forward_basis is None
+            else "gaussian")  # --forward-basis K asks for K Gaussian units
         basis = self.forward_basis
-        if basis is None and (self.forward_model or model == "forward"):
+        fourier = self.plant == "urdf" and kind == "position" and position_basis == "fourier"  # no Gaussian units
+        if basis is None and not fourier and (self.forward_model or model == "forward"):
             # a position model of n_basis units is cheaper to babble than a displacement model of 16
             basis = self.n_basis if self.forward_model or kind == "position" else FORWARD_PLAN_BASIS
         forward_ridge = self.forward_ridge
@@ -148,7 +155,7 @@ class BabbleConfig:
             forward_ridge = POSITION_RIDGE[self.dtype] if kind == "position" else self.ridge
         position = self.position_model if self.position_model is not None else self.plant != "urdf"
         return replace(self, limit_method=method, limit_model=model, forward_basis=basis, forward_ridge=forward_ridge,
-                       forward_kind=kind, position_model=position)
+                       forward_kind=kind, position_model=position, position_basis=position_basis)
 
     def validate(self) -> None:
         """Raise ``ValueError`` naming the first field that is out of range."""
@@ -169,10 +176,14 @@ class BabbleConfig:
             raise ValueError("position_model: a URDF run's forward model is a position model already (forward_kind "
                              "'position'); position_model is for command plants")
         check_bool("shared_context", self.shared_context)
-        if self.position_basis not in POSITION_BASES:
+        if self.position_basis is not None and self.position_basis not in POSITION_BASES:
             raise ValueError(f"position_basis: expected one of {', '.join(POSITION_BASES)}, "
                              f"got {self.position_basis!r}")
         check_int("fourier_order", self.fourier_order)
+        if (self.position_basis == "fourier" and self.plant == "urdf" and self.forward_kind != "displacement"
+                and self.forward_basis is not None):
+            raise ValueError("forward_basis: the Fourier position model has no Gaussian units; drop forward_basis or "
+                             "use position_basis 'gaussian'")
         if self.position_basis == "fourier" and (
                 (self.plant == "urdf" and self.forward_kind == "displacement")
                 or (self.plant != "urdf" and self.position_model is False)):
@@ -559,7 +570,7 @@ class Trainer:
             return
         model = RobotModel(Path(cfg.urdf))
         self.hand = Hand(model.path, cfg.tips, base=cfg.base, model=model, device=device, dtype=dtype)
-        self.config = cfg = cfg.resolved(self.hand.n_fingers)
+        self.config = cfg = cfg.resolved(self.hand.n_fingers, mimic=self.hand.has_mimics)
         self.q0 = protocol.start_from_names(self.hand, cfg.start, name="start")  # (F, W)
         self.plant = None
         self.forward_net = self.forward_learner = None

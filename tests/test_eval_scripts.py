@@ -387,3 +387,35 @@ def test_starts_without_vision_counts_the_true_fingertips_at_its_tolerance(tmp_p
     assert starts.run_cli(starts.main, "starts.py", ["--checkpoint", str(tmp_path / "finger.pt"), "--random", "0",
                                                      "--no-vision"]) == 2
     assert "has no position model to close the loop on" in capsys.readouterr().err  # a finger run babbles none
+
+
+def test_position_error_measures_each_basis_over_the_joint_box(tmp_path, capsys):
+    """eval/position_error.py: the Fourier model of a revolute hand is within a micrometre everywhere, the Gaussian
+    one of the same babbling millimetres off at the edges; a finger run without a position model is one line."""
+    script = load_eval("position_error")
+    paths = []
+    for basis in ("fourier", "gaussian"):
+        trainer = Trainer(BabbleConfig(urdf=str(REPO / "robots" / "shadow_hand.urdf"), tips=("rh_fftip", "rh_thtip"),
+                                       movements=1000, eval_points=1, probe_size=16, n_basis=8,
+                                       position_basis=basis))
+        trainer.run()
+        paths.append(tmp_path / f"{basis}.pt")
+        save_checkpoint(paths[-1], trainer)
+    out = tmp_path / "p.json"
+    assert script.main(["--checkpoint", str(paths[0]), "--checkpoint", str(paths[1]), "--samples", "2000",
+                        "--json", str(out)]) == 0
+    fourier, gaussian = json.loads(out.read_text())
+    assert (fourier["basis"], gaussian["basis"]) == ("fourier", "gaussian")
+    assert fourier["features_per_finger"] == 3 ** 5 and gaussian["features_per_finger"] == 8 * 6
+    for tip in ("rh_fftip", "rh_thtip"):
+        f, g = fourier["fingers"][tip], gaussian["fingers"][tip]
+        assert f["max_mm"] < 0.01 and f["mean_mm"] <= f["p95_mm"] <= f["max_mm"]
+        assert g["edge_mean_mm"] > g["mean_mm"] > 100 * f["mean_mm"] and g["edge_samples"] > 0
+    assert "over the joint box" in capsys.readouterr().out
+    finger = Trainer(BabbleConfig(movements=200, eval_points=1, probe_size=16, n_basis=8))
+    finger.run()
+    save_checkpoint(tmp_path / "finger.pt", finger)
+    assert script.run_cli(script.main, "position_error.py", ["--checkpoint", str(tmp_path / "finger.pt")]) == 2
+    assert "has no position model" in capsys.readouterr().err
+    assert script.run_cli(script.main, "position_error.py", ["--checkpoint", str(paths[0]), "--samples", "0"]) == 2
+    assert "--samples: expected an integer >= 1" in capsys.readouterr().err

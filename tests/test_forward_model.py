@@ -120,26 +120,32 @@ def test_a_hand_plans_with_a_position_model_by_default_and_a_finger_as_the_paper
     these fields resumes as it was trained."""
     from dataclasses import asdict
 
-    from cortex_ik.direct import PositionModel
+    from cortex_ik.direct import FourierPositionModel, PositionModel
     from cortex_ik.training import FORWARD_PLAN_BASIS
 
     hand = Trainer(BabbleConfig(urdf="robots/shadow_hand.urdf", movements=100, eval_points=1, n_basis=8,
                                 probe_size=8))
     cfg = hand.config
-    assert (cfg.limit_method, cfg.limit_model, cfg.forward_basis, cfg.forward_kind) == ("replan", "forward", 8,
-                                                                                      "position")
-    assert isinstance(hand.forward_net, PositionModel) and hand.forward_net.n_basis == 8
+    assert (cfg.limit_method, cfg.limit_model, cfg.forward_basis, cfg.forward_kind, cfg.position_basis) == (
+        "replan", "forward", None, "position", "fourier")  # the Shadow hand has no mimic joints
+    assert isinstance(hand.forward_net, FourierPositionModel)
     assert hand.evaluator.settings.limit_method == "replan"
+    gaussian = Trainer(BabbleConfig(urdf="robots/shadow_hand.urdf", movements=100, eval_points=1, n_basis=8,
+                                    probe_size=8, position_basis="gaussian"))
+    assert gaussian.config.forward_basis == 8  # --n-basis units
+    assert isinstance(gaussian.forward_net, PositionModel) and gaussian.forward_net.n_basis == 8
     small = BabbleConfig(urdf="robots/shadow_hand.urdf", n_basis=8, forward_kind="displacement").resolved(5)
     assert small.forward_basis == FORWARD_PLAN_BASIS
     finger = Trainer(BabbleConfig(movements=100, eval_points=1, n_basis=8, probe_size=8)).config
     assert (finger.limit_method, finger.limit_model, finger.forward_basis) == ("project", "map", None)
-    measured = BabbleConfig(urdf="robots/shadow_hand.urdf", n_basis=8, forward_model=True).resolved(5)
+    measured = BabbleConfig(urdf="robots/shadow_hand.urdf", n_basis=8, forward_model=True,
+                            position_basis="gaussian").resolved(5)
     assert (measured.limit_model, measured.forward_basis) == ("forward", 8)
     off = BabbleConfig(urdf="robots/shadow_hand.urdf", forward_model=False).resolved(5)
     assert (off.limit_method, off.limit_model, off.forward_basis) == ("replan", "map", None)
     old = {k: v for k, v in asdict(cfg).items()
-           if k not in ("limit_method", "limit_model", "forward_basis", "forward_ridge", "forward_kind")}
+           if k not in ("limit_method", "limit_model", "forward_basis", "forward_ridge", "forward_kind",
+                        "position_basis", "fourier_order")}
     restored = BabbleConfig.from_dict(old)
     assert (restored.limit_method, restored.limit_model) == ("project", "map")
     assert restored.forward_ridge == restored.ridge  # its forward model was babbled with G's ridge

@@ -103,7 +103,7 @@ def _config(**kw) -> BabbleConfig:
 
 def test_a_run_babbles_it_measures_it_and_checkpoints_it_without_touching_g(tmp_path):
     fourier = Trainer(_config(position_basis="fourier"))
-    gaussian = Trainer(_config())
+    gaussian = Trainer(_config(position_basis="gaussian"))
     assert isinstance(fourier.forward_net, FourierPositionModel) and isinstance(gaussian.forward_net, PositionModel)
     assert fourier.forward_net.n_features == 3 ** 5  # the widest finger's five joints
     fourier.run()
@@ -156,3 +156,17 @@ def test_bad_values_are_one_line_errors():
     model = FourierPositionModel(hand.lower, hand.upper, joint_mask=hand.joint_mask, dtype=F64)
     with pytest.raises(ValueError, match=r"^q: expected shape \(\.\.\., 5, 5\)"):
         model(torch.zeros(3, 5))
+
+
+def test_the_default_basis_is_fourier_on_a_revolute_hand_and_gaussian_where_it_cannot_be_exact():
+    assert BabbleConfig().resolved(5).position_basis == "fourier"
+    assert BabbleConfig().resolved(5, mimic=True).position_basis == "gaussian"  # a mimic needs higher harmonics
+    assert BabbleConfig(forward_basis=32).resolved(5).position_basis == "gaussian"  # K Gaussian units asked for
+    assert BabbleConfig(forward_kind="displacement").resolved(5).position_basis == "gaussian"
+    command = BabbleConfig(plant="user", model="examples/user_plant_finger.py").resolved(1)
+    assert command.position_basis == "gaussian"  # a user's plant: its sensed joints may be anything
+    with pytest.raises(ValueError, match="^forward_basis: the Fourier position model has no Gaussian units"):
+        BabbleConfig(position_basis="fourier", forward_basis=32).validate()
+    inspire = Trainer(BabbleConfig(urdf="robots/makers/inspire_right.urdf", tips=("thumb_tip", "index_tip"),
+                                   movements=200, eval_points=1, probe_size=16, n_basis=8))
+    assert isinstance(inspire.forward_net, PositionModel) and inspire.config.position_basis == "gaussian"

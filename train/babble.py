@@ -111,7 +111,8 @@ def build_parser() -> ArgumentParser:
     p.add_argument("--position-basis", choices=POSITION_BASES, default=d.position_basis,
                    help="the position model's basis (a URDF run's forward model, a command plant's position model): "
                         "Gaussian units, as G's network, or products of Fourier terms in the joints, exact for "
-                        "revolute chains (docs/hands.md, \"The position model's basis\")")
+                        "revolute chains (docs/hands.md, \"The position model's basis\"); default: fourier on a URDF "
+                        "hand without mimic joints, gaussian otherwise")
     p.add_argument("--fourier-order", type=int, default=d.fourier_order, metavar="H",
                    help="with --position-basis fourier, the highest harmonic per joint: (2H+1)^n features a finger "
                         "(1 for revolute joints; a mimic joint turning m times its driver needs about m)")
