@@ -286,6 +286,9 @@ class MujocoPlant:
 
         owner, on_chain, proprio_ids = _chains(mujoco, m, self.tips, tip_bodies, base_id)
         self.proprio_names = [m.joint(j).name for j in proprio_ids]
+        # every sensed joint a hinge: the fingertips are then sums of products of cos and sin of the sensed angles,
+        # which a Fourier position model learns exactly (cortex_ik.training.BabbleConfig.position_basis)
+        self.proprio_revolute = all(int(m.jnt_type[j]) == int(mujoco.mjtJoint.mjJNT_HINGE) for j in proprio_ids)
         self.proprio_finger = np.asarray([owner[j] for j in proprio_ids], dtype=np.int64)
         commands = _commands(mujoco, m, self.tips, moves, owner, on_chain, self.actuator_names)
         if not commands:

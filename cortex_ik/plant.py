@@ -143,6 +143,9 @@ class Plant:
         self.command_lower = self.pack_commands(self._t(lower))
         self.command_upper = self.pack_commands(self._t(upper))
         self.start = self.pack_commands(self._t(start))
+        # whether every sensed joint is revolute (a plant that says so, as MujocoPlant does; a user's plant is not
+        # assumed to be): the default position model's basis reads it
+        self.proprio_revolute = getattr(raw, "proprio_revolute", False) is True
         plo, phi = getattr(raw, "proprio_lower", None), getattr(raw, "proprio_upper", None)
         if plo is not None and phi is not None:
             self.set_proprio_range(_vector(plo, p, "proprio_lower"), _vector(phi, p, "proprio_upper"))

@@ -130,21 +130,23 @@ class BabbleConfig:
     # FourierPositionModel of every product of (1, cos hθ_m, sin hθ_m), h ≤ fourier_order, over the joints: exact
     # for a chain of revolute joints, (2·fourier_order + 1)^n features a finger (docs/hands.md, "The position
     # model's basis"). None: "fourier" on a URDF hand without mimic joints (a mimic turning with its driver needs
-    # higher harmonics, which the Gaussian units do without) unless forward_basis asks for Gaussian units, else
-    # "gaussian". Configs saved before these fields: "gaussian".
+    # higher harmonics, which the Gaussian units do without) unless forward_basis asks for Gaussian units, and on a
+    # command plant whose sensed joints are all hinges (a MuJoCo model's); else "gaussian" (a user's plant).
+    # Configs saved before these fields: "gaussian".
     position_basis: str | None = None
     fourier_order: int = 1
 
-    def resolved(self, n_fingers: int, *, mimic: bool = False) -> BabbleConfig:
+    def resolved(self, n_fingers: int, *, mimic: bool = False, revolute: bool = False) -> BabbleConfig:
         """This config with the defaults that depend on the plant filled in (``n_fingers``: the tips trained;
-        ``mimic``: whether some finger's chain has a mimic joint)."""
+        ``mimic``: whether some finger's chain has a mimic joint; ``revolute``: whether a command plant's sensed
+        joints are all revolute)."""
         hand = self.plant == "urdf" and n_fingers > 1
         method = self.limit_method or ("replan" if hand else "project")
         model = self.limit_model or ("forward" if hand and self.forward_model is not False else "map")
         kind = self.forward_kind or ("position" if self.plant == "urdf" else "displacement")
-        position_basis = self.position_basis or (
-            "fourier" if self.plant == "urdf" and kind == "position" and not mimic and self.forward_basis is None
-            else "gaussian")  # --forward-basis K asks for K Gaussian units
+        exact = (self.plant == "urdf" and kind == "position" and not mimic and self.forward_basis is None  # K units
+                 or self.plant != "urdf" and revolute)  # asked for, on a hand
+        position_basis = self.position_basis or ("fourier" if exact else "gaussian")
         basis = self.forward_basis
         fourier = self.plant == "urdf" and kind == "position" and position_basis == "fourier"  # no Gaussian units
         if basis is None and not fourier and (self.forward_model or model == "forward"):
@@ -612,9 +614,11 @@ class Trainer:
         from cortex_ik.babbling import PlantBabbler
         from cortex_ik.plant import make_plant
 
-        self.config = cfg = self.config.resolved(1)  # a command plant keeps the paper's plan (or what was asked)
+        cfg = self.config
         self.plant = make_plant(cfg.plant, cfg.model, cfg.batch, tips=cfg.tips, base=cfg.base, start=cfg.start,
                                 dtype=dtype, device=device)
+        # a command plant keeps the paper's plan (or what was asked)
+        self.config = cfg = cfg.resolved(1, revolute=self.plant.proprio_revolute)
         self.hand = self.plant
         self.forward_net = self.forward_learner = None
         self.position_net = self.position_learner = None

@@ -170,3 +170,17 @@ def test_the_default_basis_is_fourier_on_a_revolute_hand_and_gaussian_where_it_c
     inspire = Trainer(BabbleConfig(urdf="robots/makers/inspire_right.urdf", tips=("thumb_tip", "index_tip"),
                                    movements=200, eval_points=1, probe_size=16, n_basis=8))
     assert isinstance(inspire.forward_net, PositionModel) and inspire.config.position_basis == "gaussian"
+
+
+def test_a_mujoco_plant_of_hinges_babbles_a_fourier_position_model_and_a_users_plant_a_gaussian_one():
+    assert BabbleConfig(plant="mujoco", model="robots/shadow_hand.xml").resolved(1, revolute=True).position_basis \
+        == "fourier"
+    assert BabbleConfig(plant="mujoco", model="robots/shadow_hand.xml").resolved(1).position_basis == "gaussian"
+    pytest.importorskip("mujoco")
+    trainer = Trainer(BabbleConfig(plant="mujoco", model="robots/shadow_hand.xml", movements=200, eval_points=1,
+                                   batch=10, n_basis=8, probe_size=16))
+    assert trainer.plant.proprio_revolute and trainer.config.position_basis == "fourier"
+    assert isinstance(trainer.position_net, FourierPositionModel)
+    user = Trainer(BabbleConfig(plant="user", model="examples/user_plant_finger.py", movements=200, eval_points=1,
+                                batch=10, n_basis=8, probe_size=16))
+    assert not user.plant.proprio_revolute and isinstance(user.position_net, PositionModel)
