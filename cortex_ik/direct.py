@@ -30,6 +30,27 @@ def _inv_softplus(y: torch.Tensor) -> torch.Tensor:
     return y + torch.log(-torch.expm1(-y))
 
 
+def _joint_box(lower, upper, joint_mask, factory: dict) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """Checked (n,) or (F, W) joint limits and their (default all-True) mask of real joints, for a network's box."""
+    lower = as_float_tensor("lower", lower).to(**factory)
+    upper = as_float_tensor("upper", upper).to(**factory)
+    if lower.ndim == 0 or lower.ndim > 2:
+        lower, upper = lower.reshape(-1), upper.reshape(-1)
+    check_finite("lower", lower)
+    check_finite("upper", upper)
+    if joint_mask is None:
+        mask = torch.ones(lower.shape, dtype=torch.bool, device=lower.device)
+    else:
+        mask = torch.as_tensor(joint_mask, device=lower.device)
+        if mask.dtype != torch.bool or mask.shape != lower.shape:
+            raise ValueError(f"joint_mask: expected a bool tensor of shape {tuple(lower.shape)}, "
+                             f"got {mask.dtype} {tuple(mask.shape)}")
+    if (lower.numel() == 0 or lower.shape != upper.shape or not bool((upper > lower)[mask].all())
+            or not bool(mask.any(-1).all())):
+        raise ValueError(f"lower, upper: expected equal shapes with upper > lower, got {lower} and {upper}")
+    return lower, upper, mask
+
+
 class DirectNet(nn.Module):
     """Radial-basis network G(θ): (..., n) joint angles → (..., n, 3) joint rotation per unit displacement.
 
@@ -87,22 +108,7 @@ class DirectNet(nn.Module):
     ):
         super().__init__()
         factory = {"device": device, "dtype": dtype or torch.get_default_dtype()}
-        lower = as_float_tensor("lower", lower).to(**factory)
-        upper = as_float_tensor("upper", upper).to(**factory)
-        if lower.ndim == 0 or lower.ndim > 2:
-            lower, upper = lower.reshape(-1), upper.reshape(-1)
-        check_finite("lower", lower)
-        check_finite("upper", upper)
-        if joint_mask is None:
-            mask = torch.ones(lower.shape, dtype=torch.bool, device=lower.device)
-        else:
-            mask = torch.as_tensor(joint_mask, device=lower.device)
-            if mask.dtype != torch.bool or mask.shape != lower.shape:
-                raise ValueError(f"joint_mask: expected a bool tensor of shape {tuple(lower.shape)}, "
-                                 f"got {mask.dtype} {tuple(mask.shape)}")
-        if (lower.numel() == 0 or lower.shape != upper.shape or not bool((upper > lower)[mask].all())
-                or not bool(mask.any(-1).all())):
-            raise ValueError(f"lower, upper: expected equal shapes with upper > lower, got {lower} and {upper}")
+        lower, upper, mask = _joint_box(lower, upper, joint_mask, factory)
         if output_mask is None:
             out_mask = mask
         else:
@@ -520,7 +526,8 @@ class PositionModel(DirectNet):
 class FourierPositionModel(nn.Module):
     """A forward model of where the fingertip is, x(θ) ≈ P(θ) = W φ(θ), over a product of Fourier terms in the joints.
 
-    φ(θ) is every product, one factor per joint, of (1, cos hθ_m, sin hθ_m), h = 1 … H (``order``): (2H + 1)^n
+    φ(θ) is every product, one factor per joint, of (1, cos hθ_m, sin hθ_m), h = 1 … H (``order``), each term taken
+    about the middle of the joint's range and scaled to order one over it (:meth:`_factors`; the same span): (2H + 1)^n
     features per finger (81 for four joints and H = 1, 243 for five). The fingertip of a chain of revolute joints is
     exactly such a sum with H = 1 (each joint's rotation enters its link's pose through cos θ_m and sin θ_m once),
     whatever the links' lengths and axes, so babbling learns it to the ridge's bias over the whole joint box, the
@@ -546,20 +553,7 @@ class FourierPositionModel(nn.Module):
     def __init__(self, lower, upper, *, joint_mask=None, order: int = 1, device=None, dtype=None):
         super().__init__()
         factory = {"device": device, "dtype": dtype or torch.get_default_dtype()}
-        lower = as_float_tensor("lower", lower).to(**factory)
-        upper = as_float_tensor("upper", upper).to(**factory)
-        if lower.ndim == 0 or lower.ndim > 2:
-            lower, upper = lower.reshape(-1), upper.reshape(-1)
-        check_finite("lower", lower)
-        check_finite("upper", upper)
-        mask = (torch.ones(lower.shape, dtype=torch.bool, device=lower.device) if joint_mask is None
-                else torch.as_tensor(joint_mask, device=lower.device))
-        if mask.dtype != torch.bool or mask.shape != lower.shape:
-            raise ValueError(f"joint_mask: expected a bool tensor of shape {tuple(lower.shape)}, "
-                             f"got {mask.dtype} {tuple(mask.shape)}")
-        if (lower.numel() == 0 or lower.shape != upper.shape or not bool((upper > lower)[mask].all())
-                or not bool(mask.any(-1).all())):
-            raise ValueError(f"lower, upper: expected equal shapes with upper > lower, got {lower} and {upper}")
+        lower, upper, mask = _joint_box(lower, upper, joint_mask, factory)
         check_int("order", order)
         n = lower.shape[-1]
         n_feat = (2 * order + 1) ** n

@@ -144,8 +144,10 @@ class BabbleConfig:
         method = self.limit_method or ("replan" if hand else "project")
         model = self.limit_model or ("forward" if hand and self.forward_model is not False else "map")
         kind = self.forward_kind or ("position" if self.plant == "urdf" else "displacement")
-        exact = (self.plant == "urdf" and kind == "position" and not mimic and self.forward_basis is None  # K units
-                 or self.plant != "urdf" and revolute)  # asked for, on a hand
+        # the Fourier basis where it is exact: a URDF hand's position model without mimic joints (and without K
+        # Gaussian units asked for), a command plant's whose sensed joints are all revolute
+        exact = ((self.plant == "urdf" and kind == "position" and not mimic and self.forward_basis is None)
+                 or (self.plant != "urdf" and revolute))
         position_basis = self.position_basis or ("fourier" if exact else "gaussian")
         basis = self.forward_basis
         fourier = self.plant == "urdf" and kind == "position" and position_basis == "fourier"  # no Gaussian units

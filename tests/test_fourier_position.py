@@ -184,3 +184,14 @@ def test_a_mujoco_plant_of_hinges_babbles_a_fourier_position_model_and_a_users_p
     user = Trainer(BabbleConfig(plant="user", model="examples/user_plant_finger.py", movements=200, eval_points=1,
                                 batch=10, n_basis=8, probe_size=16))
     assert not user.plant.proprio_revolute and isinstance(user.position_net, PositionModel)
+
+
+@pytest.mark.skipif(not torch.cuda.is_available(), reason="needs CUDA")
+def test_the_model_on_cuda_is_the_model_on_the_cpu():
+    hand = Hand("robots/shadow_hand.urdf", dtype=F64)
+    cpu = _random(hand.lower, hand.upper, hand.joint_mask)
+    gpu = FourierPositionModel(hand.lower, hand.upper, joint_mask=hand.joint_mask, dtype=F64, device="cuda")
+    gpu.load_state_dict(cpu.state_dict())
+    q = hand.lower + torch.rand(7, *hand.lower.shape, dtype=F64) * (hand.upper - hand.lower)
+    torch.testing.assert_close(gpu(q.cuda()).cpu(), cpu(q), rtol=0, atol=1e-12)
+    torch.testing.assert_close(gpu.position(q.cuda()).cpu(), cpu.position(q), rtol=0, atol=1e-12)
