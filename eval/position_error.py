@@ -3,7 +3,8 @@
 
 A URDF run babbles a model of where each fingertip is, x ≈ P(θ) (its forward model; ``--position-basis``). The loop
 without vision ends where P is wrong, and P's Jacobian is the forward model whose inverse steers. This script draws
-postures uniformly over every finger's joint box (seeded) and prints, per finger, ‖P(θ) − FK(θ)‖ in mm: the mean,
+postures uniformly over every finger's joint box (seeded) and prints, per finger, its model's features (the
+coefficients a coordinate, padded joints' left out) and ‖P(θ) − FK(θ)‖ in mm: the mean,
 the 95th percentile and the largest, and the mean over the postures with two or more joints within 5 % of their
 range from a limit (the workspace's edges, where babbling's random walk reflects and local models extrapolate).
 ``--json FILE`` writes the same. The URDF is used only to measure.
@@ -44,18 +45,17 @@ def measure(path: Path, *, samples: int = 20_000, seed: int = 0) -> dict:
     q = lo + u * (hi - lo)
     err = (model.position(q) - hand.fk(q)).norm(dim=-1) * 1000.0  # (N, F) mm
     edge = ((torch.minimum(u, 1 - u) < EDGE_SHARE) & hand.joint_mask).sum(-1) >= 2  # (N, F)
+    real = model.feature_mask().sum(-1)  # (F,) the features each finger really has (padded joints' are 0)
     fingers = {}
     for f, tip in enumerate(hand.tips):
         e = err[:, f]
-        fingers[tip] = {"mean_mm": float(e.mean()), "p95_mm": float(e.quantile(0.95)), "max_mm": float(e.max()),
+        fingers[tip] = {"features": int(real[f]), "mean_mm": float(e.mean()), "p95_mm": float(e.quantile(0.95)),
+                        "max_mm": float(e.max()),
                         "edge_mean_mm": float(e[edge[:, f]].mean()) if bool(edge[:, f].any()) else None,
                         "edge_samples": int(edge[:, f].sum())}
-    features = getattr(model, "n_features", None)
-    if features is None:
-        features = int(model.linear_parameters().shape[-1])
     basis = "fourier" if hasattr(model, "order") else "gaussian"
-    return {"checkpoint": str(path), "basis": basis, "features_per_finger": int(features), "samples": samples,
-            "seed": seed, "fingers": fingers}
+    return {"checkpoint": str(path), "basis": basis, "features_per_finger": int(model.linear_parameters().shape[-1]),
+            "samples": samples, "seed": seed, "fingers": fingers}
 
 
 def main(argv: list[str] | None = None) -> int:
@@ -74,7 +74,7 @@ def main(argv: list[str] | None = None) -> int:
     for r in results:
         for tip, row in r["fingers"].items():
             edge = "-" if row["edge_mean_mm"] is None else f"{row['edge_mean_mm']:.3f}"
-            print(f"{r['checkpoint'][-34:]:<34} {r['basis']:<8} {r['features_per_finger']:>8}  {tip[-16:]:<16} "
+            print(f"{r['checkpoint'][-34:]:<34} {r['basis']:<8} {row['features']:>8}  {tip[-16:]:<16} "
                   f"{row['mean_mm']:>7.3f} {row['p95_mm']:>7.3f} {row['max_mm']:>7.3f} {edge:>7}")
     if args.json is not None:
         write_json(args.json, results)

@@ -406,7 +406,9 @@ def test_position_error_measures_each_basis_over_the_joint_box(tmp_path, capsys)
                         "--json", str(out)]) == 0
     fourier, gaussian = json.loads(out.read_text())
     assert (fourier["basis"], gaussian["basis"]) == ("fourier", "gaussian")
-    assert fourier["features_per_finger"] == 3 ** 5 and gaussian["features_per_finger"] == 8 * 6
+    assert fourier["features_per_finger"] == 3 ** 5 and gaussian["features_per_finger"] == 8 * 6  # the widest's
+    assert [fourier["fingers"][t]["features"] for t in ("rh_fftip", "rh_thtip")] == [3 ** 4, 3 ** 5]  # FF: 4 joints
+    assert [gaussian["fingers"][t]["features"] for t in ("rh_fftip", "rh_thtip")] == [8 * 5, 8 * 6]
     for tip in ("rh_fftip", "rh_thtip"):
         f, g = fourier["fingers"][tip], gaussian["fingers"][tip]
         assert f["max_mm"] < 0.01 and f["mean_mm"] <= f["p95_mm"] <= f["max_mm"]
