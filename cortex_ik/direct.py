@@ -51,6 +51,37 @@ def _joint_box(lower, upper, joint_mask, factory: dict) -> tuple[torch.Tensor, t
     return lower, upper, mask
 
 
+def _checked_posture(model, q) -> torch.Tensor:
+    """A network's (..., n) or hand's (..., F, W) postures, checked and in its dtype and device (``model.w``'s)."""
+    q = as_float_tensor("q", q)
+    check_last_dim("q", q, model.n_joints, "joint angles, rad")
+    if model.chain_shape and (q.ndim < 2 or q.shape[-2] != model.chain_shape[0]):
+        raise ValueError(f"q: expected shape (..., {model.chain_shape[0]}, {model.n_joints}) (one row per finger, "
+                         f"rad), got {tuple(q.shape)}")
+    return q.to(model.w)
+
+
+def _checked_fingers_posture(model, q, fingers: torch.Tensor) -> torch.Tensor:
+    """``fingers_forward``'s (..., F', W) postures of the fingers ``fingers`` of a hand's model, checked and in its
+    dtype and device."""
+    if not model.chain_shape:
+        raise ValueError("fingers_forward: expected a hand's model (one with a finger axis)")
+    q = as_float_tensor("q", q)
+    check_last_dim("q", q, model.n_joints, "joint angles, rad")
+    if q.ndim < 2 or q.shape[-2] != fingers.numel():
+        raise ValueError(f"q: expected shape (..., {fingers.numel()}, {model.n_joints}) (one row per finger "
+                         f"named in fingers), got {tuple(q.shape)}")
+    return q.to(model.w)
+
+
+def _check_finger_index(model, index, what: str) -> None:
+    """``finger(index)``'s index: a hand's (``what`` names the object in the error, "network" or "model")."""
+    if not model.chain_shape:
+        raise ValueError(f"finger: this is a single finger's {what}; it has no finger axis")
+    if not (isinstance(index, int) and 0 <= index < model.chain_shape[0]):
+        raise ValueError(f"finger: expected an index in [0, {model.chain_shape[0]}), got {index!r}")
+
+
 class DirectNet(nn.Module):
     """Radial-basis network G(θ): (..., n) joint angles → (..., n, 3) joint rotation per unit displacement.
 
@@ -195,12 +226,7 @@ class DirectNet(nn.Module):
             self.raw_sigma.copy_(_inv_softplus(value.expand_as(self.raw_sigma) - _SIGMA_FLOOR))
 
     def _check(self, q) -> torch.Tensor:
-        q = as_float_tensor("q", q)
-        check_last_dim("q", q, self.n_joints, "joint angles, rad")
-        if self.chain_shape and (q.ndim < 2 or q.shape[-2] != self.chain_shape[0]):
-            raise ValueError(f"q: expected shape (..., {self.chain_shape[0]}, {self.n_joints}) (one row per finger, "
-                             f"rad), got {tuple(q.shape)}")
-        return q.to(self.w)
+        return _checked_posture(self, q)
 
     def context(self, q) -> tuple[torch.Tensor, torch.Tensor]:
         """Normalised activations and local coordinates of the context field, equation (4).
@@ -374,10 +400,7 @@ class DirectNet(nn.Module):
 
     def finger(self, index: int) -> DirectNet:
         """Finger ``index`` of a hand network as its own single-finger network (a copy, its real joints only)."""
-        if not self.chain_shape:
-            raise ValueError("finger: this is a single finger's network; it has no finger axis")
-        if not (isinstance(index, int) and 0 <= index < self.chain_shape[0]):
-            raise ValueError(f"finger: expected an index in [0, {self.chain_shape[0]}), got {index!r}")
+        _check_finger_index(self, index, "network")
         n = int(self.joint_mask[index].sum())
         outputs = getattr(self, "output_mask", None)
         u = n if outputs is None else int(outputs[index].sum())
@@ -452,15 +475,9 @@ class PositionModel(DirectNet):
         (an (F',) index into the finger axis) → (..., F', 3, W), ``forward`` of the whole hand's postures at those
         fingers, from the products of those fingers only (what a limit-aware plan needs where only some fingers
         are blocked)."""
-        if not self.chain_shape:
-            raise ValueError("fingers_forward: expected a hand's model (one with a finger axis)")
-        q = as_float_tensor("q", q)
-        check_last_dim("q", q, self.n_joints, "joint angles, rad")
-        if q.ndim < 2 or q.shape[-2] != fingers.numel():
-            raise ValueError(f"q: expected shape (..., {fingers.numel()}, {self.n_joints}) (one row per finger "
-                             f"named in fingers), got {tuple(q.shape)}")
+        q = _checked_fingers_posture(self, q, fingers)
         factors = tuple(f.index_select(0, fingers) for f in self._jacobian_factors())
-        return self._jacobian_of(q.to(self.w), factors)
+        return self._jacobian_of(q, factors)
 
     def _jacobian_of(self, q: torch.Tensor, factors: tuple[torch.Tensor, ...]) -> torch.Tensor:
         """:meth:`forward` of checked postures (..., F, n) from :meth:`_jacobian_factors` (or some fingers' rows)."""
@@ -565,12 +582,21 @@ class FourierPositionModel(nn.Module):
         self.register_buffer("lower", torch.where(mask, lower, torch.zeros_like(lower)))
         self.register_buffer("upper", torch.where(mask, upper, torch.zeros_like(upper)))
         self.register_buffer("joint_mask", mask)
-        self.register_buffer("harmonics", torch.arange(1, order + 1, **factory))
+        # derived from the limits and the order, so not saved: a checkpoint holds the limits, the mask and w
+        self.register_buffer("harmonics", torch.arange(1, order + 1, **factory), persistent=False)
         half = torch.where(mask, (upper - lower) / 2, torch.zeros_like(lower))[..., None] * self.harmonics  # (*F, n, H)
         real = half > 0
-        self.register_buffer("centre", torch.where(mask, (upper + lower) / 2, torch.zeros_like(lower)))
-        self.register_buffer("cos_scale", torch.where(real, 1.0 - torch.cos(half.clamp(max=math.pi)), 1.0))
-        self.register_buffer("sin_scale", torch.where(real, torch.sin(half.clamp(max=math.pi / 2)), 1.0))
+        self.register_buffer("centre", torch.where(mask, (upper + lower) / 2, torch.zeros_like(lower)),
+                             persistent=False)
+        self.register_buffer("cos_scale", torch.where(real, 1.0 - torch.cos(half.clamp(max=math.pi)), 1.0),
+                             persistent=False)
+        self.register_buffer("sin_scale", torch.where(real, torch.sin(half.clamp(max=math.pi / 2)), 1.0),
+                             persistent=False)
+        per = 2 * order + 1
+        digits = torch.arange(n_feat, device=lower.device)
+        powers = per ** torch.arange(n - 1, -1, -1, device=lower.device)
+        const = (digits[:, None] // powers) % per == 0  # (X, n): joint m's factor is the constant one
+        self.register_buffer("_feature_mask", (const | mask[..., None, :]).all(-1), persistent=False)
         self.w = nn.Parameter(torch.zeros(*self.chain_shape, 3, n_feat, **factory))
 
     @property
@@ -579,12 +605,7 @@ class FourierPositionModel(nn.Module):
         return self.w.shape[-1]
 
     def _check(self, q) -> torch.Tensor:
-        q = as_float_tensor("q", q)
-        check_last_dim("q", q, self.n_joints, "joint angles, rad")
-        if self.chain_shape and (q.ndim < 2 or q.shape[-2] != self.chain_shape[0]):
-            raise ValueError(f"q: expected shape (..., {self.chain_shape[0]}, {self.n_joints}) (one row per finger, "
-                             f"rad), got {tuple(q.shape)}")
-        return q.to(self.w)
+        return _checked_posture(self, q)
 
     def _factors(self, q: torch.Tensor, derivative: bool, fingers: torch.Tensor | None = None):
         """Per joint (..., n, 2H + 1): (1, (1 − cos hu)/c_h, sin hu / s_h) with u = θ − (lower + upper)/2, the same
@@ -627,11 +648,7 @@ class FourierPositionModel(nn.Module):
     def feature_mask(self) -> torch.Tensor:
         """(*F, (2H + 1)^n) bool: True on the features a finger really has (those with the constant factor at every
         padded joint; the others repeat them, a padded joint being held at 0)."""
-        per = 2 * self.order + 1
-        digits = torch.arange(self.n_features, device=self.w.device)
-        powers = per ** torch.arange(self.n_joints - 1, -1, -1, device=self.w.device)
-        const = (digits[:, None] // powers) % per == 0  # (X, n): joint m's factor is the constant one
-        return (const | self.joint_mask[..., None, :]).all(-1)
+        return self._feature_mask
 
     def features(self, q, dx) -> torch.Tensor:
         """Regressors of x ≈ W φ(θ): (B, *F, 1, (2H + 1)^n), 0 on :meth:`feature_mask`'s padded ones; ``dx`` is the
@@ -663,22 +680,12 @@ class FourierPositionModel(nn.Module):
     def fingers_forward(self, q, fingers: torch.Tensor) -> torch.Tensor:
         """:meth:`forward` of some of a hand's fingers: ``q`` (..., F', W) the postures of fingers ``fingers`` (an
         (F',) index into the finger axis) → (..., F', 3, W)."""
-        if not self.chain_shape:
-            raise ValueError("fingers_forward: expected a hand's model (one with a finger axis)")
-        q = as_float_tensor("q", q)
-        check_last_dim("q", q, self.n_joints, "joint angles, rad")
-        if q.ndim < 2 or q.shape[-2] != fingers.numel():
-            raise ValueError(f"q: expected shape (..., {fingers.numel()}, {self.n_joints}) (one row per finger "
-                             f"named in fingers), got {tuple(q.shape)}")
-        q = q.to(self.w)
+        q = _checked_fingers_posture(self, q, fingers)
         return self.w.index_select(0, fingers) @ self._dphi(q, fingers).mT
 
     def finger(self, index: int) -> FourierPositionModel:
         """Finger ``index`` of a hand's model as its own single-finger model (a copy, its real joints only)."""
-        if not self.chain_shape:
-            raise ValueError("finger: this is a single finger's model; it has no finger axis")
-        if not (isinstance(index, int) and 0 <= index < self.chain_shape[0]):
-            raise ValueError(f"finger: expected an index in [0, {self.chain_shape[0]}), got {index!r}")
+        _check_finger_index(self, index, "model")
         n = int(self.joint_mask[index].sum())
         model = FourierPositionModel(self.lower[index, :n], self.upper[index, :n], order=self.order,
                                      device=self.w.device, dtype=self.w.dtype)
