@@ -234,18 +234,30 @@ def intra_op_threads(n: int | None):
         torch.set_num_threads(old)
 
 
-def _feature_layouts(net: DirectNet) -> list[tuple[torch.Tensor, int]] | None:
+def _feature_layouts(net: DirectNet) -> list[tuple[slice | torch.Tensor, int]] | None:
     """``[(fingers, m)]`` for a hand network whose fingers have fewer joints than its widest: the fingers of each
-    joint count and their m = 1 + n_f real basis slots of the 1 + W (each feature is (space, unit, slot); a
-    finger's real joints are its first n_f, as :class:`~cortex_ik.direct.DirectNet` lays them out); None without a
-    finger axis or for a network not laid out in such slots (a
-    :class:`~cortex_ik.direct.FourierPositionModel`, solved whole, its padded features 0 by the ridge)."""
+    joint count (a slice where they are consecutive, else an index tensor) and their m = 1 + n_f real basis slots of
+    the 1 + W (each feature is (space, unit, slot); a finger's real joints are its first n_f, as
+    :class:`~cortex_ik.direct.DirectNet` lays them out); None without a finger axis or for a network not laid out in
+    such slots (a :class:`~cortex_ik.direct.FourierPositionModel`, solved whole, its padded features 0 by the
+    ridge)."""
     if len(net.chain_shape) != 1 or not isinstance(net, DirectNet):
         return None
     layouts: dict[int, list[int]] = {}
     for f, row in enumerate(net.joint_mask.tolist()):
         layouts.setdefault(1 + sum(row), []).append(f)
-    return [(torch.tensor(fingers, device=net.w.device), m) for m, fingers in layouts.items()]
+    return [(_rows(fingers, net.w.device), m) for m, fingers in layouts.items()]
+
+
+def _rows(fingers: list[int], device) -> slice | torch.Tensor:
+    """An index of the fingers ``fingers`` (ascending): a slice where they are consecutive (a view, no gather)."""
+    if fingers == list(range(fingers[0], fingers[-1] + 1)):
+        return slice(fingers[0], fingers[-1] + 1)
+    return torch.tensor(fingers, device=device)
+
+
+def _count(fingers: slice | torch.Tensor) -> int:
+    return fingers.stop - fingers.start if isinstance(fingers, slice) else fingers.numel()
 
 
 class LeastSquaresLearner:
@@ -394,11 +406,13 @@ class LeastSquaresLearner:
         gram = self.gram.view(n_f, g, su, slots, su, slots)
         moment = self.moment.view(n_f, g, su, slots, n)
         sol = torch.zeros_like(moment)
+        if self._work is None:  # one matrix per layout, reused: the copy into it is a strided one, not a gather
+            self._work = [gram.new_empty(_count(fingers), g, su * m, su * m) for fingers, m in self._layouts]
         with intra_op_threads(self.threads):
-            for fingers, m in self._layouts:
-                k = fingers.numel()
-                a = gram[fingers, :, :, :m, :, :m].reshape(k, g, su * m, su * m)  # the real rows and columns,
-                # in order (so the lower triangle, the one accumulated, stays the lower one)
+            for (fingers, m), a in zip(self._layouts, self._work, strict=True):
+                k = a.shape[0]
+                # the real rows and columns, in order (so the lower triangle, the one accumulated, stays the lower one)
+                a.view(k, g, su, m, su, m).copy_(gram[fingers, :, :, :m, :, :m])
                 a.diagonal(dim1=-2, dim2=-1).add_((self.ridge * scale[fingers])[..., None])
                 chol, _ = torch.linalg.cholesky_ex(a)
                 b = moment[fingers, :, :, :m].reshape(k, g, su * m, n)

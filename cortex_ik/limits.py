@@ -52,7 +52,7 @@ a wrapped controller is the plain controller, bit for bit.
 
 Everything is batched with masks: no per-item Python loop; in eager mode one host sync per step skips the
 planning when no joint is blocked (under torch.compile the masks alone decide), and a hand's batch plans only the
-fingers that have a blocked joint where the controller can give their forward model alone
+(item, finger) pairs that have a blocked joint where the controller can give their forward model alone
 (``forward_model_of_fingers``; the same answer, fewer products). The ``"project"`` plans and the
 damped re-plans are smooth in θ, u and the network's parameters (the blocked set itself is piecewise constant).
 The re-plans are :func:`~cortex_ik.controllers.damped_step` and :func:`~cortex_ik.controllers.damped_inverse`,
@@ -259,32 +259,32 @@ class LimitAware:
             # Nothing blocked: the answer is the plain plan (as the final torch.where would give); skip the
             # forward model and the solves. Eager only: one host sync, which the reaching loop pays anyway.
             return plain
-        subset = self._blocked_fingers(q, gain, blocked) if eager else None
-        if subset is not None:  # plan the fingers with a blocked joint only; the others keep the plain plan
-            fingers, model = subset
+        subset = self._blocked_items(q, gain, blocked) if eager else None
+        if subset is not None:  # plan the (item, finger) pairs with a blocked joint only; the rest keep the plain plan
+            b, f, model = subset
             out = plain.clone()
-            keep_f = keep[:, fingers] if isinstance(keep, torch.Tensor) and keep.shape[1] != 1 else keep
-            out[:, fingers] = self._plan(gain[:, fingers], model, command[:, fingers], plain[:, fingers],
-                                         blocked[:, fingers], at_lower[:, fingers], at_upper[:, fingers], eager,
-                                         keep_f)
+            keep_p = keep.expand(*q.shape[:-1], 1)[b, f] if isinstance(keep, torch.Tensor) else keep
+            out[b, f] = self._plan(gain[b, f], model, command[b, f], plain[b, f], blocked[b, f], at_lower[b, f],
+                                   at_upper[b, f], eager, keep_p)
             return out
         return self._plan(gain, self.forward_model(q, gain), command, plain, blocked, at_lower, at_upper, eager,
                           keep)
 
-    def _blocked_fingers(self, q, gain, blocked):
-        """``(fingers, A)`` for a hand's batch where only some fingers have a blocked joint and the controller can
-        give those fingers' forward model alone (``forward_model_of_fingers``); else None. The plan of a finger
-        depends on its own rows only, so planning those fingers gives the whole batch's answer at a fraction of
-        the products."""
+    def _blocked_items(self, q, gain, blocked):
+        """``(b, f, A)`` for a hand's batch where only some (item, finger) pairs have a blocked joint and the
+        controller can give a forward model of fingers alone (``forward_model_of_fingers``): the pairs' item and
+        finger indices (P,) and their A (P, 3, W); else None. The plan of a pair depends on its own rows only, so
+        planning those pairs gives the whole batch's answer at a fraction of the products (a training evaluation's
+        batch: about one pair in twelve)."""
         of_fingers = getattr(self.controller, "forward_model_of_fingers", None)
         if of_fingers is None or q.ndim != 3 or len(getattr(self.finger, "chain_shape", ())) != 1:
             return None
-        hit = blocked.any(-1).any(0)  # (F,)
+        hit = blocked.any(-1)  # (B, F)
         if bool(hit.all()):
             return None
-        fingers = hit.nonzero()[:, 0]
-        model = of_fingers(q[:, fingers], gain[:, fingers], fingers)
-        return None if model is None else (fingers, model)
+        b, f = hit.nonzero().unbind(-1)
+        model = of_fingers(q[b, f], gain[b, f], f)  # the pairs as fingers of their own: (P, W) → (P, 3, W)
+        return None if model is None else (b, f, model)
 
     def _plan(self, gain, model, command, plain, blocked, at_lower, at_upper, eager: bool,
               keep: bool | torch.Tensor) -> torch.Tensor:

@@ -194,26 +194,39 @@ def test_saved_normal_equations_resume_the_solve_bit_for_bit_even_if_not_exactly
     assert torch.equal(full, full.transpose(-1, -2)) and torch.equal(full.triu(), gram.triu())
 
 
-def test_a_hands_fingers_are_solved_at_their_own_size_each_as_alone():
+@pytest.mark.parametrize(("tips", "layouts"), [
+    (None, [(slice(0, 3), 5), (slice(3, 5), 6)]),  # FF MF RF | LF TH: consecutive, solved through views
+    (("rh_fftip", "rh_lftip", "rh_mftip"), [([0, 2], 5), (slice(1, 2), 6)]),  # FF and MF apart: an index
+])
+def test_a_hands_fingers_are_solved_at_their_own_size_each_as_alone(tips, layouts):
     """A padded hand's normal equations are solved per joint count over the real features only: on the Shadow hand
     the three 4-joint fingers at 960² (not 1152²) and the two 5-joint ones at 1152². Each finger's (w, z) is what a
-    one-finger learner fed that finger's movements solves, and its padded coefficients are exactly 0."""
+    one-finger learner fed that finger's movements solves, and its padded coefficients are exactly 0, whether a
+    layout's fingers lie next to each other on the finger axis or not."""
     from cortex_ik.hand import Hand
 
-    hand = Hand("robots/shadow_hand.urdf", dtype=torch.float64)
+    hand = Hand("robots/shadow_hand.urdf", tips, dtype=torch.float64)
     net = DirectNet(hand.lower, hand.upper, joint_mask=hand.joint_mask, n_basis=8, dtype=torch.float64,
                     generator=torch.Generator().manual_seed(2))
     learner = LeastSquaresLearner(net)
-    assert [(f.tolist(), m) for f, m in learner._layouts] == [([0, 1, 2], 5), ([3, 4], 6)]
-    ff = net.finger(0)
-    alone = LeastSquaresLearner(ff)
+    assert [(f if isinstance(f, slice) else f.tolist(), m) for f, m in learner._layouts] == layouts
+    last = hand.n_fingers - 1  # TH (5 joints); in the second order MF, on the far side of LF from FF
     bab = Babbler(hand, 40, generator=torch.Generator().manual_seed(5))
-    for _ in range(3):
+    alone = [LeastSquaresLearner(net.finger(f)) for f in (0, last)]
+    for _ in range(6):  # 240 movements, more than a 5-joint finger's 144 features
         q, dq, dx = bab.cycle()
         learner.step(q, dq, dx, solve=False)
-        alone.step(q[:, 0, :4], dq[:, 0, :4], dx[:, 0], solve=False)
-    solved = learner.solve()  # (F, W, X)
+        for f, one in zip((0, last), alone, strict=True):
+            n = int(hand.joint_mask[f].sum())
+            one.step(q[:, f, :n], dq[:, f, :n], dx[:, f], solve=False)
+    for _ in range(2):  # the second solve reuses the first's work matrices
+        solved = learner.solve()  # (F, W, X)
     padded = ~net.feature_mask()  # (F, X)
-    assert bool(padded[0].any()) and float(solved[0][:, padded[0]].abs().max()) == 0.0
-    assert float(solved[0, 4].abs().max()) == 0.0  # FF has no fifth joint to move
-    torch.testing.assert_close(solved[0, :4][:, ~padded[0]], alone.solve(), rtol=1e-10, atol=1e-13)
+    for f, one in zip((0, last), alone, strict=True):
+        n = int(hand.joint_mask[f].sum())
+        assert bool(padded[f].any()) == (n < hand.width)  # a 4-joint finger's padding
+        assert float(solved[f][:, padded[f]].abs().sum()) == 0.0
+        assert float(solved[f, n:].abs().sum()) == 0.0  # no fifth joint to move
+        want = one.solve()
+        torch.testing.assert_close(solved[f, :n][:, ~padded[f]], want, rtol=1e-10,
+                                   atol=1e-11 * float(want.abs().max()))  # rounding, through cond ~5e4

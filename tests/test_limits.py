@@ -288,10 +288,10 @@ def test_a_vanishingly_small_map_gives_a_finite_projection_not_a_singular_solve(
 
 
 @pytest.mark.parametrize("method", METHODS)
-def test_a_hand_plans_only_its_blocked_fingers_with_the_whole_batchs_answer(method, monkeypatch):
-    """Where only some of a hand's fingers have a blocked joint, LimitAware plans those fingers alone (with the
-    controller's forward_model_of_fingers); the rates are the whole-batch plan's, and a controller without that
-    method (the pseudoinverse) takes the whole-batch path."""
+def test_a_hand_plans_only_its_blocked_pairs_with_the_whole_batchs_answer(method, monkeypatch):
+    """Where only some (item, finger) pairs of a hand's batch have a blocked joint, LimitAware plans those pairs
+    alone (with the controller's forward_model_of_fingers); the rates are the whole-batch plan's to the batched
+    solves' rounding, and a controller without that method (the pseudoinverse) takes the whole-batch path."""
     from cortex_ik.direct import DirectNet, PositionModel
     from cortex_ik.hand import Hand
 
@@ -311,13 +311,13 @@ def test_a_hand_plans_only_its_blocked_fingers_with_the_whole_batchs_answer(meth
     for ctrl in (DirectController(net, fwd), DirectController(net), PinvController(hand)):
         limited = LimitAware(ctrl, hand, method=method)
         with torch.no_grad():
-            fingers = limited._blocked_fingers(q, ctrl(q), _blocked(limited, q, command))
-            calls.append(fingers is not None)
+            subset = limited._blocked_items(q, ctrl(q), _blocked(limited, q, command))
+            calls.append(subset is not None)
             fast = limited.rate(q, command)
             with monkeypatch.context() as m:
-                m.setattr(LimitAware, "_blocked_fingers", lambda self, *a: None)
+                m.setattr(LimitAware, "_blocked_items", lambda self, *a: None)
                 whole = limited.rate(q, command)
-        torch.testing.assert_close(fast, whole, rtol=0, atol=1e-15)
+        torch.testing.assert_close(fast, whole, rtol=1e-12, atol=1e-15)  # rates ~0.1-1 rad/s
         assert not torch.equal(fast, (ctrl(q) @ command[..., None])[..., 0])  # some finger was re-planned
     assert calls == [True, True, False]
 
