@@ -31,6 +31,10 @@ fingertip lay nearest the target, then closes the loop again from there. The tab
 (``reach(..., internal_model=P)``; the counts and the worst error are the true fingertips'), and ``--tol-mm T``
 counts within T mm instead of 0.01 (it is also where submovements are triggered): a loop without vision ends where
 P puts the target, so its counts are read at a coarser tolerance (``--no-vision --tol-mm 0.5``).
+``--hidden N`` adds a second table: from each start, every controller reaches N hidden targets per finger, the
+fingertips of N postures drawn uniformly over each finger's whole joint box (seeded by ``--seed``, apart from the
+starts' draw), so most lie far from the start, across the workspace; it prints the share of each finger's within
+the tolerance (with ``--submovements``, ``--no-vision`` and ``--tol-mm`` as for the 18).
 ``--fixed-damping`` reaches with the fixed λ of the forward models' inverses and of the re-plans, as before
 2026-12-22 (``reach(..., scale_damping=False)``), to compare with the command-scaled damping of today.
 """
@@ -61,12 +65,23 @@ def starts(hand, q0: torch.Tensor, n_random: int, seed: int) -> list[tuple[str, 
 
 
 CONTROLLERS = ("G", "G+A", "forward", "corrected", "pinv")
+#: Offset of the hidden targets' seed from ``--seed`` (the starts' own draw), so the two draws are apart.
+HIDDEN_SEED_OFFSET = 1_000
+
+
+def hidden_targets(hand, n: int, seed: int) -> torch.Tensor:
+    """(n, F, 3) the fingertips of ``n`` postures drawn uniformly over every finger's joint box (seeded)."""
+    gen = torch.Generator().manual_seed(seed + HIDDEN_SEED_OFFSET)
+    u = torch.rand(n, *hand.lower.shape, generator=gen, dtype=hand.lower.dtype)
+    with torch.no_grad():
+        return hand.fk(hand.clamp(hand.lower + u * (hand.upper - hand.lower)))
 
 
 def measure(path: Path, n_random: int, seed: int, limit_method: str | None = None, submovements: int = 0,
             only: tuple[str, ...] | None = None, *, no_vision: bool = False, tol_mm: float = TOL_MM,
-            scale_damping: bool = True) -> dict:
-    """The table's rows and maps (``limit_method`` None: the checkpoint's own plan, :func:`limit_plan`)."""
+            scale_damping: bool = True, hidden: int = 0) -> dict:
+    """The table's rows and maps (``limit_method`` None: the checkpoint's own plan, :func:`limit_plan`), and with
+    ``hidden`` > 0 the hidden targets' rows (:func:`hidden_targets`)."""
     from cortex_ik import protocol
     from cortex_ik.checkpoint import hand_and_net, hand_forward_net, limit_plan, plant_kind
     from cortex_ik.controllers import CorrectedController, ForwardModelController
@@ -99,17 +114,29 @@ def measure(path: Path, n_random: int, seed: int, limit_method: str | None = Non
                              f"{str(path)!r} has not (train with --forward-model)")
         controllers = [(name, ctrl) for name, ctrl in controllers if name in only]
     rows, postures = [], {}  # postures: each controller's final postures from the checkpoint's start, (18, F, W)
+    hidden_rows = []
+    goals = hidden_targets(hand, hidden, seed) if hidden else None  # (N, F, 3)
+
+    def reach_from(ctrl, targets, start):
+        with torch.no_grad():
+            return reach(hand, ctrl, targets, start, limit_method=limit_method, submovements=submovements,
+                         tol_mm=tol_mm, internal_model=fnet if no_vision else None, scale_damping=scale_damping)
+
     for name, start in starts(hand, q0, n_random, seed):
+        if goals is not None:
+            for cname, ctrl in controllers:
+                err = reach_from(ctrl, goals, start).error_mm  # (N, F)
+                hidden_rows.append({"start": name, "controller": cname,
+                                    "share_within": {tip: float((err[:, f] <= tol_mm).double().mean())
+                                                     for f, tip in enumerate(hand.tips)},
+                                    "max_mm": {tip: float(err[:, f].max()) for f, tip in enumerate(hand.tips)}})
         if name == "start":
             per = [protocol.finger_targets(f, start[i, : f.n_joints])[0] for i, f in enumerate(hand.fingers)]
         else:  # reachable by construction
             per = [protocol.posture_targets(f, start[i, : f.n_joints]) for i, f in enumerate(hand.fingers)]
         targets = torch.stack(per, dim=1)  # (18, F, 3)
         for cname, ctrl in controllers:
-            with torch.no_grad():
-                result = reach(hand, ctrl, targets, start, limit_method=limit_method, submovements=submovements,
-                               tol_mm=tol_mm, internal_model=fnet if no_vision else None,
-                               scale_damping=scale_damping)
+            result = reach_from(ctrl, targets, start)
             err = result.error_mm  # (18, F)
             if name == "start":
                 postures[cname] = result.q[-1]
@@ -138,7 +165,7 @@ def measure(path: Path, n_random: int, seed: int, limit_method: str | None = Non
                      "from_g_deg": from_g})
     return {"checkpoint": str(path), "tips": list(hand.tips), "limit_method": limit_method,
             "scale_damping": scale_damping, "submovements": submovements, "no_vision": no_vision, "tol_mm": tol_mm,
-            "rows": rows, "maps": maps}
+            "rows": rows, "maps": maps, "hidden": hidden, "hidden_rows": hidden_rows}
 
 
 def within_key(tol_mm: float) -> str:
@@ -166,6 +193,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--fixed-damping", action="store_true",
                    help="damp the forward models' inverses and the re-plans by their fixed λ, as before 2026-12-22, "
                         "not less for slow commands (cortex_ik.controllers.command_damping)")
+    p.add_argument("--hidden", type=int, default=0, metavar="N",
+                   help="also reach N hidden targets per finger from each start, drawn over each finger's whole joint "
+                        "box, and print the share within --tol-mm (default 0: none)")
     p.add_argument("--json", type=Path, default=None)
     p.add_argument("--figure", type=Path, default=None, metavar="FILE.png",
                    help="draw each controller's map from the start: planned once, and without vision where the run "
@@ -181,11 +211,12 @@ def main(argv: list[str] | None = None) -> int:
         bad = [c for c in only if c not in CONTROLLERS]
         if bad or not only:
             raise ValueError(f"--controllers: expected names from {', '.join(CONTROLLERS)}, got {args.controllers!r}")
-    for name in ("random", "submovements"):
+    for name in ("random", "submovements", "hidden"):
         if getattr(args, name) < 0:
             raise ValueError(f"--{name}: expected an integer >= 0, got {getattr(args, name)}")
     result = measure(args.checkpoint, args.random, args.seed, args.limit_method, args.submovements, only,
-                     no_vision=args.no_vision, tol_mm=args.tol_mm, scale_damping=not args.fixed_damping)
+                     no_vision=args.no_vision, tol_mm=args.tol_mm, scale_damping=not args.fixed_damping,
+                     hidden=args.hidden)
     count = within_key(args.tol_mm)
     tips = result["tips"]
     width = max(12, *(len(t) for t in tips))  # whole tip names: a maker's can be longer than the numbers
@@ -198,6 +229,13 @@ def main(argv: list[str] | None = None) -> int:
         print(f"{r['start']:<10} {r['controller']:<10} " + " ".join(f"{r[count][t]:>{width}}" for t in tips)
               + f"   max {max(r['max_mm'].values()):.3g} mm"
               + (f", {r['submovements']} submovements" if args.submovements else ""))
+    if result["hidden_rows"]:
+        print(f"\n{'start':<10} {'controller':<10} " + " ".join(f"{t:>{width}}" for t in tips)
+              + f"   (% of {args.hidden} hidden targets within {args.tol_mm:g} mm)")
+        for r in result["hidden_rows"]:
+            print(f"{r['start']:<10} {r['controller']:<10} "
+                  + " ".join(f"{100 * r['share_within'][t]:>{width}.1f}" for t in tips)
+                  + f"   max {max(r['max_mm'].values()):.3g} mm")
     blind = all(m["blind_mm"] is not None for m in result["maps"])
     cell = max(19 if blind else 12, width)
     print(f"\n{'map':<19} " + " ".join(f"{t:>{cell}}" for t in tips)

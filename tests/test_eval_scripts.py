@@ -270,6 +270,34 @@ def test_starts_reaches_from_every_start_with_each_controller(run_dir, tmp_path,
     assert "--submovements: expected an integer >= 0" in capsys.readouterr().err
 
 
+def test_starts_reaches_hidden_targets_over_the_whole_joint_box(run_dir, tmp_path, capsys):
+    """--hidden N: from each start every controller reaches N targets drawn over the finger's whole joint box (seeded,
+    apart from the starts' draw), and the share within the tolerance is reported; a negative N is refused."""
+    starts = load_eval("starts")
+    from cortex_ik.checkpoint import hand_and_net
+
+    hand, _, _ = hand_and_net(torch.load(run_dir / "checkpoint.pt", weights_only=False))
+    goals = starts.hidden_targets(hand, 6, 0)
+    assert goals.shape == (6, 1, 3)
+    assert torch.equal(goals, starts.hidden_targets(hand, 6, 0))
+    assert not torch.equal(goals, starts.hidden_targets(hand, 6, 1))
+    out = tmp_path / "hidden.json"
+    assert starts.main(["--checkpoint", str(run_dir / "checkpoint.pt"), "--random", "0", "--hidden", "6",
+                        "--controllers", "pinv", "--json", str(out)]) == 0
+    result = json.loads(out.read_text())
+    tip = result["tips"][0]
+    assert result["hidden"] == 6
+    assert [(r["start"], r["controller"]) for r in result["hidden_rows"]] == [("start", "pinv"), ("mid-range", "pinv")]
+    for r in result["hidden_rows"]:
+        share = r["share_within"][tip]
+        assert round(share * 6) == share * 6 and share >= 0.5  # counts of 6; the exact Jacobian reaches most
+        assert r["max_mm"][tip] >= 0
+    assert "% of 6 hidden targets within 0.01 mm" in capsys.readouterr().out
+    assert starts.run_cli(starts.main, "starts.py", ["--checkpoint", str(run_dir / "checkpoint.pt"),
+                                                     "--hidden", "-1"]) == 2
+    assert "--hidden: expected an integer >= 0" in capsys.readouterr().err
+
+
 def test_starts_plans_around_limits_as_the_checkpoints_own_evaluations_did(tmp_path, capsys):
     """Without --limit-method, starts.py plans as the run's training evaluations did: a hand run's replan (a finger
     run's project is checked above); --limit-method overrides it."""
