@@ -163,8 +163,9 @@ class DirectController:
         return learned_forward_model(self.net(q) if gain is None else gain)
 
     def forward_model_of_fingers(self, q: torch.Tensor, gain: torch.Tensor, fingers: torch.Tensor):
-        """:meth:`forward_model` of some of a hand's fingers, (B, F', W) postures and (B, F', W, 3) gains of fingers
-        ``fingers`` → (B, F', 3, W); None where the forward model cannot be evaluated for a subset."""
+        """:meth:`forward_model` of some of a hand's fingers, (..., F', W) postures and (..., F', W, 3) gains of
+        fingers ``fingers`` (F',) → (..., F', 3, W); None where the forward model cannot be evaluated for a subset
+        (:class:`~cortex_ik.limits.LimitAware` passes its blocked (item, finger) pairs as F' fingers of their own)."""
         if self.forward_net is None:
             return learned_forward_model(gain)
         return _fingers_forward(self.forward_net, q, fingers)

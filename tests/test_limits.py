@@ -313,11 +313,15 @@ def test_a_hand_plans_only_its_blocked_pairs_with_the_whole_batchs_answer(method
         with torch.no_grad():
             subset = limited._blocked_items(q, ctrl(q), _blocked(limited, q, command))
             calls.append(subset is not None)
+            keep = torch.tensor([True, False] * 3)  # per item, as the reaching loop passes it
             fast = limited.rate(q, command)
+            fast_kept = limited.rate(q, command, keep_speed=keep)
             with monkeypatch.context() as m:
                 m.setattr(LimitAware, "_blocked_items", lambda self, *a: None)
                 whole = limited.rate(q, command)
+                whole_kept = limited.rate(q, command, keep_speed=keep)
         torch.testing.assert_close(fast, whole, rtol=1e-12, atol=1e-15)  # rates ~0.1-1 rad/s
+        torch.testing.assert_close(fast_kept, whole_kept, rtol=1e-12, atol=1e-15)
         assert not torch.equal(fast, (ctrl(q) @ command[..., None])[..., 0])  # some finger was re-planned
     assert calls == [True, True, False]
 
