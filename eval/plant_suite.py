@@ -8,6 +8,10 @@ For a checkpoint of ``train/babble.py --mjcf`` or ``--plant`` (the plant is re-c
   closed loop, 3 s (:func:`cortex_ik.plant_reach.reach_plant`). Where the run babbled a position model of the
   sensed joints (``--position-model``, the default), the same targets are also reached without vision, the loop
   closed on that model (``reach_plant(..., internal_model=P)``).
+* **one finger at a time** — with ``--each-finger``, the same command vectors finger by finger: only that finger's
+  commands are drawn (the others hold their start), so its target and its reach are made with no other finger
+  moving, and no finger touches another that the draw moved. Set beside the table above, it tells the misses that
+  come from fingers meeting each other from the rest.
 * **perturbations** — the evaluation's 18 targets per finger (:class:`cortex_ik.training.PlantEvaluator`) with
   vision delayed 50 and 100 ms, Gaussian vision noise 0.5 mm, the seen displacement rotated 20°, and the second
   command of the first finger locked at its start (for the Shadow hand rh_A_FFJ3). Under delay or noise the
@@ -57,7 +61,29 @@ def hidden_targets(plant, n: int, seed: int):
     return p, start, targets
 
 
-def run(path: Path, out: Path, *, urdf: Path, n_hidden: int, seed: int) -> dict:
+def hidden_targets_each(plant, n: int, seed: int):
+    """(state, [targets (n, F, 3) per finger]) — :func:`hidden_targets`' command vectors finger by finger: for
+    finger f only its own commands are the drawn ones (the others hold their start), and the targets are the sensed
+    fingertips after 2 s (the other fingers' their start ones)."""
+    p = plant.with_batch(n)
+    p.reset()
+    start = p.get_state()
+    gen = torch.Generator().manual_seed(seed)
+    lo, hi = p.command_lower, p.command_upper
+    u = torch.rand(n, *lo.shape, generator=gen, dtype=torch.float64).to(lo)
+    drawn = (lo + u * (hi - lo)) * p.command_mask
+    held = p.start.expand(n, *lo.shape) * p.command_mask  # (n, F, U) the start commands
+    per = []
+    for f in range(p.n_fingers):
+        commands = held.clone()
+        commands[:, f] = drawn[:, f]
+        p.apply(commands, 2.0)
+        per.append(p.sense()[1])
+        p.set_state(start)
+    return p, start, per
+
+
+def run(path: Path, out: Path, *, urdf: Path, n_hidden: int, seed: int, each_finger: bool = False) -> dict:
     from cortex_ik import perturb as P
     from cortex_ik.checkpoint import load_checkpoint, plant_and_net, plant_forward_net, plant_kind, plant_position_net
     from cortex_ik.controllers import CorrectedController, DirectController, ForwardModelController
@@ -98,6 +124,13 @@ def run(path: Path, out: Path, *, urdf: Path, n_hidden: int, seed: int) -> dict:
             r = reach_plant(hp, make(hp), targets, start_state=start, internal_model=pnet)
             res["hidden_without_vision"][name] = {"all": _stats(r.error_mm),
                                                   **{tip: _stats(r.error_mm[:, f]) for f, tip in enumerate(plant.tips)}}
+    if each_finger:
+        res["hidden_each_finger"] = {}
+        ep, start_e, per = hidden_targets_each(plant, n_hidden, seed)
+        for name, make in controllers.items():
+            res["hidden_each_finger"][name] = {
+                tip: _stats(reach_plant(ep, make(ep), per[f], start_state=start_e).error_mm[:, f])
+                for f, tip in enumerate(plant.tips)}
     ev = PlantEvaluator(plant)
     lag = measure_lag(plant)  # the servos' lag from a step response, for the efference copy under delay or noise
     res["servo_lag_s"] = lag.tolist()
@@ -151,6 +184,20 @@ def render(res: dict) -> str:
                 cells += [fmt(s["mean_mm"], 4), f"{100 * s['within_0_1_mm']:.1f} %",
                           f"{100 * s['within_0_5_mm']:.1f} %"]
             lines.append(f"| {key} | " + " | ".join(cells) + " |")
+    each = res.get("hidden_each_finger") or {}
+    if each:
+        lines += ["", "## The same command vectors, one finger at a time", "",
+                  "Only that finger's commands drawn, the others held at their start (`--each-finger`); its own "
+                  "errors.", "",
+                  "| finger | " + " | ".join(f"{n} mean mm | {n} ≤0.01 mm | {n} ≤0.1 mm" for n in each) + " |",
+                  "|---|" + "---|---|---|" * len(each)]
+        for key in res["tips"]:
+            cells = []
+            for n in each:
+                s = each[n][key]
+                cells += [fmt(s["mean_mm"], 4), f"{100 * s['within_0_01_mm']:.1f} %",
+                          f"{100 * s['within_0_1_mm']:.1f} %"]
+            lines.append(f"| {key} | " + " | ".join(cells) + " |")
     lines += ["", "## Perturbations (the evaluation's 18 targets per finger)", "",
               "| condition | " + " | ".join(f"{n} mean mm | {n} ≤0.1 mm | {n} peak m/s" for n in names) + " |",
               "|---|" + "---|---|---|" * len(names)]
@@ -169,11 +216,14 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--urdf", type=Path, default=DEFAULT_URDF, help="the URDF of the pseudoinverse baseline")
     p.add_argument("--hidden", type=int, default=200, help="hidden targets (command vectors)")
     p.add_argument("--seed", type=int, default=123)
+    p.add_argument("--each-finger", action="store_true",
+                   help="also reach the hidden command vectors one finger at a time (the others held at their start)")
     args = p.parse_args(argv)
     if args.hidden < 1:
         raise ValueError(f"--hidden: expected a positive integer, got {args.hidden}")
     torch.set_num_threads(1)
-    res = run(checkpoint_path(args), args.out, urdf=args.urdf, n_hidden=args.hidden, seed=args.seed)
+    res = run(checkpoint_path(args), args.out, urdf=args.urdf, n_hidden=args.hidden, seed=args.seed,
+              each_finger=args.each_finger)
     for name, row in res["hidden"].items():
         s = row["all"]
         print(f"{PROG}: hidden targets, {name}: mean {s['mean_mm']:.4f} mm, {100 * s['within_0_01_mm']:.1f} % within "
@@ -182,6 +232,9 @@ def main(argv: list[str] | None = None) -> int:
         s = row["all"]
         print(f"{PROG}: hidden targets without vision, {name}: mean {s['mean_mm']:.4f} mm, "
               f"{100 * s['within_0_1_mm']:.1f} % within 0.1 mm, {100 * s['within_0_5_mm']:.1f} % within 0.5 mm")
+    for name, row in res.get("hidden_each_finger", {}).items():
+        shares = ", ".join(f"{100 * s['within_0_01_mm']:.1f}" for s in row.values())
+        print(f"{PROG}: hidden targets one finger at a time, {name}: {shares} % within 0.01 mm (per finger)")
     print(f"{PROG}: -> {args.out / 'plant_suite.md'}")
     return 0
 

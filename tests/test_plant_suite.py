@@ -42,3 +42,43 @@ def test_hidden_targets_with_and_without_vision_and_the_perturbations(tmp_path, 
     assert "without vision" not in (tmp_path / "bare" / "plant_suite.md").read_text()
     assert suite.run_cli(suite.main, "plant_suite.py", ["--checkpoint", str(tmp_path / "bare.pt"),
                                                         "--hidden", "0"]) == 2
+
+
+def test_one_finger_at_a_time_is_the_same_draw_and_on_one_finger_the_same_reaches(tmp_path, capsys):
+    """--each-finger reaches the same command vectors finger by finger. On a one-finger plant that is the hidden-target
+    draw itself, so its stats are the table's; on two fingers each target moves only its own finger, the other's
+    target being where it rests at its start commands."""
+    import pytest
+    import torch
+
+    trainer = Trainer(BabbleConfig(plant="user", model=str(USER_PLANT), movements=400, eval_points=1))
+    trainer.run()
+    save_checkpoint(tmp_path / "checkpoint.pt", trainer)
+    out = tmp_path / "suite"
+    assert suite.main(["--checkpoint", str(tmp_path / "checkpoint.pt"), "--out", str(out), "--hidden", "8",
+                       "--each-finger"]) == 0
+    res = json.loads((out / "plant_suite.json").read_text())
+    tip = res["tips"][0]
+    assert set(res["hidden_each_finger"]) == set(res["hidden"])
+    for name, rows in res["hidden_each_finger"].items():
+        assert rows[tip] == res["hidden"][name][tip]
+    assert "## The same command vectors, one finger at a time" in (out / "plant_suite.md").read_text()
+    assert "hidden targets one finger at a time, direct" in capsys.readouterr().out
+
+    pytest.importorskip("mujoco")
+    from cortex_ik.plant import make_plant
+
+    plant = make_plant("mujoco", ROOT / "tests" / "data" / "toy_two_fingers.xml", 1)
+    p, start, per = suite.hidden_targets_each(plant, 3, 5)
+    _, _, together = suite.hidden_targets(plant, 3, 5)
+    assert len(per) == p.n_fingers == 2
+    p.set_state(start)
+    p.apply(p.start.expand(3, *p.start.shape) * p.command_mask, 2.0)
+    rest = p.sense()[1]  # (3, 2, 3) each finger at its start commands, 2 s on
+    for f in range(2):
+        other = 1 - f
+        # within 0.01 mm: the other finger's commands are its start ones; only the palm's wrist servo, shaken by the
+        # moving finger, nudges it (about 3 µm here)
+        torch.testing.assert_close(per[f][:, other], rest[:, other], rtol=0, atol=1e-5)
+        assert float((per[f][:, f] - rest[:, f]).norm(dim=-1).min()) > 1e-4  # its own finger moved
+    assert not torch.equal(per[0][:, 0], rest[:, 0]) and together.shape == (3, 2, 3)
