@@ -23,16 +23,18 @@ for ``settle_s`` so that a lagging servo arrives.
 from __future__ import annotations
 
 import math
-from dataclasses import dataclass
+from dataclasses import dataclass, replace
 from pathlib import Path
 
 import torch
 
+from cortex_ik._validate import check_int
 from cortex_ik.controllers import damped_inverse, learned_forward_model
-from cortex_ik.reach import ReachSettings, _check_position_model, _vision, go_signal
+from cortex_ik.reach import ReachSettings, _check_position_model, _nearest_postures, _planned_speed, _vision, go_signal
 
 __all__ = ["PlantReach", "reach_plant", "MappedJacobianController", "urdf_controller", "simulator_controller",
-           "PathTarget", "measure_lag", "OPEN_LOOP_SETTLE_S", "LEAD_S"]
+           "PathTarget", "measure_lag", "plant_posture_memory", "OPEN_LOOP_SETTLE_S", "LEAD_S", "PLANT_MEMORY",
+           "MEMORY_HOLD_S"]
 
 #: Seconds an open-loop movement holds its last command before its error is read (servo lag).
 OPEN_LOOP_SETTLE_S = 0.5
@@ -42,6 +44,13 @@ OPEN_LOOP_SETTLE_S = 0.5
 #: robots/shadow_hand.xml (18 targets × 5 fingers, 10,000 babbling movements, g0 = 40/s): the learned map's mean
 #: error at 3 s falls from 0.053 mm (no lead) to 0.0015 mm (0.05 s), the URDF pseudoinverse's from 0.040 to 0.0018.
 LEAD_S = 0.05
+#: Command vectors in a plant's posture memory (:func:`plant_posture_memory`), the starts of its corrective
+#: submovements (``reach_plant(..., submovements=N)``).
+PLANT_MEMORY = 1024
+#: Seconds each remembered command vector is held before its fingertips are sensed (as eval/plant_suite.py's
+#: hidden targets are made).
+MEMORY_HOLD_S = 2.0
+_PLANT_MEMORY_SEED = 2011
 
 
 @dataclass
@@ -57,7 +66,9 @@ class PlantReach:
         reached: (B, F) ``error_mm <= tol_mm``.
         steps: (B, F) control steps until the fingertip last moved faster than ``settle_speed``.
         peak_speed: (B, F) largest fingertip speed, m/s.
-        end_index: the row of ``t`` at the end of the movement.
+        end_index: the row of ``t`` at the end of the movement (after its corrective submovements, if any).
+        submovements: (B, F) corrective submovements each finger made (``reach_plant(..., submovements=N)``; 0 if
+            none).
     """
 
     t: torch.Tensor
@@ -71,6 +82,7 @@ class PlantReach:
     steps: torch.Tensor
     peak_speed: torch.Tensor
     end_index: int
+    submovements: torch.Tensor | None = None
 
     @property
     def final_x(self) -> torch.Tensor:
@@ -272,7 +284,8 @@ def _replan(controller, theta: torch.Tensor, gain: torch.Tensor, step: torch.Ten
 def reach_plant(plant, controller, target: torch.Tensor, *, settings: ReachSettings | None = None,
                 start_state=None, start_commands: torch.Tensor | None = None, open_loop: bool = False,
                 after_s: float = 0.0, settle_s: float = OPEN_LOOP_SETTLE_S, lead_s: float = LEAD_S,
-                lag_s=None, perturbations=(), on_command=None, internal_model=None) -> PlantReach:
+                lag_s=None, perturbations=(), on_command=None, internal_model=None, submovements: int = 0,
+                tol_mm: float | None = None) -> PlantReach:
     """Reach (B, F, 3) targets in ``plant`` (see the module docstring).
 
     Args:
@@ -300,6 +313,14 @@ def reach_plant(plant, controller, target: torch.Tensor, *, settings: ReachSetti
             fingertip where P puts it at the sensed joints (proprioception) and leads it as it leads vision;
             ``x``, ``error_mm`` and ``error_after_mm`` are the sensed fingertips (closed loop only, without
             perturbations; default None: the loop sees the fingertip).
+        submovements: corrective submovements (closed loop only, without perturbations; default 0). After the
+            movement, a finger seen farther than ``tol_mm`` from its target moves its commands, GO-gated, to those
+            of the remembered command vector whose fingertip lay nearest the target (:func:`plant_posture_memory`,
+            sensed once per plant; without vision, where its position model puts it), then closes the loop again
+            for ``max_duration``; the next submovement uses the next nearest. The other fingers' loops stay closed
+            meanwhile (under a held command a plant with dynamics drifts). ``error_mm`` is read after the last one,
+            and ``after_s`` runs after that.
+        tol_mm: the distance, mm, beyond which a finger makes a submovement (default ``settings.tol_mm``).
 
     Raises:
         ValueError: a wrong shape, a perturbation that has no meaning on a plant, a non-finite plan.
@@ -313,6 +334,13 @@ def reach_plant(plant, controller, target: torch.Tensor, *, settings: ReachSetti
         if not isinstance(p, (Clamp, Delay, Noise, Rotate, TargetJump, PathTarget)):
             raise ValueError(f"perturbation: {p.describe()} has no meaning on a {plant.kind} plant (clamp, delay, "
                              "noise, rotation and target jumps do)")
+    if isinstance(submovements, bool) or not isinstance(submovements, int) or submovements < 0:
+        raise ValueError(f"submovements: expected an integer >= 0, got {submovements!r}")
+    if submovements and (open_loop or perturbations):
+        why = "an open-loop reach senses nothing to correct" if open_loop else "perturbations change the plant"
+        raise ValueError(f"submovements: expected 0 here ({why}), got {submovements}")
+    if tol_mm is not None and not (isinstance(tol_mm, (int, float)) and 0 < tol_mm < math.inf):
+        raise ValueError(f"tol_mm: expected a finite number > 0, got {tol_mm!r}")
     if internal_model is not None:
         if open_loop or perturbations:
             why = "an open-loop reach senses nothing" if open_loop else "the model is of the unperturbed plant"
@@ -353,26 +381,32 @@ def reach_plant(plant, controller, target: torch.Tensor, *, settings: ReachSetti
     ts, thetas, xs, cs = [0.0], [theta], [x], [c]
     peak = torch.zeros(x.shape[:-1], dtype=dtype, device=device)
     last_moving = torch.zeros(x.shape[:-1], dtype=torch.long, device=device)
-    error_end = None
     blind = internal_model is not None
-    seen_prev = internal_model.position(theta) if blind else x
-    for k in range(n_move + n_extra):
-        t = k * dt
+    loop = {"c": c, "theta": theta, "x": x, "seen_prev": internal_model.position(theta) if blind else x,
+            "peak": peak, "last_moving": last_moving, "target": target}
+
+    def step(k: int, t: float, go_t=None, goal: torch.Tensor | None = None, moving: torch.Tensor | None = None,
+             continuing: bool = False) -> None:
+        """Control step ``k`` (the trajectory's row k + 1) at time ``t`` of its movement: the closed (or open) loop's
+        command change, its GO signal at ``go_t`` if given (a (B, F, 1) time per finger) else at ``t``; the fingers
+        ``moving`` (B, F, 1) take the commands ``goal`` instead. The row's time is t + dt, or with ``continuing``
+        (the steps after a corrective submovement began) the last row's + dt."""
+        c, theta, x, target = loop["c"], loop["theta"], loop["x"], loop["target"]
         state.k, state.t, state.q, state.x, state.target = k, t, theta, x, target
         for p in perturbations:
             new = p.target(state)
             if new is not None:
-                target = new
+                loop["target"] = target = new
         if open_loop:
             command = direction * rate[k] if k < n_move else torch.zeros_like(x)
         else:
             seen = internal_model.position(theta) if blind else x if vision is None else vision.estimate
-            ahead = seen + (lead / dt) * (seen - seen_prev)  # (B, F, 3) the fingertip lead_s ahead: x + lead·ẋ
-            seen_prev = seen
+            ahead = seen + (lead / dt) * (seen - loop["seen_prev"])  # (B, F, 3) the fingertip lead_s ahead: x + lead·ẋ
+            loop["seen_prev"] = seen
             error = target - ahead
             if rotation is not None:
                 error = error @ rotation.T
-            command = go_signal(t, g0=settings.g0, beta=settings.beta) * error
+            command = go_signal(t if go_t is None else go_t, g0=settings.g0, beta=settings.beta) * error
             for p in perturbations:
                 if isinstance(p, PathTarget):
                     command = command + p.velocity(t, dt, command)
@@ -381,6 +415,8 @@ def reach_plant(plant, controller, target: torch.Tensor, *, settings: ReachSetti
         if locked is not None:  # re-plan the locked fingers' step over the commands they still have
             dc = torch.where(locked_fingers, _replan(controller, theta, gain, command * dt, free), dc)
         c_next = torch.maximum(torch.minimum(c + dc, upper), lower)
+        if goal is not None:
+            c_next = torch.where(moving, goal, c_next)
         if not bool(torch.isfinite(c_next).all()):
             name = getattr(controller, "name", type(controller).__name__)
             raise ValueError(f"controller: {name!r} produced NaN/inf command changes")
@@ -391,22 +427,88 @@ def reach_plant(plant, controller, target: torch.Tensor, *, settings: ReachSetti
         if vision is not None:
             vision.update(theta, c_next - c, x_next)
         speed = (x_next - x).norm(dim=-1) / dt  # (B, F)
-        peak = torch.maximum(peak, speed)
-        last_moving = torch.where(speed >= settings.settle_speed, torch.full_like(last_moving, k + 1), last_moving)
-        c, theta, x = c_next, theta_next, x_next
-        ts.append(t + dt)
-        thetas.append(theta)
-        xs.append(x)
-        cs.append(c)
-        if k + 1 == n_move:
-            error_end = (target - x).norm(dim=-1) * 1000.0
-    error_last = (target - x).norm(dim=-1) * 1000.0
+        loop["peak"] = torch.maximum(loop["peak"], speed)
+        loop["last_moving"] = torch.where(speed >= settings.settle_speed, torch.full_like(loop["last_moving"], k + 1),
+                                          loop["last_moving"])
+        loop["c"], loop["theta"], loop["x"] = c_next, theta_next, x_next
+        ts.append(ts[-1] + dt if continuing else t + dt)
+        thetas.append(theta_next)
+        xs.append(x_next)
+        cs.append(c_next)
+
+    for k in range(n_move):
+        step(k, k * dt)
+    made = None
+    if submovements:
+        made = _corrective_plant(plant, step, loop, n_move, dt, settings, submovements,
+                                 settings.tol_mm if tol_mm is None else tol_mm, internal_model, len(ts) - 1)
+    error_end = (loop["target"] - loop["x"]).norm(dim=-1) * 1000.0
+    end_index = len(ts) - 1
+    base = end_index - n_move  # the steps the corrective submovements added (0 without them)
+    for j in range(n_extra):
+        step(base + n_move + j, (n_move + j) * dt, continuing=base > 0)
+    error_last = (loop["target"] - loop["x"]).norm(dim=-1) * 1000.0
     if open_loop:
         error_end, end_index = error_last, len(ts) - 1
-    else:
-        end_index = n_move
     return PlantReach(
         t=torch.tensor(ts, dtype=dtype), theta=torch.stack(thetas), x=torch.stack(xs), commands=torch.stack(cs),
-        target=target, error_mm=error_end, error_after_mm=None if open_loop or n_extra == 0 else error_last,
-        reached=error_end <= settings.tol_mm, steps=last_moving, peak_speed=peak, end_index=end_index,
+        target=loop["target"], error_mm=error_end,
+        error_after_mm=None if open_loop or n_extra == 0 else error_last, reached=error_end <= settings.tol_mm,
+        steps=loop["last_moving"], peak_speed=loop["peak"], end_index=end_index, submovements=made,
     )
+
+
+def plant_posture_memory(plant, size: int = PLANT_MEMORY, *, seed: int = _PLANT_MEMORY_SEED):
+    """What the plant senses at ``size`` command vectors spread over every command's range (a scrambled Sobol sample,
+    seeded), each held :data:`MEMORY_HOLD_S` from its start state, all at once in a batch of ``size``:
+    ``(commands (M, F, U), sensed joints (M, F, W), sensed fingertips (M, F, 3))``. The memory corrective
+    submovements start from (``reach_plant(..., submovements=N)``), sensed once per plant object and kept there
+    (about 4 s of wall time for robots/shadow_hand.xml at 1,024)."""
+    check_int("size", size)
+    cache = plant.__dict__.setdefault("_posture_memory", {})
+    if (size, seed) not in cache:
+        p = plant.with_batch(size)
+        p.reset()
+        lo, hi = p.command_lower, p.command_upper  # (F, U)
+        u = torch.quasirandom.SobolEngine(lo.numel(), scramble=True, seed=seed).draw(size, dtype=torch.float64)
+        commands = (lo + u.to(lo).reshape(size, *lo.shape) * (hi - lo)) * p.command_mask
+        p.apply(commands, MEMORY_HOLD_S)
+        theta, x = p.sense()
+        cache[(size, seed)] = (commands, theta, x)
+    return cache[(size, seed)]
+
+
+def _corrective_plant(plant, step, loop, n_move: int, dt: float, settings: ReachSettings, submovements: int,
+                      tol_mm: float, internal_model, k: int) -> torch.Tensor:
+    """Up to ``submovements`` corrective submovements of each finger seen farther than ``tol_mm`` from its target
+    (:func:`reach_plant`), through its ``step`` from control step ``k`` on; the (B, F) count each finger made."""
+    made = torch.zeros(loop["x"].shape[:-1], dtype=torch.long, device=loop["x"].device)
+    s = torch.cumsum(_planned_speed(replace(settings, dt=dt), loop["x"]), 0) * dt  # (T,) rising to 1, bell-shaped
+    seeds = None
+    for sub in range(submovements):
+        seen = internal_model.position(loop["theta"]) if internal_model is not None else loop["x"]
+        miss = (loop["target"] - seen).norm(dim=-1) * 1000.0 > tol_mm  # (B, F)
+        if not bool(miss.any()):
+            break
+        if seeds is None:  # the remembered commands nearest each target, the k-th for the k-th submovement
+            commands, theta, x = plant_posture_memory(plant)
+            if internal_model is not None:  # without vision, where the model puts the remembered fingertips
+                with torch.no_grad():
+                    x = internal_model.position(theta)
+            seeds = _nearest_postures((commands, x), loop["target"], submovements)  # (k, B, F, U)
+        if sub >= seeds.shape[0]:
+            break
+        m = miss[..., None]  # (B, F, 1)
+        c_from = loop["c"]
+        c_goal = torch.where(m, seeds[sub].to(c_from), c_from)
+        # the others' loops stay closed (a plant with dynamics drifts under a held command), their GO signal risen
+        settled = torch.full(m.shape, settings.max_duration, dtype=c_from.dtype, device=c_from.device)
+        for j in range(s.shape[0]):  # the move in command space
+            step(k, j * dt, go_t=settled, goal=c_goal if j == s.shape[0] - 1 else c_from + (c_goal - c_from) * s[j],
+                 moving=m, continuing=True)
+            k += 1
+        for j in range(n_move):  # and the loop closed again from there
+            step(k, j * dt, go_t=torch.where(m, torch.full_like(settled, j * dt), settled), continuing=True)
+            k += 1
+        made = made + miss.to(made.dtype)
+    return made

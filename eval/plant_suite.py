@@ -8,6 +8,10 @@ For a checkpoint of ``train/babble.py --mjcf`` or ``--plant`` (the plant is re-c
   closed loop, 3 s (:func:`cortex_ik.plant_reach.reach_plant`). Where the run babbled a position model of the
   sensed joints (``--position-model``, the default), the same targets are also reached without vision, the loop
   closed on that model (``reach_plant(..., internal_model=P)``).
+* **corrective submovements** — with ``--submovements N``, every hidden-target reach above (and below) may make up
+  to N: a finger seen farther than 0.01 mm from its target after the movement moves its commands to those of the
+  remembered command vector whose fingertip lay nearest the target, then closes the loop again
+  (``reach_plant(..., submovements=N)``, :func:`cortex_ik.plant_reach.plant_posture_memory`).
 * **one finger at a time** — with ``--each-finger``, the same command vectors finger by finger: only that finger's
   commands are drawn (the others hold their start), so its target and its reach are made with no other finger
   moving, and no finger touches another that the draw moved. Set beside the table above, it tells the misses that
@@ -40,11 +44,15 @@ PROG = "plant_suite.py"
 DEFAULT_URDF = Path(__file__).resolve().parent.parent / "robots" / "shadow_hand.urdf"
 
 
-def _stats(err: torch.Tensor) -> dict:
+def _stats(err: torch.Tensor, made: torch.Tensor | None = None) -> dict:
+    """Mean, max, shares within 0.01/0.1/0.5 mm and count of the errors; with ``made``, the submovements made."""
     err = err.reshape(-1).double()
     within = {f"within_{str(tol).replace('.', '_')}_mm": float((err <= tol).double().mean())
               for tol in (0.01, 0.1, 0.5)}
-    return {"mean_mm": float(err.mean()), "max_mm": float(err.max()), **within, "n": int(err.numel())}
+    out = {"mean_mm": float(err.mean()), "max_mm": float(err.max()), **within, "n": int(err.numel())}
+    if made is not None:
+        out["submovements_made"] = int(made.sum())
+    return out
 
 
 def hidden_targets(plant, n: int, seed: int):
@@ -83,7 +91,12 @@ def hidden_targets_each(plant, n: int, seed: int):
     return p, start, per
 
 
-def run(path: Path, out: Path, *, urdf: Path, n_hidden: int, seed: int, each_finger: bool = False) -> dict:
+#: The distance, mm, beyond which a hidden-target reach makes a corrective submovement (``--submovements``).
+SUBMOVEMENT_TOL_MM = 0.01
+
+
+def run(path: Path, out: Path, *, urdf: Path, n_hidden: int, seed: int, each_finger: bool = False,
+        submovements: int = 0) -> dict:
     from cortex_ik import perturb as P
     from cortex_ik.checkpoint import load_checkpoint, plant_and_net, plant_forward_net, plant_kind, plant_position_net
     from cortex_ik.controllers import CorrectedController, DirectController, ForwardModelController
@@ -113,23 +126,24 @@ def run(path: Path, out: Path, *, urdf: Path, n_hidden: int, seed: int, each_fin
         note = f"URDF baseline skipped: {exc}"
     t0 = time.perf_counter()
     res = {"command": "python eval/plant_suite.py " + " ".join(sys.argv[1:]), "checkpoint": str(path),
-           "plant": plant.kind, "tips": plant.tips, "note": note, "hidden": {}, "hidden_without_vision": {},
-           "perturbations": {}}
+           "plant": plant.kind, "tips": plant.tips, "note": note, "submovements": submovements, "hidden": {},
+           "hidden_without_vision": {}, "perturbations": {}}
+    corrective = {"submovements": submovements, "tol_mm": SUBMOVEMENT_TOL_MM} if submovements else {}
     hp, start, targets = hidden_targets(plant, n_hidden, seed)
     for name, make in controllers.items():
-        r = reach_plant(hp, make(hp), targets, start_state=start)
-        res["hidden"][name] = {"all": _stats(r.error_mm),
+        r = reach_plant(hp, make(hp), targets, start_state=start, **corrective)
+        res["hidden"][name] = {"all": _stats(r.error_mm, r.submovements),
                                **{tip: _stats(r.error_mm[:, f]) for f, tip in enumerate(plant.tips)}}
         if pnet is not None:
-            r = reach_plant(hp, make(hp), targets, start_state=start, internal_model=pnet)
-            res["hidden_without_vision"][name] = {"all": _stats(r.error_mm),
+            r = reach_plant(hp, make(hp), targets, start_state=start, internal_model=pnet, **corrective)
+            res["hidden_without_vision"][name] = {"all": _stats(r.error_mm, r.submovements),
                                                   **{tip: _stats(r.error_mm[:, f]) for f, tip in enumerate(plant.tips)}}
     if each_finger:
         res["hidden_each_finger"] = {}
         ep, start_e, per = hidden_targets_each(plant, n_hidden, seed)
         for name, make in controllers.items():
             res["hidden_each_finger"][name] = {
-                tip: _stats(reach_plant(ep, make(ep), per[f], start_state=start_e).error_mm[:, f])
+                tip: _stats(reach_plant(ep, make(ep), per[f], start_state=start_e, **corrective).error_mm[:, f])
                 for f, tip in enumerate(plant.tips)}
     ev = PlantEvaluator(plant)
     lag = measure_lag(plant)  # the servos' lag from a step response, for the efference copy under delay or noise
@@ -158,7 +172,10 @@ def run(path: Path, out: Path, *, urdf: Path, n_hidden: int, seed: int, each_fin
 def render(res: dict) -> str:
     names = list(res["hidden"])
     lines = [f"# Hidden targets and perturbations in the {res['plant']} plant", "",
-             f"`{res['command']}` ({res['wall_s']:.0f} s). Errors from the sensed fingertips, closed loop, 3 s.", ""]
+             f"`{res['command']}` ({res['wall_s']:.0f} s). Errors from the sensed fingertips, closed loop, 3 s"
+             + (f"; every hidden-target reach with up to {res['submovements']} corrective submovements (made: "
+                + ", ".join(f"{n} {res['hidden'][n]['all']['submovements_made']}" for n in res["hidden"]) + ")"
+                if res.get("submovements") else "") + ".", ""]
     if res["note"]:
         lines += [res["note"], ""]
     lines += ["## Hidden targets over the whole command box", "",
@@ -216,14 +233,19 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--urdf", type=Path, default=DEFAULT_URDF, help="the URDF of the pseudoinverse baseline")
     p.add_argument("--hidden", type=int, default=200, help="hidden targets (command vectors)")
     p.add_argument("--seed", type=int, default=123)
+    p.add_argument("--submovements", type=int, default=0, metavar="N",
+                   help="corrective submovements each hidden-target reach may make after it ends farther than 0.01 mm "
+                        "(default 0)")
     p.add_argument("--each-finger", action="store_true",
                    help="also reach the hidden command vectors one finger at a time (the others held at their start)")
     args = p.parse_args(argv)
     if args.hidden < 1:
         raise ValueError(f"--hidden: expected a positive integer, got {args.hidden}")
+    if args.submovements < 0:
+        raise ValueError(f"--submovements: expected an integer >= 0, got {args.submovements}")
     torch.set_num_threads(1)
     res = run(checkpoint_path(args), args.out, urdf=args.urdf, n_hidden=args.hidden, seed=args.seed,
-              each_finger=args.each_finger)
+              each_finger=args.each_finger, submovements=args.submovements)
     for name, row in res["hidden"].items():
         s = row["all"]
         print(f"{PROG}: hidden targets, {name}: mean {s['mean_mm']:.4f} mm, {100 * s['within_0_01_mm']:.1f} % within "

@@ -30,7 +30,10 @@ A checkpoint of a command plant (``train/babble.py --mjcf`` or ``--plant``) re-c
 SHA-256 is checked; ``--mjcf``/``--plant`` name a moved one) and reaches every row in it from its start state,
 from sensing alone (:func:`cortex_ik.plant_reach.reach_plant`); ``O.csv`` is then ``tip,x,y,z,<command names>,
 tip_x,tip_y,tip_z,error_mm,reached,steps,peak_speed`` (the commands as sent last, ``peak_speed`` of the fingertip in
-m/s). ``--controller forward`` (the default there when the run babbled a forward model, as it does by default)
+m/s; ``--submovements N`` adds ``submovements``: there a finger that ends farther than 0.1 mm moves its commands to
+those of the remembered command vector whose fingertip lay nearest the target, sensed once,
+:func:`cortex_ik.plant_reach.plant_posture_memory`, and closes the loop again).
+``--controller forward`` (the default there when the run babbled a forward model, as it does by default)
 inverts the forward model babbled alongside the network, ``direct`` is the DIRECT network G, ``mujoco`` uses the
 simulator's own site Jacobian, ``pinv``/``dls`` the URDF's (``--urdf``, default robots/shadow_hand.urdf), each
 mapped onto the actuators. ``--clamp`` locks an actuator (or the joint servo of a named joint); ``--tool`` is not
@@ -81,7 +84,7 @@ from cortex_ik.controllers import CorrectedController, ForwardModelController  #
 from cortex_ik.direct import POSITION_MODELS  # noqa: E402
 from cortex_ik.hand import Hand  # noqa: E402
 from cortex_ik.kinematics import DEFAULT_URDF, RobotModel  # noqa: E402
-from cortex_ik.reach import DirectController, DLSController, PinvController, reach  # noqa: E402
+from cortex_ik.reach import REACHED_TOL_MM, DirectController, DLSController, PinvController, reach  # noqa: E402
 
 PROG = "reach.py"
 CONTROLLERS = ("direct", "pinv", "dls", "mujoco", "forward", "corrected")
@@ -108,9 +111,9 @@ def build_parser() -> ArgumentParser:
                                                "Shadow fingertips the URDF has)")
     p.add_argument("--base", default=None, help="base link without a checkpoint (default: as train/babble.py)")
     p.add_argument("--submovements", type=int, default=0, metavar="N",
-                   help="URDF runs: corrective submovements after a reach that ends farther than 0.1 mm: to the "
-                        "remembered posture whose fingertip lay nearest the target, then the loop again (default 0; "
-                        "adds a submovements column)")
+                   help="corrective submovements after a reach that ends farther than 0.1 mm: to the remembered "
+                        "posture (a command plant: command vector) whose fingertip lay nearest the target, then the "
+                        "loop again (default 0; adds a submovements column)")
     p.add_argument("--no-vision", action="store_true",
                    help="reach without vision: the loop sees each fingertip where the run's learned position model "
                         "puts it at the sensed joint angles (a URDF run's forward model, a command plant's position "
@@ -281,8 +284,6 @@ def main(argv: list[str] | None = None) -> int:
     targets = read_csv_columns(args.targets, TARGET_COLUMNS, name="--targets")  # (B, 3) float64, finite
     ckpt = load_checkpoint(args.checkpoint) if args.checkpoint is not None else None
     if ckpt is not None and plant_kind(ckpt) != "urdf":
-        if args.submovements:
-            raise ValueError("--submovements: only for a URDF run (a command plant's reach makes none)")
         return plant_main(args, ckpt, targets)
     args.controller = args.controller or "direct"
     for flag in ("mjcf", "plant", "trace"):
@@ -365,6 +366,8 @@ def plant_main(args, ckpt: dict, targets: torch.Tensor) -> int:
     controller = plant_controller(args, ckpt, plant, net)
     fingers = row_fingers(args, plant, n_rows)
     perturbations = plant_perturbations(args, plant)
+    if args.submovements and perturbations:
+        raise ValueError("--submovements: expected 0 with a perturbation (it acts on one movement)")
     model = None
     if args.no_vision:
         from cortex_ik.checkpoint import plant_position_net
@@ -384,10 +387,10 @@ def plant_main(args, ckpt: dict, targets: torch.Tensor) -> int:
     with torch.no_grad():
         result = reach_plant(plant, controller, frames, start_state=state, perturbations=perturbations,
                              lag_s=vision_lag(args, plant), on_command=None if trace is None else trace.record,
-                             internal_model=model)
+                             internal_model=model, submovements=args.submovements, tol_mm=REACHED_TOL_MM)
     if trace is not None:
         trace.write(args.trace, result)
-    atomic_write_bytes(args.out, plant_csv(targets, plant, fingers, result).encode())
+    atomic_write_bytes(args.out, plant_csv(targets, plant, fingers, result, bool(args.submovements)).encode())
     index = torch.tensor(fingers)
     err, n_reached = result.error_mm[rows, index], int(result.reached[rows, index].sum())
     print(f"{PROG}: {n_reached}/{n_rows} targets reached ({controller.name}, {kind} plant"
@@ -471,10 +474,11 @@ def _actuator_of_joint(plant, joint: str) -> str | None:
     raise ValueError(f"--clamp: joint {joint!r} is passive (no actuator moves it alone)")
 
 
-def plant_csv(targets: torch.Tensor, plant, fingers: list[int], result) -> str:
-    """O.csv of a command plant: tip,x,y,z,<commands>,tip_x,tip_y,tip_z,error_mm,reached,steps,peak_speed."""
+def plant_csv(targets: torch.Tensor, plant, fingers: list[int], result, submovements: bool = False) -> str:
+    """O.csv of a command plant: tip,x,y,z,<commands>,tip_x,tip_y,tip_z,error_mm,reached,steps,peak_speed (and with
+    ``submovements`` a last column, the corrective submovements each row's finger made)."""
     header = ["tip", "x", "y", "z", *plant.command_names, "tip_x", "tip_y", "tip_z", "error_mm", "reached", "steps",
-              "peak_speed"]
+              "peak_speed", *(["submovements"] if submovements else [])]
     buf = io.StringIO()
     buf.write(",".join(header) + "\n")
     c = plant.unpack_commands(result.final_commands).double().cpu()  # (B, n)
@@ -484,6 +488,7 @@ def plant_csv(targets: torch.Tensor, plant, fingers: list[int], result) -> str:
         row = [plant.tips[f]] + [repr(float(v)) for v in cells]
         row += ["true" if bool(result.reached[b, f]) else "false", str(int(result.steps[b, f])),
                 repr(float(result.peak_speed[b, f]))]
+        row += [str(int(result.submovements[b, f]))] if submovements else []
         buf.write(",".join(row) + "\n")
     return buf.getvalue()
 

@@ -173,6 +173,24 @@ def test_reach_writes_a_command_column_per_actuator(toy_reach):
     assert float(rows[0]["error_mm"]) < 0.1 and float(rows[1]["error_mm"]) > 50
 
 
+def test_reach_with_submovements_in_a_plant_tries_again_only_where_it_missed(toy_run, toy_reach, tmp_path, capsys):
+    """--submovements N on a command plant: a row that ended within 0.1 mm makes none (and ends as without them);
+    the far one, out of reach, makes all N and still misses; a perturbation with them is refused."""
+    targets = targets_csv(tmp_path / "targets.csv", [REACHABLE, FAR])
+    out = tmp_path / "sub.csv"
+    args = ["--checkpoint", toy_run / "checkpoint.pt", "--targets", targets]
+    assert reach_script.cli([*map(str, args), "--out", str(out), "--submovements", "2"]) == 0
+    header, rows = read_rows(out)
+    plain_header, plain = read_rows(toy_reach[0])
+    assert header == [*plain_header, "submovements"]
+    assert [r["submovements"] for r in rows] == ["0", "2"]
+    assert [r["reached"] for r in rows] == ["true", "false"]
+    assert float(rows[0]["error_mm"]) < 0.1
+    capsys.readouterr()
+    message = refused_reach(capsys, tmp_path / "no.csv", *args, "--submovements", "1", "--delay", "50")
+    assert "--submovements: expected 0 with a perturbation" in message
+
+
 def test_the_trace_is_in_the_documented_formats(mujoco, toy_reach):
     _, trace = toy_reach
     meta = json.loads((trace / "meta.json").read_text())

@@ -64,6 +64,17 @@ def test_one_finger_at_a_time_is_the_same_draw_and_on_one_finger_the_same_reache
         assert rows[tip] == res["hidden"][name][tip]
     assert "## The same command vectors, one finger at a time" in (out / "plant_suite.md").read_text()
     assert "hidden targets one finger at a time, direct" in capsys.readouterr().out
+    sub = tmp_path / "sub"  # --submovements: every hidden-target reach may make corrective submovements
+    assert suite.main(["--checkpoint", str(tmp_path / "checkpoint.pt"), "--out", str(sub), "--hidden", "8",
+                       "--submovements", "2"]) == 0
+    corrected = json.loads((sub / "plant_suite.json").read_text())
+    assert corrected["submovements"] == 2 and res["submovements"] == 0
+    for name, rows in corrected["hidden"].items():
+        assert 0 <= rows["all"]["submovements_made"] <= 2 * 8
+        assert rows["all"]["within_0_01_mm"] >= res["hidden"][name]["all"]["within_0_01_mm"]
+    assert "with up to 2 corrective submovements" in (sub / "plant_suite.md").read_text()
+    assert suite.run_cli(suite.main, "plant_suite.py", ["--checkpoint", str(tmp_path / "checkpoint.pt"),
+                                                        "--submovements", "-1"]) == 2
 
     pytest.importorskip("mujoco")
     from cortex_ik.plant import make_plant
