@@ -16,7 +16,9 @@ On a plant with dynamics the command is an integral of the seen error, so weak s
 overcome by the loop itself: it keeps moving the command while the fingertip is off the target. A movement runs
 ``settings.max_duration`` (no finger is frozen early: a fingertip at rest may still be held off the target by
 friction while its command creeps on), then optionally ``after_s`` more with the loop still on, which measures
-whether it stays there. The open loop plans once, runs ``settings.open_loop_duration``, then holds its last command
+whether it stays there. With ``submovements``, the fingers that missed make corrective submovements in between,
+from a memory of command vectors the plant senses once (:func:`plant_posture_memory`). The open loop plans once,
+runs ``settings.open_loop_duration``, then holds its last command
 for ``settle_s`` so that a lagging servo arrives.
 """
 
