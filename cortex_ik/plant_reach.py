@@ -18,8 +18,7 @@ overcome by the loop itself: it keeps moving the command while the fingertip is 
 friction while its command creeps on), then optionally ``after_s`` more with the loop still on, which measures
 whether it stays there. With ``submovements``, the fingers that missed make corrective submovements in between,
 from a memory of command vectors the plant senses once (:func:`plant_posture_memory`). The open loop plans once,
-runs ``settings.open_loop_duration``, then holds its last command
-for ``settle_s`` so that a lagging servo arrives.
+runs ``settings.open_loop_duration``, then holds its last command for ``settle_s`` so that a lagging servo arrives.
 """
 
 from __future__ import annotations
