@@ -340,7 +340,8 @@ def reach_plant(plant, controller, target: torch.Tensor, *, settings: ReachSetti
     if submovements and (open_loop or perturbations):
         why = "an open-loop reach senses nothing to correct" if open_loop else "perturbations change the plant"
         raise ValueError(f"submovements: expected 0 here ({why}), got {submovements}")
-    if tol_mm is not None and not (isinstance(tol_mm, (int, float)) and 0 < tol_mm < math.inf):
+    if tol_mm is not None and (isinstance(tol_mm, bool) or not isinstance(tol_mm, (int, float))
+                               or not 0 < tol_mm < math.inf):
         raise ValueError(f"tol_mm: expected a finite number > 0, got {tol_mm!r}")
     if internal_model is not None:
         if open_loop or perturbations:

@@ -86,6 +86,6 @@ def test_bad_submovement_arguments_are_one_line_errors(trained):
         reach_plant(plant, ctrl, targets, start_state=start, open_loop=True, submovements=1)
     with pytest.raises(ValueError, match=r"^submovements: expected 0 here \(perturbations"):
         reach_plant(plant, ctrl, targets, start_state=start, perturbations=[Rotate(10)], submovements=1)
-    for bad in (0, -1.0, float("inf"), "0.1"):
+    for bad in (0, -1.0, float("inf"), float("nan"), "0.1", True):
         with pytest.raises(ValueError, match=r"^tol_mm: expected a finite number > 0"):
             reach_plant(plant, ctrl, targets, start_state=start, submovements=1, tol_mm=bad)
