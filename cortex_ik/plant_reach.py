@@ -68,8 +68,8 @@ class PlantReach:
         steps: (B, F) control steps until the fingertip last moved faster than ``settle_speed``.
         peak_speed: (B, F) largest fingertip speed, m/s.
         end_index: the row of ``t`` at the end of the movement (after its corrective submovements, if any).
-        submovements: (B, F) corrective submovements each finger made (``reach_plant(..., submovements=N)``; 0 if
-            none).
+        submovements: (B, F) corrective submovements each finger made (``reach_plant(..., submovements=N)``; None
+            without them).
     """
 
     t: torch.Tensor

@@ -55,15 +55,20 @@ def _stats(err: torch.Tensor, made: torch.Tensor | None = None) -> dict:
     return out
 
 
-def hidden_targets(plant, n: int, seed: int):
-    """(state, targets (n, F, 3)) — the sensed fingertips of n random command vectors, and the start state."""
+def _drawn(plant, n: int, seed: int):
+    """(plant of batch n, its start state, (n, F, U) command vectors drawn uniformly over every command's range)."""
     p = plant.with_batch(n)
     p.reset()
-    start = p.get_state()
     gen = torch.Generator().manual_seed(seed)
     lo, hi = p.command_lower, p.command_upper
     u = torch.rand(n, *lo.shape, generator=gen, dtype=torch.float64).to(lo)
-    p.apply((lo + u * (hi - lo)) * p.command_mask, 2.0)
+    return p, p.get_state(), (lo + u * (hi - lo)) * p.command_mask
+
+
+def hidden_targets(plant, n: int, seed: int):
+    """(state, targets (n, F, 3)) — the sensed fingertips of n random command vectors, and the start state."""
+    p, start, drawn = _drawn(plant, n, seed)
+    p.apply(drawn, 2.0)
     targets = p.sense()[1]
     p.set_state(start)
     return p, start, targets
@@ -73,14 +78,8 @@ def hidden_targets_each(plant, n: int, seed: int):
     """(state, [targets (n, F, 3) per finger]) — :func:`hidden_targets`' command vectors finger by finger: for
     finger f only its own commands are the drawn ones (the others hold their start), and the targets are the sensed
     fingertips after 2 s (the other fingers' their start ones)."""
-    p = plant.with_batch(n)
-    p.reset()
-    start = p.get_state()
-    gen = torch.Generator().manual_seed(seed)
-    lo, hi = p.command_lower, p.command_upper
-    u = torch.rand(n, *lo.shape, generator=gen, dtype=torch.float64).to(lo)
-    drawn = (lo + u * (hi - lo)) * p.command_mask
-    held = p.start.expand(n, *lo.shape) * p.command_mask  # (n, F, U) the start commands
+    p, start, drawn = _drawn(plant, n, seed)
+    held = p.start.expand(drawn.shape) * p.command_mask  # (n, F, U) the start commands
     per = []
     for f in range(p.n_fingers):
         commands = held.clone()
@@ -169,6 +168,22 @@ def run(path: Path, out: Path, *, urdf: Path, n_hidden: int, seed: int, each_fin
     return res
 
 
+def _share_table(table: dict, keys: list[str], tols: tuple[str, str]) -> list[str]:
+    """Markdown lines of ``table`` ({controller: {key: stats}}): a row per key, per controller the mean error and the
+    shares within the two tolerances ``tols`` (their :func:`_stats` spellings, e.g. "0_01")."""
+    names = list(table)
+    heads = [t.replace("_", ".") for t in tols]
+    lines = ["| finger | " + " | ".join(f"{n} mean mm | {n} ≤{heads[0]} mm | {n} ≤{heads[1]} mm" for n in names)
+             + " |", "|---|" + "---|---|---|" * len(names)]
+    for key in keys:
+        cells = []
+        for n in names:
+            s = table[n][key]
+            cells += [fmt(s["mean_mm"], 4), *(f"{100 * s[f'within_{t}_mm']:.1f} %" for t in tols)]
+        lines.append(f"| {key} | " + " | ".join(cells) + " |")
+    return lines
+
+
 def render(res: dict) -> str:
     names = list(res["hidden"])
     lines = [f"# Hidden targets and perturbations in the {res['plant']} plant", "",
@@ -179,42 +194,18 @@ def render(res: dict) -> str:
     if res["note"]:
         lines += [res["note"], ""]
     lines += ["## Hidden targets over the whole command box", "",
-              "| finger | " + " | ".join(f"{n} mean mm | {n} ≤0.01 mm | {n} ≤0.1 mm" for n in names) + " |",
-              "|---|" + "---|---|---|" * len(names)]
-    for key in ["all", *res["tips"]]:
-        cells = []
-        for n in names:
-            s = res["hidden"][n][key]
-            cells += [fmt(s["mean_mm"], 4), f"{100 * s['within_0_01_mm']:.1f} %", f"{100 * s['within_0_1_mm']:.1f} %"]
-        lines.append(f"| {key} | " + " | ".join(cells) + " |")
+              *_share_table(res["hidden"], ["all", *res["tips"]], ("0_01", "0_1"))]
     blind = res.get("hidden_without_vision") or {}
     if blind:
         lines += ["", "## The same hidden targets without vision", "",
                   "The loop closed on the run's position model of the sensed joints (`reach_plant(..., "
                   "internal_model=P)`); errors from the sensed fingertips.", "",
-                  "| finger | " + " | ".join(f"{n} mean mm | {n} ≤0.1 mm | {n} ≤0.5 mm" for n in blind) + " |",
-                  "|---|" + "---|---|---|" * len(blind)]
-        for key in ["all", *res["tips"]]:
-            cells = []
-            for n in blind:
-                s = blind[n][key]
-                cells += [fmt(s["mean_mm"], 4), f"{100 * s['within_0_1_mm']:.1f} %",
-                          f"{100 * s['within_0_5_mm']:.1f} %"]
-            lines.append(f"| {key} | " + " | ".join(cells) + " |")
+                  *_share_table(blind, ["all", *res["tips"]], ("0_1", "0_5"))]
     each = res.get("hidden_each_finger") or {}
     if each:
         lines += ["", "## The same command vectors, one finger at a time", "",
                   "Only that finger's commands drawn, the others held at their start (`--each-finger`); its own "
-                  "errors.", "",
-                  "| finger | " + " | ".join(f"{n} mean mm | {n} ≤0.01 mm | {n} ≤0.1 mm" for n in each) + " |",
-                  "|---|" + "---|---|---|" * len(each)]
-        for key in res["tips"]:
-            cells = []
-            for n in each:
-                s = each[n][key]
-                cells += [fmt(s["mean_mm"], 4), f"{100 * s['within_0_01_mm']:.1f} %",
-                          f"{100 * s['within_0_1_mm']:.1f} %"]
-            lines.append(f"| {key} | " + " | ".join(cells) + " |")
+                  "errors.", "", *_share_table(each, res["tips"], ("0_01", "0_1"))]
     lines += ["", "## Perturbations (the evaluation's 18 targets per finger)", "",
               "| condition | " + " | ".join(f"{n} mean mm | {n} ≤0.1 mm | {n} peak m/s" for n in names) + " |",
               "|---|" + "---|---|---|" * len(names)]
