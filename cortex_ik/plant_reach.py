@@ -13,7 +13,9 @@ the learned map), and which leads the fingertip by itself. The loop never asks t
 baselines (:class:`MappedJacobianController`) do, and only they.
 
 On a plant with dynamics the command is an integral of the seen error, so weak servos, friction and gravity are
-overcome by the loop itself: it keeps moving the command while the fingertip is off the target. A movement runs
+overcome by the loop itself: it keeps moving the command while the fingertip is off the target; once the movement
+is made, its gain rises to :data:`HOLD_GAIN` times the GO signal (:func:`holding_factor`), which winds the command up
+against friction four times faster where the error left is small (not under delayed or noisy vision). A movement runs
 ``settings.max_duration`` (no finger is frozen early: a fingertip at rest may still be held off the target by
 friction while its command creeps on), then optionally ``after_s`` more with the loop still on, which measures
 whether it stays there. With ``submovements``, the fingers that missed make corrective submovements in between,
@@ -34,8 +36,8 @@ from cortex_ik.controllers import damped_inverse, learned_forward_model
 from cortex_ik.reach import ReachSettings, _check_position_model, _nearest_postures, _planned_speed, _vision, go_signal
 
 __all__ = ["PlantReach", "reach_plant", "MappedJacobianController", "urdf_controller", "simulator_controller",
-           "PathTarget", "measure_lag", "plant_posture_memory", "OPEN_LOOP_SETTLE_S", "LEAD_S", "PLANT_MEMORY",
-           "MEMORY_HOLD_S"]
+           "PathTarget", "measure_lag", "plant_posture_memory", "holding_factor", "OPEN_LOOP_SETTLE_S", "LEAD_S",
+           "HOLD_GAIN", "HOLD_FROM_S", "HOLD_RAMP_S", "PLANT_MEMORY", "MEMORY_HOLD_S"]
 
 #: Seconds an open-loop movement holds its last command before its error is read (servo lag).
 OPEN_LOOP_SETTLE_S = 0.5
@@ -45,6 +47,21 @@ OPEN_LOOP_SETTLE_S = 0.5
 #: robots/shadow_hand.xml (18 targets × 5 fingers, 10,000 babbling movements, g0 = 40/s): the learned map's mean
 #: error at 3 s falls from 0.053 mm (no lead) to 0.0015 mm (0.05 s), the URDF pseudoinverse's from 0.040 to 0.0018.
 LEAD_S = 0.05
+#: The holding gain: once the movement is made, the closed loop's gain rises from the GO signal's g(t) to this many
+#: times it, linearly from :data:`HOLD_FROM_S` over :data:`HOLD_RAMP_S` (the movement's speed profile, over by then,
+#: is unchanged). Near the target the command moves at a rate proportional to the error, so against the servos'
+#: friction a small error took seconds to wind the command up; the holding gain winds it four times faster.
+#: Measured on robots/shadow_hand.xml (runs/physics, eval/plant_suite.py's 200 hidden targets, all five fingers,
+#: 2026-12-24): within 0.01 mm at 3 s, A's inverse 82.0 → 91.9 %, the URDF pseudoinverse 81.2 → 92.0 %, G 74.7 →
+#: 87.1 %, the peak speed the same (0.22 m/s). It is off under delayed or noisy vision (a 100 ms delay leaves no
+#: margin for it: every reach of the 18 targets ended beyond 0.1 mm in a scratch run at ×4) and while tracking a path.
+#: ×8 did a little more on the MuJoCo hand (93.1 % for A's inverse) but made examples/user_plant_finger.py's loop,
+#: with its 4 rad/s rate limit, hunt (G 94.5 → 71.5 % within 0.01 mm; ×4: 97.5 %).
+HOLD_GAIN = 4.0
+#: Seconds into a movement (or a corrective submovement) at which the holding gain starts to rise.
+HOLD_FROM_S = 1.0
+#: Seconds the holding gain takes to rise from 1 to :data:`HOLD_GAIN` times the GO signal.
+HOLD_RAMP_S = 1.0
 #: Command vectors in a plant's posture memory (:func:`plant_posture_memory`), the starts of its corrective
 #: submovements (``reach_plant(..., submovements=N)``).
 PLANT_MEMORY = 1024
@@ -240,6 +257,16 @@ def measure_lag(plant, *, step: float = 0.05, seconds: float = 0.5) -> torch.Ten
     return (first.to(torch.float64) + 1.0) * dt
 
 
+def holding_factor(t, hold_gain: float = HOLD_GAIN):
+    """The factor on the GO signal at time ``t`` (seconds, a float or a tensor) of a movement: 1 until
+    :data:`HOLD_FROM_S`, rising linearly to ``hold_gain`` over :data:`HOLD_RAMP_S` (:data:`HOLD_GAIN`)."""
+    if hold_gain == 1.0:
+        return 1.0
+    if isinstance(t, torch.Tensor):
+        return 1.0 + (hold_gain - 1.0) * ((t - HOLD_FROM_S) / HOLD_RAMP_S).clamp(0.0, 1.0)
+    return 1.0 + (hold_gain - 1.0) * min(max((t - HOLD_FROM_S) / HOLD_RAMP_S, 0.0), 1.0)
+
+
 def _command_bounds(plant, perturbations, commands: torch.Tensor):
     """(B, F, U) per-item command bounds: the ranges, with clamped commands locked (and the start moved there)."""
     from cortex_ik.perturb import Clamp
@@ -286,7 +313,7 @@ def reach_plant(plant, controller, target: torch.Tensor, *, settings: ReachSetti
                 start_state=None, start_commands: torch.Tensor | None = None, open_loop: bool = False,
                 after_s: float = 0.0, settle_s: float = OPEN_LOOP_SETTLE_S, lead_s: float = LEAD_S,
                 lag_s=None, perturbations=(), on_command=None, internal_model=None, submovements: int = 0,
-                tol_mm: float | None = None) -> PlantReach:
+                tol_mm: float | None = None, hold_gain: float = HOLD_GAIN) -> PlantReach:
     """Reach (B, F, 3) targets in ``plant`` (see the module docstring).
 
     Args:
@@ -322,6 +349,10 @@ def reach_plant(plant, controller, target: torch.Tensor, *, settings: ReachSetti
             meanwhile (under a held command a plant with dynamics drifts). ``error_mm`` is read after the last one,
             and ``after_s`` runs after that.
         tol_mm: the distance, mm, beyond which a finger makes a submovement (default ``settings.tol_mm``).
+        hold_gain: the closed loop's gain once the movement is made, in times the GO signal (:data:`HOLD_GAIN`,
+            :func:`holding_factor`; 1: the GO signal alone, as before 2026-12-24). Off (1) under delayed or noisy
+            vision and while tracking a path (:class:`PathTarget`). On a plant with a sensing delay of its own,
+            pass 1.
 
     Raises:
         ValueError: a wrong shape, a perturbation that has no meaning on a plant, a non-finite plan.
@@ -343,6 +374,8 @@ def reach_plant(plant, controller, target: torch.Tensor, *, settings: ReachSetti
     if tol_mm is not None and (isinstance(tol_mm, bool) or not isinstance(tol_mm, (int, float))
                                or not 0 < tol_mm < math.inf):
         raise ValueError(f"tol_mm: expected a finite number > 0, got {tol_mm!r}")
+    if isinstance(hold_gain, bool) or not isinstance(hold_gain, (int, float)) or not 1 <= hold_gain < math.inf:
+        raise ValueError(f"hold_gain: expected a finite number >= 1, got {hold_gain!r}")
     if internal_model is not None:
         if open_loop or perturbations:
             why = "an open-loop reach senses nothing" if open_loop else "the model is of the unperturbed plant"
@@ -372,6 +405,8 @@ def reach_plant(plant, controller, target: torch.Tensor, *, settings: ReachSetti
     # Delayed or noisy vision is filtered through the efference copy, whose forward model moves with the command
     # at once: that estimate already runs ahead of the lagging fingertip, and its velocity would only add noise.
     lead = float(lead_s) if vision is None else 0.0
+    tracking = any(isinstance(p, PathTarget) for p in perturbations)
+    hold = float(hold_gain) if vision is None and not tracking and not open_loop else 1.0
     state = LoopState(q=theta, x=x, lower=lower, upper=upper, target=target, plant=plant, dt=dt)
     n_move = max(1, round((settings.open_loop_duration if open_loop else settings.max_duration) / dt))
     n_extra = max(0, round((settle_s if open_loop else after_s) / dt))
@@ -408,7 +443,8 @@ def reach_plant(plant, controller, target: torch.Tensor, *, settings: ReachSetti
             error = target - ahead
             if rotation is not None:
                 error = error @ rotation.T
-            command = go_signal(t if go_t is None else go_t, g0=settings.g0, beta=settings.beta) * error
+            at = t if go_t is None else go_t
+            command = go_signal(at, g0=settings.g0, beta=settings.beta) * holding_factor(at, hold) * error
             for p in perturbations:
                 if isinstance(p, PathTarget):
                     command = command + p.velocity(t, dt, command)

@@ -31,6 +31,7 @@ plant's joints, the URDF pseudoinverse mapped onto the actuators. Writes ``DIR/p
 
 from __future__ import annotations
 
+import math
 import sys
 import time
 from pathlib import Path
@@ -95,11 +96,11 @@ SUBMOVEMENT_TOL_MM = 0.01
 
 
 def run(path: Path, out: Path, *, urdf: Path, n_hidden: int, seed: int, each_finger: bool = False,
-        submovements: int = 0) -> dict:
+        submovements: int = 0, hold_gain: float | None = None) -> dict:
     from cortex_ik import perturb as P
     from cortex_ik.checkpoint import load_checkpoint, plant_and_net, plant_forward_net, plant_kind, plant_position_net
     from cortex_ik.controllers import CorrectedController, DirectController, ForwardModelController
-    from cortex_ik.plant_reach import measure_lag, reach_plant, urdf_controller
+    from cortex_ik.plant_reach import HOLD_GAIN, measure_lag, reach_plant, urdf_controller
     from cortex_ik.training import PlantEvaluator
 
     ckpt = load_checkpoint(path)
@@ -127,7 +128,10 @@ def run(path: Path, out: Path, *, urdf: Path, n_hidden: int, seed: int, each_fin
     res = {"command": "python eval/plant_suite.py " + " ".join(sys.argv[1:]), "checkpoint": str(path),
            "plant": plant.kind, "tips": plant.tips, "note": note, "submovements": submovements, "hidden": {},
            "hidden_without_vision": {}, "perturbations": {}}
+    hold_gain = HOLD_GAIN if hold_gain is None else hold_gain
+    res["hold_gain"] = hold_gain
     corrective = {"submovements": submovements, "tol_mm": SUBMOVEMENT_TOL_MM} if submovements else {}
+    corrective["hold_gain"] = hold_gain
     hp, start, targets = hidden_targets(plant, n_hidden, seed)
     for name, make in controllers.items():
         r = reach_plant(hp, make(hp), targets, start_state=start, **corrective)
@@ -157,7 +161,7 @@ def run(path: Path, out: Path, *, urdf: Path, n_hidden: int, seed: int, each_fin
         for name, make in controllers.items():
             sensing = any(isinstance(x, (P.Delay, P.Noise)) for x in perts)
             r = reach_plant(ev.plant, make(ev.plant), ev.targets, start_state=ev.start_state, perturbations=perts,
-                            lag_s=lag if sensing else None)
+                            lag_s=lag if sensing else None, hold_gain=hold_gain)
             row = _stats(r.error_mm)
             row["peak_speed_mps"] = float(r.peak_speed.mean())
             res["perturbations"][case][name] = row
@@ -188,6 +192,8 @@ def render(res: dict) -> str:
     names = list(res["hidden"])
     lines = [f"# Hidden targets and perturbations in the {res['plant']} plant", "",
              f"`{res['command']}` ({res['wall_s']:.0f} s). Errors from the sensed fingertips, closed loop, 3 s"
+             + (f", its gain rising to {res['hold_gain']:g}× the GO signal from 1 s on (the holding gain; off under "
+                "delayed or noisy vision)" if res.get("hold_gain", 1.0) != 1.0 else "")
              + (f"; every hidden-target reach with up to {res['submovements']} corrective submovements (made: "
                 + ", ".join(f"{n} {res['hidden'][n]['all']['submovements_made']}" for n in res["hidden"]) + ")"
                 if res.get("submovements") else "") + ".", ""]
@@ -227,6 +233,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--submovements", type=int, default=0, metavar="N",
                    help="corrective submovements each hidden-target reach may make after it ends farther than 0.01 mm "
                         "(default 0)")
+    p.add_argument("--hold-gain", type=float, default=None, metavar="X",
+                   help="the closed loop's gain once the movement is made, in times the GO signal (default "
+                        "cortex_ik.plant_reach.HOLD_GAIN; 1: the GO signal alone, as before 2026-12-24)")
     p.add_argument("--each-finger", action="store_true",
                    help="also reach the hidden command vectors one finger at a time (the others held at their start)")
     args = p.parse_args(argv)
@@ -234,9 +243,11 @@ def main(argv: list[str] | None = None) -> int:
         raise ValueError(f"--hidden: expected a positive integer, got {args.hidden}")
     if args.submovements < 0:
         raise ValueError(f"--submovements: expected an integer >= 0, got {args.submovements}")
+    if args.hold_gain is not None and not 1 <= args.hold_gain < math.inf:
+        raise ValueError(f"--hold-gain: expected a finite number >= 1, got {args.hold_gain:g}")
     torch.set_num_threads(1)
     res = run(checkpoint_path(args), args.out, urdf=args.urdf, n_hidden=args.hidden, seed=args.seed,
-              each_finger=args.each_finger, submovements=args.submovements)
+              each_finger=args.each_finger, submovements=args.submovements, hold_gain=args.hold_gain)
     for name, row in res["hidden"].items():
         s = row["all"]
         print(f"{PROG}: hidden targets, {name}: mean {s['mean_mm']:.4f} mm, {100 * s['within_0_01_mm']:.1f} % within "

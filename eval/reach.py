@@ -63,6 +63,7 @@ renamed, so it is either complete or absent (or the previous version).
 from __future__ import annotations
 
 import io
+import math
 import sys
 from pathlib import Path
 
@@ -121,6 +122,9 @@ def build_parser() -> ArgumentParser:
     g = p.add_argument_group("command plants (a checkpoint of train/babble.py --mjcf or --plant)")
     g.add_argument("--mjcf", type=Path, default=None, help="the MJCF (default: the checkpoint's, hash-checked)")
     g.add_argument("--plant", type=Path, default=None, help="the plant file (default: the checkpoint's, hash-checked)")
+    g.add_argument("--hold-gain", type=float, default=None, metavar="X",
+                   help="the closed loop's gain once the movement is made, in times the GO signal (default "
+                        "cortex_ik.plant_reach.HOLD_GAIN; 1: the GO signal alone; pass 1 on a robot whose vision lags)")
     g.add_argument("--trace", type=Path, default=None, metavar="DIR",
                    help="MuJoCo: write every reach's initial state and commands to DIR, replayable with MuJoCo alone")
     add_perturbation_arguments(p)
@@ -279,6 +283,8 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     if args.submovements < 0:
         raise ValueError(f"--submovements: expected an integer >= 0, got {args.submovements}")
+    if args.hold_gain is not None and not 1 <= args.hold_gain < math.inf:
+        raise ValueError(f"--hold-gain: expected a finite number >= 1, got {args.hold_gain:g}")
     if args.out.is_dir():
         raise ValueError(f"--out: {str(args.out)!r} is a folder; expected a CSV file name")
     targets = read_csv_columns(args.targets, TARGET_COLUMNS, name="--targets")  # (B, 3) float64, finite
@@ -286,10 +292,10 @@ def main(argv: list[str] | None = None) -> int:
     if ckpt is not None and plant_kind(ckpt) != "urdf":
         return plant_main(args, ckpt, targets)
     args.controller = args.controller or "direct"
-    for flag in ("mjcf", "plant", "trace"):
+    for flag in ("mjcf", "plant", "trace", "hold_gain"):
         if getattr(args, flag) is not None:
-            raise ValueError(f"--{flag}: only for a checkpoint trained on a command plant (train/babble.py --mjcf or "
-                             "--plant)")
+            raise ValueError(f"--{flag.replace('_', '-')}: only for a checkpoint trained on a command plant "
+                             "(train/babble.py --mjcf or --plant)")
     if args.controller == "mujoco":
         raise ValueError("--controller mujoco: needs a checkpoint trained on a command plant")
     hand, controller, q0 = load_plant_and_controller(args, ckpt)
@@ -350,6 +356,7 @@ def plant_main(args, ckpt: dict, targets: torch.Tensor) -> int:
                          "clamp, delay, noise and rotation are")
     if args.trace is not None and kind != "mujoco":
         raise ValueError("--trace: only for a MuJoCo plant")
+    hold = {} if args.hold_gain is None else {"hold_gain": args.hold_gain}
     if args.trace is not None and args.trace.exists() and not args.trace.is_dir():
         raise ValueError(f"--trace: {str(args.trace)!r} is a file; expected a folder")
     n_rows = targets.shape[0]
@@ -387,7 +394,7 @@ def plant_main(args, ckpt: dict, targets: torch.Tensor) -> int:
     with torch.no_grad():
         result = reach_plant(plant, controller, frames, start_state=state, perturbations=perturbations,
                              lag_s=vision_lag(args, plant), on_command=None if trace is None else trace.record,
-                             internal_model=model, submovements=args.submovements, tol_mm=REACHED_TOL_MM)
+                             internal_model=model, submovements=args.submovements, tol_mm=REACHED_TOL_MM, **hold)
     if trace is not None:
         trace.write(args.trace, result)
     atomic_write_bytes(args.out, plant_csv(targets, plant, fingers, result, bool(args.submovements)).encode())

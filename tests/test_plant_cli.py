@@ -191,6 +191,26 @@ def test_reach_with_submovements_in_a_plant_tries_again_only_where_it_missed(toy
     assert "--submovements: expected 0 with a perturbation" in message
 
 
+def test_reach_hold_gain_in_a_plant_and_its_refusals(toy_run, toy_reach, tmp_path, capsys):
+    """--hold-gain 1 reaches with the GO signal alone (the movement the same, its end another); a gain below 1, a
+    non-finite one, or one given for a URDF checkpoint is a one-line error with nothing written."""
+    targets = targets_csv(tmp_path / "targets.csv", [REACHABLE, FAR])
+    args = ["--checkpoint", toy_run / "checkpoint.pt", "--targets", targets]
+    out = tmp_path / "plain.csv"
+    assert reach_script.cli([*map(str, args), "--out", str(out), "--hold-gain", "1"]) == 0
+    header, rows = read_rows(out)
+    default_header, default = read_rows(toy_reach[0])
+    assert header == default_header and [r["reached"] for r in rows] == ["true", "false"]
+    assert rows[0]["error_mm"] != default[0]["error_mm"]  # the hold changed where it ends
+    capsys.readouterr()
+    for bad in ("0.5", "inf", "nan"):
+        message = refused_reach(capsys, tmp_path / "no.csv", *args, "--hold-gain", bad)
+        assert "--hold-gain: expected a finite number >= 1" in message
+    urdf = targets_csv(tmp_path / "urdf.csv", [(0.033, -0.05, 0.14)], tip="ffdistal")
+    message = refused_reach(capsys, tmp_path / "no.csv", "--targets", urdf, "--hold-gain", "2")
+    assert "--hold-gain: only for a checkpoint trained on a command plant" in message
+
+
 def test_the_trace_is_in_the_documented_formats(mujoco, toy_reach):
     _, trace = toy_reach
     meta = json.loads((trace / "meta.json").read_text())

@@ -30,6 +30,7 @@ def test_hidden_targets_with_and_without_vision_and_the_perturbations(tmp_path, 
     assert {"none", "rotation 20°"} <= set(res["perturbations"])
     md = (out / "plant_suite.md").read_text()
     assert "## The same hidden targets without vision" in md
+    assert res["hold_gain"] == 4.0 and "its gain rising to 4× the GO signal from 1 s on" in md
     assert "hidden targets without vision, direct" in capsys.readouterr().out
     bare = Trainer(BabbleConfig(plant="user", model=str(USER_PLANT), movements=200, eval_points=1,
                                 position_model=False))
@@ -42,6 +43,14 @@ def test_hidden_targets_with_and_without_vision_and_the_perturbations(tmp_path, 
     assert "without vision" not in (tmp_path / "bare" / "plant_suite.md").read_text()
     assert suite.run_cli(suite.main, "plant_suite.py", ["--checkpoint", str(tmp_path / "bare.pt"),
                                                         "--hidden", "0"]) == 2
+    capsys.readouterr()
+    assert suite.run_cli(suite.main, "plant_suite.py", ["--checkpoint", str(tmp_path / "bare.pt"), "--out",
+                                                        str(tmp_path / "no"), "--hold-gain", "0.5"]) == 2
+    assert "--hold-gain: expected a finite number >= 1" in capsys.readouterr().err and not (tmp_path / "no").exists()
+    assert suite.main(["--checkpoint", str(tmp_path / "bare.pt"), "--out", str(tmp_path / "off"), "--hidden", "4",
+                       "--hold-gain", "1"]) == 0
+    off = json.loads((tmp_path / "off" / "plant_suite.json").read_text())
+    assert off["hold_gain"] == 1.0 and "holding gain" not in (tmp_path / "off" / "plant_suite.md").read_text()
 
 
 def test_one_finger_at_a_time_is_the_same_draw_and_on_one_finger_the_same_reaches(tmp_path, capsys):
