@@ -321,7 +321,10 @@ def reach_plant(plant, controller, target: torch.Tensor, *, settings: ReachSetti
         controller: θ (B, F, W) → G (B, F, U, 3): :class:`~cortex_ik.controllers.DirectController` on a plant
             network, or :class:`MappedJacobianController`.
         target: (B, F, 3) or (F, 3) targets, metres, in the plant's base frame.
-        settings: the loop's parameters (``dt`` is replaced by the plant's control period where it has one).
+        settings: the loop's parameters (``dt`` is replaced by the plant's control period where it has one). With
+            ``limit_aware`` (the default), a finger whose step pushes a command that is on its limit further has the
+            step re-planned over its other commands through the controller's forward model, as a clamped command's
+            (closed loop; since 2026-12-24; ``ReachSettings(limit_aware=False)``: the step clipped, as before).
         start_state: (B, S) captured plant state to start from (default: where the plant is).
         start_commands: (B, F, U) or (F, U) the commands held at the start (default the plant's start).
         open_loop: plan once, no visual feedback.
@@ -407,6 +410,7 @@ def reach_plant(plant, controller, target: torch.Tensor, *, settings: ReachSetti
     lead = float(lead_s) if vision is None else 0.0
     tracking = any(isinstance(p, PathTarget) for p in perturbations)
     hold = float(hold_gain) if vision is None and not tracking and not open_loop else 1.0
+    plan_limits = settings.limit_aware and not open_loop
     state = LoopState(q=theta, x=x, lower=lower, upper=upper, target=target, plant=plant, dt=dt)
     n_move = max(1, round((settings.open_loop_duration if open_loop else settings.max_duration) / dt))
     n_extra = max(0, round((settle_s if open_loop else after_s) / dt))
@@ -452,6 +456,12 @@ def reach_plant(plant, controller, target: torch.Tensor, *, settings: ReachSetti
         dc = (gain @ command[..., None])[..., 0] * dt
         if locked is not None:  # re-plan the locked fingers' step over the commands they still have
             dc = torch.where(locked_fingers, _replan(controller, theta, gain, command * dt, free), dc)
+        if plan_limits:  # a command on its limit that the step pushes on: re-plan over the commands still free
+            pushed = plant.command_mask & (((c >= upper) & (dc > 0)) | ((c <= lower) & (dc < 0)))  # (B, F, U)
+            rows = pushed.any(-1, keepdim=True)
+            if bool(rows.any()):
+                still = plant.command_mask & ~pushed & (upper > lower)
+                dc = torch.where(rows, _replan(controller, theta, gain, command * dt, still), dc)
         c_next = torch.maximum(torch.minimum(c + dc, upper), lower)
         if goal is not None:
             c_next = torch.where(moving, goal, c_next)

@@ -51,8 +51,9 @@ def test_the_movement_is_the_same_and_the_hold_gets_closer(trained):
     k = round(HOLD_FROM_S / float(plain.t[1] - plain.t[0]))
     assert torch.equal(held.x[:k + 1], plain.x[:k + 1]) and torch.equal(held.commands[:k + 1], plain.commands[:k + 1])
     assert not torch.equal(held.x, plain.x)
-    assert float(held.error_mm.mean()) < float(plain.error_mm.mean())
     assert int((held.error_mm <= 0.01).sum()) > int((plain.error_mm <= 0.01).sum())
+    near = (plain.error_mm <= 0.1) & (plain.error_mm > 1e-6)  # the reaches the hold is for: a small error left
+    assert bool(near.any()) and bool((held.error_mm[near] < plain.error_mm[near]).all())
 
 
 def test_the_hold_is_off_under_delayed_vision_and_in_the_open_loop(trained):
