@@ -324,7 +324,9 @@ def reach_plant(plant, controller, target: torch.Tensor, *, settings: ReachSetti
         settings: the loop's parameters (``dt`` is replaced by the plant's control period where it has one). With
             ``limit_aware`` (the default), a finger whose step pushes a command that is on its limit further has the
             step re-planned over its other commands through the controller's forward model, as a clamped command's
-            (closed loop; since 2026-12-24; ``ReachSettings(limit_aware=False)``: the step clipped, as before).
+            (closed loop, not under delayed or noisy vision, where it took the learned map's mean error from 0.018
+            to 0.33 mm at 50 ms on robots/shadow_hand.xml; since 2026-12-24; ``ReachSettings(limit_aware=False)``: the
+            step clipped, as before).
         start_state: (B, S) captured plant state to start from (default: where the plant is).
         start_commands: (B, F, U) or (F, U) the commands held at the start (default the plant's start).
         open_loop: plan once, no visual feedback.
@@ -410,7 +412,7 @@ def reach_plant(plant, controller, target: torch.Tensor, *, settings: ReachSetti
     lead = float(lead_s) if vision is None else 0.0
     tracking = any(isinstance(p, PathTarget) for p in perturbations)
     hold = float(hold_gain) if vision is None and not tracking and not open_loop else 1.0
-    plan_limits = settings.limit_aware and not open_loop
+    plan_limits = settings.limit_aware and vision is None and not open_loop  # as the hold, off when vision lags
     state = LoopState(q=theta, x=x, lower=lower, upper=upper, target=target, plant=plant, dt=dt)
     n_move = max(1, round((settings.open_loop_duration if open_loop else settings.max_duration) / dt))
     n_extra = max(0, round((settle_s if open_loop else after_s) / dt))

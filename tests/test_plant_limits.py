@@ -78,3 +78,30 @@ def test_a_reach_that_meets_no_limit_is_the_same_either_way(ff_plant):
     on_limit = ((clipped.commands <= lo) | (clipped.commands >= hi)) & mask
     assert not bool(on_limit.any())
     assert torch.equal(planned.x, clipped.x) and torch.equal(planned.commands, clipped.commands)
+
+
+def test_under_delayed_vision_the_step_is_clipped_as_before(ff_plant):
+    """Under a delay the loop already runs near its margin; re-planned there the learned map's mean error grew
+    18-fold on the MuJoCo hand, so the re-plan is off under delayed or noisy vision (as the holding gain is). The
+    same reaches without the delay show that the re-plan would have acted."""
+    from cortex_ik.perturb import Delay
+
+    plant = ff_plant.with_batch(12)
+    lo, hi = plant.command_lower, plant.command_upper
+    gen = torch.Generator().manual_seed(3)
+    plant.reset(lo + torch.rand(12, *lo.shape, generator=gen, dtype=F64) * (hi - lo))
+    targets = plant.sense()[1].clone()
+    start = plant.start.clone()
+    start[..., 1] = lo[..., 1]
+    start = start.expand(12, *start.shape).clone()
+    ctrl = urdf_controller(plant, SHADOW_HAND, "pinv")
+
+    def run(limit_aware: bool, perturbations):
+        plant.reset(start)
+        return reach_plant(plant, ctrl, targets, start_state=plant.get_state(), start_commands=start, lead_s=0.0,
+                           perturbations=perturbations, settings=ReachSettings(limit_aware=limit_aware))
+
+    delayed = [run(flag, [Delay(50)]) for flag in (False, True)]
+    assert torch.equal(delayed[0].x, delayed[1].x) and torch.equal(delayed[0].commands, delayed[1].commands)
+    seeing = [run(flag, []) for flag in (False, True)]
+    assert not torch.equal(seeing[0].commands, seeing[1].commands)
