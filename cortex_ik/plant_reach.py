@@ -79,14 +79,19 @@ class PlantReach:
         t: (T,) times, s. theta: (T, B, F, W) sensed joints, rad. x: (T, B, F, 3) sensed fingertips, metres.
         commands: (T, B, F, U) the commands held from each time on (the last row repeats the final command).
         target: (B, F, 3) the last target, metres.
-        error_mm: (B, F) fingertip–target distance at the end of the movement, mm.
+        error_mm: (B, F) fingertip–target distance at the end of the movement, mm (with submovements, at each
+            item's own end, ``end_rows``).
         error_after_mm: (B, F) the same ``after_s`` later with the loop still on (None without).
         reached: (B, F) ``error_mm <= tol_mm``.
         steps: (B, F) control steps until the fingertip last moved faster than ``settle_speed``.
         peak_speed: (B, F) largest fingertip speed, m/s.
-        end_index: the row of ``t`` at the end of the movement (after its corrective submovements, if any).
+        end_index: the row of ``t`` at the end of the movement (after the batch's last corrective submovement, if
+            any).
         submovements: (B, F) corrective submovements each finger made (``reach_plant(..., submovements=N)``; None
             without them).
+        end_rows: (B,) with submovements, the row of each item's own end: the end of the last submovement one of its
+            fingers made, or of the movement if none did (the batch runs on for the others, and a finger held on
+            meanwhile may drift); None without submovements (every item ends at ``end_index``).
     """
 
     t: torch.Tensor
@@ -101,14 +106,22 @@ class PlantReach:
     peak_speed: torch.Tensor
     end_index: int
     submovements: torch.Tensor | None = None
+    end_rows: torch.Tensor | None = None
+
+    def _at_end(self, rows: torch.Tensor) -> torch.Tensor:
+        if self.end_rows is None:
+            return rows[self.end_index]
+        return rows[self.end_rows.to(rows.device), torch.arange(rows.shape[1], device=rows.device)]
 
     @property
     def final_x(self) -> torch.Tensor:
-        return self.x[self.end_index]
+        """(B, F, 3) the fingertips at each item's end."""
+        return self._at_end(self.x)
 
     @property
     def final_commands(self) -> torch.Tensor:
-        return self.commands[self.end_index]
+        """(B, F, U) the commands held at each item's end."""
+        return self._at_end(self.commands)
 
 
 class MappedJacobianController:
@@ -351,8 +364,10 @@ def reach_plant(plant, controller, target: torch.Tensor, *, settings: ReachSetti
             of the remembered command vector whose fingertip lay nearest the target (:func:`plant_posture_memory`,
             sensed once per plant; without vision, where its position model puts it), then closes the loop again
             for ``max_duration``; the next submovement uses the next nearest. The other fingers' loops stay closed
-            meanwhile (under a held command a plant with dynamics drifts). ``error_mm`` is read after the last one,
-            and ``after_s`` runs after that.
+            meanwhile (under a held command a plant with dynamics drifts). ``error_mm`` is read at each item's own
+            end, after the last submovement one of its fingers made (at the movement's end if none did: the batch
+            runs on for the other items, and on robots/shadow_hand.xml a finger held on that long lets its J1/J2
+            split creep towards a limit), and ``after_s`` runs after the batch's last.
         tol_mm: the distance, mm, beyond which a finger makes a submovement (default ``settings.tol_mm``).
         hold_gain: the closed loop's gain once the movement is made, in times the GO signal (:data:`HOLD_GAIN`,
             :func:`holding_factor`; 1: the GO signal alone, as before 2026-12-24). Off (1) under delayed or noisy
@@ -488,11 +503,13 @@ def reach_plant(plant, controller, target: torch.Tensor, *, settings: ReachSetti
 
     for k in range(n_move):
         step(k, k * dt)
-    made = None
+    made = end_rows = None
     if submovements:
-        made = _corrective_plant(plant, step, loop, n_move, dt, settings, submovements,
-                                 settings.tol_mm if tol_mm is None else tol_mm, internal_model, len(ts) - 1)
-    error_end = (loop["target"] - loop["x"]).norm(dim=-1) * 1000.0
+        made, error_end, end_rows = _corrective_plant(plant, step, loop, n_move, dt, settings, submovements,
+                                                      settings.tol_mm if tol_mm is None else tol_mm, internal_model,
+                                                      len(ts) - 1)
+    else:
+        error_end = (loop["target"] - loop["x"]).norm(dim=-1) * 1000.0
     end_index = len(ts) - 1
     base = end_index - n_move  # the steps the corrective submovements added (0 without them)
     for j in range(n_extra):
@@ -504,7 +521,7 @@ def reach_plant(plant, controller, target: torch.Tensor, *, settings: ReachSetti
         t=torch.tensor(ts, dtype=dtype), theta=torch.stack(thetas), x=torch.stack(xs), commands=torch.stack(cs),
         target=loop["target"], error_mm=error_end,
         error_after_mm=None if open_loop or n_extra == 0 else error_last, reached=error_end <= settings.tol_mm,
-        steps=loop["last_moving"], peak_speed=loop["peak"], end_index=end_index, submovements=made,
+        steps=loop["last_moving"], peak_speed=loop["peak"], end_index=end_index, submovements=made, end_rows=end_rows,
     )
 
 
@@ -529,15 +546,20 @@ def plant_posture_memory(plant, size: int = PLANT_MEMORY, *, seed: int = _PLANT_
 
 
 def _corrective_plant(plant, step, loop, n_move: int, dt: float, settings: ReachSettings, submovements: int,
-                      tol_mm: float, internal_model, k: int) -> torch.Tensor:
+                      tol_mm: float, internal_model, k: int):
     """Up to ``submovements`` corrective submovements of each finger seen farther than ``tol_mm`` from its target
-    (:func:`reach_plant`), through its ``step`` from control step ``k`` on; the (B, F) count each finger made."""
+    (:func:`reach_plant`), through its ``step`` from control step ``k`` on: the (B, F) count each finger made, the
+    (B, F) errors, mm, and the (B,) rows at the end of each item's own reach (the end of the last submovement it
+    took part in; the movement's end for an item that made none, however long the batch ran on for the others)."""
     made = torch.zeros(loop["x"].shape[:-1], dtype=torch.long, device=loop["x"].device)
+    error_end = (loop["target"] - loop["x"]).norm(dim=-1) * 1000.0  # (B, F) each item's, at the end of its own reach
+    end_rows = torch.full(made.shape[:1], k, dtype=torch.long, device=made.device)  # (B,)
     s = torch.cumsum(_planned_speed(replace(settings, dt=dt), loop["x"]), 0) * dt  # (T,) rising to 1, bell-shaped
     seeds = None
+    going = torch.ones_like(end_rows, dtype=torch.bool)  # (B,) the items whose reach goes on
     for sub in range(submovements):
         seen = internal_model.position(loop["theta"]) if internal_model is not None else loop["x"]
-        miss = (loop["target"] - seen).norm(dim=-1) * 1000.0 > tol_mm  # (B, F)
+        miss = ((loop["target"] - seen).norm(dim=-1) * 1000.0 > tol_mm) & going[:, None]  # (B, F)
         if not bool(miss.any()):
             break
         if seeds is None:  # the remembered commands nearest each target, the k-th for the k-th submovement
@@ -561,4 +583,7 @@ def _corrective_plant(plant, step, loop, n_move: int, dt: float, settings: Reach
             step(k, j * dt, go_t=torch.where(m, torch.full_like(settled, j * dt), settled), continuing=True)
             k += 1
         made = made + miss.to(made.dtype)
-    return made
+        going = miss.any(-1)  # (B,) the items that took part: their reach ends here, the others' had ended before
+        error_end = torch.where(going[:, None], (loop["target"] - loop["x"]).norm(dim=-1) * 1000.0, error_end)
+        end_rows = torch.where(going, torch.full_like(end_rows, k), end_rows)
+    return made, error_end, end_rows

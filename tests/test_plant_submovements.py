@@ -64,6 +64,15 @@ def test_submovements_reach_what_one_movement_missed(trained, which):
     assert bool((corrected.t[1:] > corrected.t[:-1]).all())  # the times go on through the submovements
     lo, hi = plant.command_lower, plant.command_upper
     assert bool(((corrected.commands >= lo - 1e-12) & (corrected.commands <= hi + 1e-12)).all())
+    # each item's reach ends at its own last submovement: one that made none ends where the one movement did,
+    # bit for bit, though the batch ran on for the others
+    none = made.sum(-1) == 0
+    assert bool(none.any()) and bool((corrected.end_rows[none] == one.end_index).all())
+    assert torch.equal(corrected.error_mm[none], one.error_mm[none])
+    assert torch.equal(corrected.final_x[none], one.final_x[none])
+    some = ~none
+    assert bool((corrected.end_rows[some] > one.end_index).all())
+    assert int(corrected.end_rows.max()) == corrected.end_index
 
 
 def test_the_posture_memory_is_sensed_once_inside_the_command_box(trained):
