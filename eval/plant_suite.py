@@ -130,15 +130,16 @@ def run(path: Path, out: Path, *, urdf: Path, n_hidden: int, seed: int, each_fin
            "hidden_without_vision": {}, "perturbations": {}}
     hold_gain = HOLD_GAIN if hold_gain is None else hold_gain
     res["hold_gain"] = hold_gain
-    corrective = {"submovements": submovements, "tol_mm": SUBMOVEMENT_TOL_MM} if submovements else {}
-    corrective["hold_gain"] = hold_gain
+    options = {"hold_gain": hold_gain}  # every hidden-target reach's
+    if submovements:
+        options.update(submovements=submovements, tol_mm=SUBMOVEMENT_TOL_MM)
     hp, start, targets = hidden_targets(plant, n_hidden, seed)
     for name, make in controllers.items():
-        r = reach_plant(hp, make(hp), targets, start_state=start, **corrective)
+        r = reach_plant(hp, make(hp), targets, start_state=start, **options)
         res["hidden"][name] = {"all": _stats(r.error_mm, r.submovements),
                                **{tip: _stats(r.error_mm[:, f]) for f, tip in enumerate(plant.tips)}}
         if pnet is not None:
-            r = reach_plant(hp, make(hp), targets, start_state=start, internal_model=pnet, **corrective)
+            r = reach_plant(hp, make(hp), targets, start_state=start, internal_model=pnet, **options)
             res["hidden_without_vision"][name] = {"all": _stats(r.error_mm, r.submovements),
                                                   **{tip: _stats(r.error_mm[:, f]) for f, tip in enumerate(plant.tips)}}
     if each_finger:
@@ -146,7 +147,7 @@ def run(path: Path, out: Path, *, urdf: Path, n_hidden: int, seed: int, each_fin
         ep, start_e, per = hidden_targets_each(plant, n_hidden, seed)
         for name, make in controllers.items():
             res["hidden_each_finger"][name] = {
-                tip: _stats(reach_plant(ep, make(ep), per[f], start_state=start_e, **corrective).error_mm[:, f])
+                tip: _stats(reach_plant(ep, make(ep), per[f], start_state=start_e, **options).error_mm[:, f])
                 for f, tip in enumerate(plant.tips)}
     ev = PlantEvaluator(plant)
     lag = measure_lag(plant)  # the servos' lag from a step response, for the efference copy under delay or noise
