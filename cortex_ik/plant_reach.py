@@ -81,7 +81,8 @@ class PlantReach:
         target: (B, F, 3) the last target, metres.
         error_mm: (B, F) fingertip–target distance at the end of the movement, mm (with submovements, at each
             item's own end, ``end_rows``).
-        error_after_mm: (B, F) the same ``after_s`` later with the loop still on (None without).
+        error_after_mm: (B, F) the same ``after_s`` later with the loop still on (None without; with submovements,
+            ``after_s`` after each item's own end).
         reached: (B, F) ``error_mm <= tol_mm``.
         steps: (B, F) control steps until the fingertip last moved faster than ``settle_speed``.
         peak_speed: (B, F) largest fingertip speed, m/s.
@@ -367,7 +368,7 @@ def reach_plant(plant, controller, target: torch.Tensor, *, settings: ReachSetti
             meanwhile (under a held command a plant with dynamics drifts). ``error_mm`` is read at each item's own
             end, after the last submovement one of its fingers made (at the movement's end if none did: the batch
             runs on for the other items, and on robots/shadow_hand.xml a finger held on that long lets its J1/J2
-            split creep towards a limit), and ``after_s`` runs after the batch's last.
+            split creep towards a limit), and ``error_after_mm`` ``after_s`` after that.
         tol_mm: the distance, mm, beyond which a finger makes a submovement (default ``settings.tol_mm``).
         hold_gain: the closed loop's gain once the movement is made, in times the GO signal (:data:`HOLD_GAIN`,
             :func:`holding_factor`; 1: the GO signal alone, as before 2026-12-24). Off (1) under delayed or noisy
@@ -501,6 +502,10 @@ def reach_plant(plant, controller, target: torch.Tensor, *, settings: ReachSetti
         xs.append(x_next)
         cs.append(c_next)
 
+    def xs_at(rows: torch.Tensor) -> torch.Tensor:
+        """(B, F, 3) each item's sensed fingertips at its own row."""
+        return torch.stack([xs[int(r)][b] for b, r in enumerate(rows.tolist())])
+
     for k in range(n_move):
         step(k, k * dt)
     made = end_rows = None
@@ -515,6 +520,9 @@ def reach_plant(plant, controller, target: torch.Tensor, *, settings: ReachSetti
     for j in range(n_extra):
         step(base + n_move + j, (n_move + j) * dt, continuing=base > 0)
     error_last = (loop["target"] - loop["x"]).norm(dim=-1) * 1000.0
+    if end_rows is not None and n_extra:  # after_s after each item's own end (the loop went on for it meanwhile)
+        later = end_rows + n_extra
+        error_last = (loop["target"] - xs_at(later)).norm(dim=-1) * 1000.0
     if open_loop:
         error_end, end_index = error_last, len(ts) - 1
     return PlantReach(

@@ -50,9 +50,9 @@ def test_submovements_reach_what_one_movement_missed(trained, which):
     that had reached stay within it (their loop stays on); the trajectory goes on through the submovements."""
     trainer, plant, start, targets = trained
     ctrl = DirectController(trainer.net) if which == "direct" else ForwardModelController(trainer.forward_net)
-    one = reach_plant(plant, ctrl, targets, start_state=start)
+    one = reach_plant(plant, ctrl, targets, start_state=start, after_s=0.2)
     tol = 0.01
-    corrected = reach_plant(plant, ctrl, targets, start_state=start, submovements=2, tol_mm=tol)
+    corrected = reach_plant(plant, ctrl, targets, start_state=start, submovements=2, tol_mm=tol, after_s=0.2)
     missed = one.error_mm > tol
     assert bool(missed.any()), "the fixture should leave some target missed in one movement"
     made = corrected.submovements
@@ -60,7 +60,8 @@ def test_submovements_reach_what_one_movement_missed(trained, which):
     assert bool((made[missed] >= 1).all()) and int(made[~missed].sum()) == 0
     assert int((corrected.error_mm > tol).sum()) < int(missed.sum())
     assert float(corrected.error_mm[~missed].max()) <= tol
-    assert corrected.x.shape[0] > one.x.shape[0] and corrected.end_index == corrected.x.shape[0] - 1
+    assert corrected.x.shape[0] > one.x.shape[0]
+    assert corrected.x.shape[0] - corrected.end_index == one.x.shape[0] - one.end_index  # after_s's rows
     assert bool((corrected.t[1:] > corrected.t[:-1]).all())  # the times go on through the submovements
     lo, hi = plant.command_lower, plant.command_upper
     assert bool(((corrected.commands >= lo - 1e-12) & (corrected.commands <= hi + 1e-12)).all())
@@ -70,6 +71,11 @@ def test_submovements_reach_what_one_movement_missed(trained, which):
     assert bool(none.any()) and bool((corrected.end_rows[none] == one.end_index).all())
     assert torch.equal(corrected.error_mm[none], one.error_mm[none])
     assert torch.equal(corrected.final_x[none], one.final_x[none])
+    # after_s after its own end (its loop ran on with the GO signal of the movement's end: equal to rounding)
+    torch.testing.assert_close(corrected.error_after_mm[none], one.error_after_mm[none], rtol=0, atol=1e-9)
+    extra = corrected.x.shape[0] - 1 - corrected.end_index
+    later = corrected.x[corrected.end_rows + extra, torch.arange(corrected.x.shape[1])]  # (B, F, 3)
+    assert torch.equal(corrected.error_after_mm, (later - corrected.target).norm(dim=-1) * 1000.0)
     some = ~none
     assert bool((corrected.end_rows[some] > one.end_index).all())
     assert int(corrected.end_rows.max()) == corrected.end_index
