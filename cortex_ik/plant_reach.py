@@ -502,10 +502,6 @@ def reach_plant(plant, controller, target: torch.Tensor, *, settings: ReachSetti
         xs.append(x_next)
         cs.append(c_next)
 
-    def xs_at(rows: torch.Tensor) -> torch.Tensor:
-        """(B, F, 3) each item's sensed fingertips at its own row."""
-        return torch.stack([xs[int(r)][b] for b, r in enumerate(rows.tolist())])
-
     for k in range(n_move):
         step(k, k * dt)
     made = end_rows = None
@@ -519,14 +515,15 @@ def reach_plant(plant, controller, target: torch.Tensor, *, settings: ReachSetti
     base = end_index - n_move  # the steps the corrective submovements added (0 without them)
     for j in range(n_extra):
         step(base + n_move + j, (n_move + j) * dt, continuing=base > 0)
+    x_rows = torch.stack(xs)  # (T, B, F, 3)
     error_last = (loop["target"] - loop["x"]).norm(dim=-1) * 1000.0
     if end_rows is not None and n_extra:  # after_s after each item's own end (the loop went on for it meanwhile)
-        later = end_rows + n_extra
-        error_last = (loop["target"] - xs_at(later)).norm(dim=-1) * 1000.0
+        later = x_rows[end_rows + n_extra, torch.arange(x_rows.shape[1], device=x_rows.device)]  # (B, F, 3)
+        error_last = (loop["target"] - later).norm(dim=-1) * 1000.0
     if open_loop:
         error_end, end_index = error_last, len(ts) - 1
     return PlantReach(
-        t=torch.tensor(ts, dtype=dtype), theta=torch.stack(thetas), x=torch.stack(xs), commands=torch.stack(cs),
+        t=torch.tensor(ts, dtype=dtype), theta=torch.stack(thetas), x=x_rows, commands=torch.stack(cs),
         target=loop["target"], error_mm=error_end,
         error_after_mm=None if open_loop or n_extra == 0 else error_last, reached=error_end <= settings.tol_mm,
         steps=loop["last_moving"], peak_speed=loop["peak"], end_index=end_index, submovements=made, end_rows=end_rows,
