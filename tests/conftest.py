@@ -20,6 +20,7 @@ os.environ.setdefault("OMP_NUM_THREADS", "1")
 DATA = Path(__file__).resolve().parent / "data"
 PLANAR_URDF = DATA / "planar3.urdf"
 PLANAR_LENGTHS = (0.3, 0.2, 0.1)
+USER_PLANT = Path(__file__).resolve().parent.parent / "examples" / "user_plant_finger.py"
 
 
 def shadow_closed_form(q: torch.Tensor) -> torch.Tensor:
@@ -47,6 +48,17 @@ def finger64() -> Finger:
 @pytest.fixture(scope="session")
 def planar64() -> Finger:
     return Finger(PLANAR_URDF, "tool", dtype=torch.float64)
+
+
+@pytest.fixture(scope="session")
+def user_finger_run():
+    """A run of 1,000 babbling movements on the user finger of examples/ (a numpy plant with servo lag and a rate
+    limit, deterministic), trained once for the tests that only read it (its network, models and plant)."""
+    from cortex_ik.training import BabbleConfig, Trainer
+
+    trainer = Trainer(BabbleConfig(plant="user", model=str(USER_PLANT), movements=1000, eval_points=1))
+    trainer.run()
+    return trainer
 
 
 def load_script(path: Path, name: str | None = None):

@@ -13,20 +13,16 @@ from conftest import load_script
 from cortex_ik.controllers import DirectController, ForwardModelController
 from cortex_ik.perturb import Rotate
 from cortex_ik.plant_reach import plant_posture_memory, reach_plant
-from cortex_ik.training import BabbleConfig, Trainer
 
 ROOT = Path(__file__).resolve().parent.parent
-USER_PLANT = ROOT / "examples" / "user_plant_finger.py"
 hidden_targets = load_script(ROOT / "eval" / "plant_suite.py", "_test_plant_submovements_suite").hidden_targets
 
 
 @pytest.fixture(scope="module")
-def trained():
-    """A user-finger run of 1,000 movements and 24 hidden targets over its whole command box."""
-    trainer = Trainer(BabbleConfig(plant="user", model=str(USER_PLANT), movements=1000, eval_points=1))
-    trainer.run()
-    plant, start, targets = hidden_targets(trainer.plant, 24, 5)
-    return trainer, plant, start, targets
+def trained(user_finger_run):
+    """The user-finger run of conftest (1,000 movements) and 24 hidden targets over its whole command box."""
+    plant, start, targets = hidden_targets(user_finger_run.plant, 24, 5)
+    return user_finger_run, plant, start, targets
 
 
 def test_no_submovement_is_the_plain_reach_bit_for_bit(trained):

@@ -14,10 +14,8 @@ USER_PLANT = ROOT / "examples" / "user_plant_finger.py"
 suite = load_script(ROOT / "eval" / "plant_suite.py", "_test_plant_suite")
 
 
-def test_hidden_targets_with_and_without_vision_and_the_perturbations(tmp_path, capsys):
-    trainer = Trainer(BabbleConfig(plant="user", model=str(USER_PLANT), movements=1000, eval_points=1))
-    trainer.run()
-    save_checkpoint(tmp_path / "checkpoint.pt", trainer)
+def test_hidden_targets_with_and_without_vision_and_the_perturbations(tmp_path, capsys, user_finger_run):
+    save_checkpoint(tmp_path / "checkpoint.pt", user_finger_run)
     out = tmp_path / "suite"
     assert suite.main(["--checkpoint", str(tmp_path / "checkpoint.pt"), "--out", str(out), "--hidden", "12"]) == 0
     res = json.loads((out / "plant_suite.json").read_text())
