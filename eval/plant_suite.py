@@ -23,10 +23,14 @@ For a checkpoint of ``train/babble.py --mjcf`` or ``--plant`` (the plant is re-c
   (:func:`cortex_ik.plant_reach.measure_lag`), as eval/reach.py does.
 
 Each is measured for the learned map, the learned forward model inverted (``forward``, if the run babbled one), G
-corrected by that model (``corrected``, G + A⁺(I − A G)) and,
+corrected by that model (``corrected``, G + A⁺(I − A G)),
 where the URDF (``--urdf``, default robots/shadow_hand.urdf) has the
-plant's joints, the URDF pseudoinverse mapped onto the actuators. Writes ``DIR/plant_suite.json`` and
-``DIR/plant_suite.md``. Errors are read from the sensed fingertips (a simulator's ground truth).
+plant's joints, the URDF pseudoinverse mapped onto the actuators, and in a MuJoCo plant the simulator's own
+Jacobian at each state mapped onto them (``mujoco-pinv``, :func:`cortex_ik.plant_reach.simulator_controller`: the
+model-based reference, which knows the posture the plant is in exactly). The suite also reports how far the hidden
+targets' fingertips move while their own command vectors are held 1 s longer (:func:`held_drift`). Writes
+``DIR/plant_suite.json`` and ``DIR/plant_suite.md``. Errors are read from the sensed fingertips (a simulator's
+ground truth).
 """
 
 from __future__ import annotations
@@ -91,6 +95,29 @@ def hidden_targets_each(plant, n: int, seed: int):
     return p, start, per
 
 
+#: Seconds the hidden targets' own command vectors are held on after their fingertips are sensed, for
+#: :func:`held_drift`.
+DRIFT_S = 1.0
+
+
+def held_drift(plant, n: int, seed: int, seconds: float = DRIFT_S) -> torch.Tensor:
+    """(n, F) mm: how far each of :func:`hidden_targets`' fingertips moves while its own command vector is held
+    ``seconds`` longer. 0 where the target is a posture at rest; on robots/shadow_hand.xml every finger's J1/J2
+    split (one tendon sets only J1 + J2) goes on creeping under gravity, so a target is a moment of a moving
+    posture."""
+    p, _, drawn = _drawn(plant, n, seed)
+    p.apply(drawn, 2.0)
+    x = p.sense()[1]
+    p.apply(drawn, seconds)
+    return (p.sense()[1] - x).norm(dim=-1) * 1000.0
+
+
+def _drift_stats(drift: torch.Tensor) -> dict:
+    d = drift.reshape(-1).double()
+    return {"median_mm": float(d.median()), "max_mm": float(d.max()),
+            "over_0_01_mm": float((d > 0.01).double().mean()), "n": int(d.numel())}
+
+
 #: The distance, mm, beyond which a hidden-target reach makes a corrective submovement (``--submovements``).
 SUBMOVEMENT_TOL_MM = 0.01
 
@@ -100,7 +127,7 @@ def run(path: Path, out: Path, *, urdf: Path, n_hidden: int, seed: int, each_fin
     from cortex_ik import perturb as P
     from cortex_ik.checkpoint import load_checkpoint, plant_and_net, plant_forward_net, plant_kind, plant_position_net
     from cortex_ik.controllers import CorrectedController, DirectController, ForwardModelController
-    from cortex_ik.plant_reach import HOLD_GAIN, measure_lag, reach_plant, urdf_controller
+    from cortex_ik.plant_reach import HOLD_GAIN, measure_lag, reach_plant, simulator_controller, urdf_controller
     from cortex_ik.training import PlantEvaluator
 
     ckpt = load_checkpoint(path)
@@ -124,16 +151,21 @@ def run(path: Path, out: Path, *, urdf: Path, n_hidden: int, seed: int, each_fin
         controllers["urdf-pinv"] = lambda p: urdf_controller(p, urdf, "pinv")
     except ValueError as exc:
         note = f"URDF baseline skipped: {exc}"
+    if hasattr(plant.raw, "site_jacobian"):  # a simulator: its own Jacobian, the model-based reference
+        controllers["mujoco-pinv"] = simulator_controller
     t0 = time.perf_counter()
     res = {"command": "python eval/plant_suite.py " + " ".join(sys.argv[1:]), "checkpoint": str(path),
            "plant": plant.kind, "tips": plant.tips, "note": note, "submovements": submovements, "hidden": {},
-           "hidden_without_vision": {}, "perturbations": {}}
+           "hidden_without_vision": {}, "perturbations": {}, "drift_s": DRIFT_S}
     hold_gain = HOLD_GAIN if hold_gain is None else hold_gain
     res["hold_gain"] = hold_gain
     options = {"hold_gain": hold_gain}  # every hidden-target reach's
     if submovements:
         options.update(submovements=submovements, tol_mm=SUBMOVEMENT_TOL_MM)
     hp, start, targets = hidden_targets(plant, n_hidden, seed)
+    drift = held_drift(plant, n_hidden, seed)
+    res["target_drift"] = {"all": _drift_stats(drift), **{tip: _drift_stats(drift[:, f]) for f, tip in
+                                                          enumerate(plant.tips)}}
     for name, make in controllers.items():
         r = reach_plant(hp, make(hp), targets, start_state=start, **options)
         res["hidden"][name] = {"all": _stats(r.error_mm, r.submovements),
@@ -202,6 +234,15 @@ def render(res: dict) -> str:
         lines += [res["note"], ""]
     lines += ["## Hidden targets over the whole command box", "",
               *_share_table(res["hidden"], ["all", *res["tips"]], ("0_01", "0_1"))]
+    drift = res.get("target_drift")
+    if drift:
+        d = drift["all"]
+        lines += ["", f"Held {res.get('drift_s', DRIFT_S):g} s longer, the targets' own command vectors move their "
+                  f"fingertips a median {fmt(d['median_mm'], 4)} mm (at most {fmt(d['max_mm'], 3)} mm; "
+                  f"{100 * d['over_0_01_mm']:.1f} % by more than 0.01 mm; per finger, the median "
+                  + ", ".join(f"{fmt(drift[t]['median_mm'], 4)}" for t in res["tips"]) + " mm): "
+                  + ("a target is a moment of a posture still moving under its command, which the loop holds only "
+                     "while it can." if d["over_0_01_mm"] > 0 else "every target is a posture at rest.")]
     blind = res.get("hidden_without_vision") or {}
     if blind:
         lines += ["", "## The same hidden targets without vision", "",
@@ -253,6 +294,9 @@ def main(argv: list[str] | None = None) -> int:
         s = row["all"]
         print(f"{PROG}: hidden targets, {name}: mean {s['mean_mm']:.4f} mm, {100 * s['within_0_01_mm']:.1f} % within "
               f"0.01 mm, {100 * s['within_0_1_mm']:.1f} % within 0.1 mm")
+    d = res["target_drift"]["all"]
+    print(f"{PROG}: the hidden targets' fingertips, held {res['drift_s']:g} s longer: median drift "
+          f"{d['median_mm']:.4f} mm, {100 * d['over_0_01_mm']:.1f} % by more than 0.01 mm")
     for name, row in res["hidden_without_vision"].items():
         s = row["all"]
         print(f"{PROG}: hidden targets without vision, {name}: mean {s['mean_mm']:.4f} mm, "

@@ -20,6 +20,8 @@ def test_hidden_targets_with_and_without_vision_and_the_perturbations(tmp_path, 
     assert suite.main(["--checkpoint", str(tmp_path / "checkpoint.pt"), "--out", str(out), "--hidden", "12"]) == 0
     res = json.loads((out / "plant_suite.json").read_text())
     assert set(res["hidden"]) == set(res["hidden_without_vision"]) >= {"direct", "forward"}
+    assert "mujoco-pinv" not in res["hidden"]  # a user plant has no simulator Jacobian
+    assert res["target_drift"]["all"]["n"] == 12 and res["target_drift"]["all"]["median_mm"] >= 0
     for name, rows in res["hidden_without_vision"].items():
         seen, blind = res["hidden"][name]["all"], rows["all"]
         assert blind["n"] == seen["n"] == 12
@@ -100,3 +102,32 @@ def test_one_finger_at_a_time_is_the_same_draw_and_on_one_finger_the_same_reache
         torch.testing.assert_close(per[f][:, other], rest[:, other], rtol=0, atol=1e-5)
         assert float((per[f][:, f] - rest[:, f]).norm(dim=-1).min()) > 1e-4  # its own finger moved
     assert not torch.equal(per[0][:, 0], rest[:, 0]) and together.shape == (3, 2, 3)
+
+
+def test_a_mujoco_plant_gets_the_simulator_reference_and_the_targets_drift(tmp_path, capsys):
+    """In a MuJoCo plant the suite adds the simulator's own Jacobian (mujoco-pinv) to every table, and reports how far
+    the hidden targets' fingertips move while their command vectors are held on (held_drift), finger by finger."""
+    import pytest
+    import torch
+
+    pytest.importorskip("mujoco")
+    trainer = Trainer(BabbleConfig(plant="mujoco", model=str(ROOT / "tests" / "data" / "toy_finger.xml"),
+                                   movements=300, eval_points=1))
+    trainer.run()
+    save_checkpoint(tmp_path / "checkpoint.pt", trainer)
+    out = tmp_path / "suite"
+    assert suite.main(["--checkpoint", str(tmp_path / "checkpoint.pt"), "--out", str(out), "--hidden", "6"]) == 0
+    res = json.loads((out / "plant_suite.json").read_text())
+    assert "mujoco-pinv" in res["hidden"] and all("mujoco-pinv" in rows for rows in res["perturbations"].values())
+    assert res["hidden"]["mujoco-pinv"]["all"]["n"] == 6
+    drift = res["target_drift"]
+    assert set(drift) == {"all", *res["tips"]} and drift["all"]["n"] == 6 * len(res["tips"])
+    assert 0 <= drift["all"]["median_mm"] <= drift["all"]["max_mm"] and 0 <= drift["all"]["over_0_01_mm"] <= 1
+    direct = suite.held_drift(trainer.plant, 6, 123)  # the suite's default seed: the same draw
+    assert direct.shape == (6, len(res["tips"]))
+    assert float(direct.median()) == pytest.approx(drift["all"]["median_mm"], rel=1e-9, abs=1e-12)
+    longer = suite.held_drift(trainer.plant, 6, 123, seconds=2.0)  # the same reach held on, 1 s more
+    assert bool(torch.isfinite(longer).all()) and not torch.equal(longer, direct)
+    md = (out / "plant_suite.md").read_text()
+    assert "mujoco-pinv ≤0.01 mm" in md and "Held 1 s longer, the targets' own command vectors" in md
+    assert "hidden targets, mujoco-pinv" in capsys.readouterr().out
