@@ -18,6 +18,10 @@ what a perturbation is, so a new one is just a class:
   control step), :class:`Rotate` (the sensed displacement turned about the base's x axis, as through a prism).
 * **target schedules** — :meth:`Perturbation.target`: :class:`TargetJump` (a double step) and
   :class:`TargetSchedule` (a target per control step: a path fed forward, :func:`cortex_ik.tracking.track`).
+* **in a command plant** (:func:`cortex_ik.plant_reach.reach_plant`, which moves commands, not joints) — only the
+  perturbations whose :attr:`Perturbation.on_plant` is true (``Clamp``, ``Delay``, ``Noise``, ``Rotate``,
+  ``TargetJump`` and the plant loop's ``PathTarget``); there :meth:`Perturbation.command_bounds` locks a command
+  (``Clamp``) and :meth:`Perturbation.feedforward` adds a path's velocity to the command (``PathTarget``).
 
 With delayed or noisy vision the controller does not trust each sample: an efference copy of every joint
 command, mapped through the controller's own forward model (G⁺ for the learned map, J for the baselines,
@@ -121,6 +125,9 @@ class Perturbation:
     #: What the perturbation acts on: "plant", "joint", "sensing" or "target" (a label for reports; the loop reads
     #: the hooks, never the label).
     kind = "plant"
+    #: Whether it has a meaning in a command plant's loop (:func:`cortex_ik.plant_reach.reach_plant`), which moves
+    #: commands and senses a physical plant: there the loop refuses a perturbation that does not say so.
+    on_plant = False
 
     def modify_plant(self, plant):
         """The plant the loop moves (default: unchanged)."""
@@ -165,6 +172,15 @@ class Perturbation:
         """The spatial difference vector the controller acts on, given the seen one ``error`` (B, *C, 3) = target −
         seen fingertip, metres (default: ``error`` itself)."""
         return error
+
+    def command_bounds(self, plant, commands: torch.Tensor, lower: torch.Tensor, upper: torch.Tensor) -> None:
+        """In a command plant, before its loop: narrow the (B, F, U) command bounds ``lower``/``upper`` in place and
+        move the start ``commands`` (B, F, U) into them (default: no-op)."""
+
+    def feedforward(self, state: LoopState) -> torch.Tensor | None:
+        """A spatial velocity (B, *C, 3), m/s, that a command plant's loop adds to its command at this step (None,
+        the default: none); a target that moves along a path feeds its velocity forward this way."""
+        return None
 
     def describe(self) -> str:
         return type(self).__name__.lower()
@@ -220,6 +236,7 @@ class Clamp(Perturbation):
     """
 
     kind = "joint"
+    on_plant = True
 
     def __init__(self, joint: str, deg: float | None = None):
         if not isinstance(joint, str) or not joint:
@@ -244,6 +261,29 @@ class Clamp(Perturbation):
 
     def bounds(self, state: LoopState) -> tuple[torch.Tensor, torch.Tensor]:
         return self._bounds
+
+    def command_bounds(self, plant, commands: torch.Tensor, lower: torch.Tensor, upper: torch.Tensor) -> None:
+        """In a command plant ``joint`` names a command: it is locked at its start, or at ``deg``.
+
+        Raises:
+            ValueError: a command the plant does not have, or ``deg`` outside its range.
+        """
+        if self.joint not in plant.command_names:
+            raise ValueError(f"clamp: {self.joint!r} is not a command of this plant "
+                             f"({suggest(self.joint, plant.command_names, what='commands')})")
+        flat = torch.zeros(plant.n_commands, dtype=torch.bool)
+        flat[plant.command_names.index(self.joint)] = True
+        own = plant.pack_commands(flat.to(commands.dtype)).bool()  # (F, U): the clamped command's slot
+        slot = own.expand_as(commands)
+        if self.deg is not None:
+            value = math.radians(self.deg)
+            lo, hi = float(plant.command_lower[own][0]), float(plant.command_upper[own][0])
+            if not lo - 1e-9 <= value <= hi + 1e-9:
+                raise ValueError(f"clamp: {self.joint} = {self.deg:g}° is outside its command range "
+                                 f"[{math.degrees(lo):g}°, {math.degrees(hi):g}°]")
+            commands[slot] = value
+        lower[slot] = commands[slot]
+        upper[slot] = commands[slot]
 
     def describe(self) -> str:
         return f"{self.joint} clamped" + ("" if self.deg is None else f" at {self.deg:g}°")
@@ -372,6 +412,7 @@ class Delay(Perturbation):
     """
 
     kind = "sensing"
+    on_plant = True
 
     def __init__(self, ms: float, *, efference: bool = True):
         self.ms = _check_time("delay", ms)
@@ -391,6 +432,7 @@ class Noise(Perturbation):
     """
 
     kind = "sensing"
+    on_plant = True
 
     def __init__(self, mm: float, seed: int = 0, *, efference: bool = True):
         check_positive("noise", mm, allow_zero=True)
@@ -408,6 +450,7 @@ class Rotate(Perturbation):
     """The sensed displacement (target − fingertip) rotated by ``deg`` about the base frame's x axis."""
 
     kind = "sensing"
+    on_plant = True
 
     def __init__(self, deg: float):
         self.deg = _check_real("rotate", deg)
@@ -433,6 +476,7 @@ class TargetJump(Perturbation):
     """A double step: at ``at_s`` the target jumps to ``target`` ((3,), or one per item)."""
 
     kind = "target"
+    on_plant = True
 
     def __init__(self, target, at_s: float):
         self.new = torch.as_tensor(target, dtype=torch.float64)

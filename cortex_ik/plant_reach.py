@@ -33,6 +33,7 @@ import torch
 
 from cortex_ik._validate import check_int
 from cortex_ik.controllers import damped_inverse, learned_forward_model
+from cortex_ik.perturb import Perturbation
 from cortex_ik.reach import ReachSettings, _check_position_model, _nearest_postures, _planned_speed, _vision, go_signal
 
 __all__ = ["PlantReach", "reach_plant", "MappedJacobianController", "urdf_controller", "simulator_controller",
@@ -209,7 +210,7 @@ def simulator_controller(plant) -> MappedJacobianController:
     return MappedJacobianController(jacobian, command_map, name="mujoco-pinv")
 
 
-class PathTarget:
+class PathTarget(Perturbation):
     """A target schedule that follows a path in time, fed forward (tracking in a plant, eval/track.py).
 
     At each control step the target is where the path will be at the end of the step, and the path's velocity is
@@ -222,6 +223,7 @@ class PathTarget:
     """
 
     kind = "target"
+    on_plant = True
 
     def __init__(self, times: torch.Tensor, points: torch.Tensor, finger: int, rest: torch.Tensor):
         self.times, self.points, self.finger, self.rest = times, points, int(finger), rest
@@ -236,10 +238,10 @@ class PathTarget:
         out[:, self.finger] = self._at(state.t + state.dt).to(out)
         return out
 
-    def velocity(self, t: float, dt: float, like: torch.Tensor) -> torch.Tensor:
+    def feedforward(self, state) -> torch.Tensor:
         """(B, F, 3) the path's velocity over the coming step, m/s (0 for the other fingers)."""
-        out = torch.zeros_like(like)
-        out[:, self.finger] = ((self._at(t + dt) - self._at(t)) / dt).to(out)
+        out = torch.zeros_like(state.x)
+        out[:, self.finger] = ((self._at(state.t + state.dt) - self._at(state.t)) / state.dt).to(out)
         return out
 
     def describe(self) -> str:
@@ -282,33 +284,13 @@ def holding_factor(t, hold_gain: float = HOLD_GAIN):
 
 
 def _command_bounds(plant, perturbations, commands: torch.Tensor):
-    """(B, F, U) per-item command bounds: the ranges, with clamped commands locked (and the start moved there)."""
-    from cortex_ik.perturb import Clamp
-
+    """(B, F, U) per-item command bounds: the ranges, narrowed by each perturbation's
+    :meth:`~cortex_ik.perturb.Perturbation.command_bounds` (a clamped command locked, the start moved there)."""
     lower = plant.command_lower.expand_as(commands).clone()
     upper = plant.command_upper.expand_as(commands).clone()
     commands = commands.clone()
     for p in perturbations:
-        if not isinstance(p, Clamp):
-            continue
-        if p.joint not in plant.command_names:
-            from cortex_ik._validate import suggest
-
-            raise ValueError(f"clamp: {p.joint!r} is not a command of this plant "
-                             f"({suggest(p.joint, plant.command_names, what='commands')})")
-        flat = torch.zeros(plant.n_commands, dtype=torch.bool)
-        flat[plant.command_names.index(p.joint)] = True
-        own = plant.pack_commands(flat.to(commands.dtype)).bool()  # (F, U): the clamped command's slot
-        slot = own.expand_as(commands)
-        if p.deg is not None:
-            value = math.radians(p.deg)
-            lo, hi = float(plant.command_lower[own][0]), float(plant.command_upper[own][0])
-            if not lo - 1e-9 <= value <= hi + 1e-9:
-                raise ValueError(f"clamp: {p.joint} = {p.deg:g}° is outside its command range "
-                                 f"[{math.degrees(lo):g}°, {math.degrees(hi):g}°]")
-            commands[slot] = value
-        lower[slot] = commands[slot]
-        upper[slot] = commands[slot]
+        p.command_bounds(plant, commands, lower, upper)
     return commands, lower, upper
 
 
@@ -352,7 +334,9 @@ def reach_plant(plant, controller, target: torch.Tensor, *, settings: ReachSetti
             under a delay or noise: it then predicts the fingertip as the servos deliver the commands.
         perturbations: :class:`~cortex_ik.perturb.Clamp` (a command locked: its finger's step is re-planned over
             the free commands through the controller's forward model), ``Delay``, ``Noise``, ``Rotate``,
-            ``TargetJump``; others are refused.
+            ``TargetJump`` and :class:`PathTarget`: those whose ``on_plant`` says they have a meaning here (the loop
+            asks them through their hooks: ``command_bounds``, ``target``, ``sensing``, ``difference``,
+            ``feedforward``); others are refused.
         on_command: called with (step, time, flat commands (B, n)) before each command is applied (traces).
         internal_model: reach without vision: a learned position model x ≈ P(θ) of the sensed joints
             (:class:`~cortex_ik.direct.PositionModel` over the plant's proprioception, e.g. the one a command
@@ -378,13 +362,13 @@ def reach_plant(plant, controller, target: torch.Tensor, *, settings: ReachSetti
     Raises:
         ValueError: a wrong shape, a perturbation that has no meaning on a plant, a non-finite plan.
     """
-    from cortex_ik.perturb import Clamp, Delay, LoopState, Noise, Rotate, TargetJump
+    from cortex_ik.perturb import LoopState
 
     settings = settings or ReachSettings()
     dt = float(getattr(plant.raw, "control_period", settings.dt))
     perturbations = list(perturbations)
     for p in perturbations:
-        if not isinstance(p, (Clamp, Delay, Noise, Rotate, TargetJump, PathTarget)):
+        if not getattr(p, "on_plant", False):
             raise ValueError(f"perturbation: {p.describe()} has no meaning on a {plant.kind} plant (clamp, delay, "
                              "noise, rotation and target jumps do)")
     if isinstance(submovements, bool) or not isinstance(submovements, int) or submovements < 0:
@@ -426,10 +410,10 @@ def reach_plant(plant, controller, target: torch.Tensor, *, settings: ReachSetti
     # Delayed or noisy vision is filtered through the efference copy, whose forward model moves with the command
     # at once: that estimate already runs ahead of the lagging fingertip, and its velocity would only add noise.
     lead = float(lead_s) if vision is None else 0.0
-    tracking = any(isinstance(p, PathTarget) for p in perturbations)
+    state = LoopState(q=theta, x=x, lower=lower, upper=upper, target=target, plant=plant, dt=dt)
+    tracking = any(p.feedforward(state) is not None for p in perturbations)  # a path fed forward
     hold = float(hold_gain) if vision is None and not tracking and not open_loop else 1.0
     plan_limits = settings.limit_aware and vision is None and not open_loop  # as the hold, off when vision lags
-    state = LoopState(q=theta, x=x, lower=lower, upper=upper, target=target, plant=plant, dt=dt)
     n_move = max(1, round((settings.open_loop_duration if open_loop else settings.max_duration) / dt))
     n_extra = max(0, round((settle_s if open_loop else after_s) / dt))
     if open_loop:
@@ -468,8 +452,9 @@ def reach_plant(plant, controller, target: torch.Tensor, *, settings: ReachSetti
             at = t if go_t is None else go_t
             command = go_signal(at, g0=settings.g0, beta=settings.beta) * holding_factor(at, hold) * error
             for p in perturbations:
-                if isinstance(p, PathTarget):
-                    command = command + p.velocity(t, dt, command)
+                velocity = p.feedforward(state)
+                if velocity is not None:
+                    command = command + velocity
         gain = controller(theta)  # (B, F, U, 3)
         dc = (gain @ command[..., None])[..., 0] * dt
         if locked is not None:  # re-plan the locked fingers' step over the commands they still have

@@ -192,7 +192,7 @@ def run(path: Path, out: Path, *, urdf: Path, n_hidden: int, seed: int, each_fin
     for case, perts in cases.items():
         res["perturbations"][case] = {}
         for name, make in controllers.items():
-            sensing = any(isinstance(x, (P.Delay, P.Noise)) for x in perts)
+            sensing = any(x.sensing() is not None for x in perts)
             r = reach_plant(ev.plant, make(ev.plant), ev.targets, start_state=ev.start_state, perturbations=perts,
                             lag_s=lag if sensing else None, hold_gain=hold_gain)
             row = _stats(r.error_mm)

@@ -406,6 +406,35 @@ def test_a_tool_has_no_meaning_on_a_plant_and_is_refused(toy_trainer):
         _toy_reach(toy_trainer, [Tool([0.0, 0.0, 0.01])])
 
 
+def test_a_new_plant_perturbation_is_just_a_class(toy_trainer):
+    """The plant loop asks perturbations through hooks: one that says ``on_plant`` and answers ``command_bounds`` or
+    ``feedforward`` acts without the loop knowing its class; one that does not say ``on_plant`` is refused."""
+    from cortex_ik.perturb import Perturbation
+
+    class HoldAll(Perturbation):  # every command locked where it starts, by the hook alone
+        on_plant = True
+
+        def command_bounds(self, plant, commands, lower, upper):
+            lower.copy_(commands)
+            upper.copy_(commands)
+
+    class Drift(Perturbation):  # a spatial velocity fed forward, by the hook alone
+        on_plant = True
+
+        def feedforward(self, state):
+            return torch.full_like(state.x, 0.01)
+
+    plant, held, x0 = _toy_reach(toy_trainer, [HoldAll()])
+    start = plant.start.expand_as(held.commands[0])
+    torch.testing.assert_close(held.commands, start.expand_as(held.commands), rtol=0, atol=0)
+    _, plain, _ = _toy_reach(toy_trainer)
+    _, fed, _ = _toy_reach(toy_trainer, [Drift()])
+    assert not torch.equal(fed.commands, plain.commands)
+    assert float((fed.x[-1] - x0).sum()) > float((plain.x[-1] - x0).sum())  # pushed along +x, +y, +z meanwhile
+    with pytest.raises(ValueError, match=r"perturbation: nothere has no meaning on a mujoco plant"):
+        _toy_reach(toy_trainer, [type("NotHere", (Perturbation,), {})()])
+
+
 def test_learned_evaluation_never_asks_mujoco_for_its_jacobian(toy_trainer, monkeypatch):
     from cortex_ik.mujoco_plant import MujocoPlant
 
