@@ -23,12 +23,14 @@ For a checkpoint of ``train/babble.py --mjcf`` or ``--plant`` (the plant is re-c
   (:func:`cortex_ik.plant_reach.measure_lag`), as eval/reach.py does.
 
 Each is measured for the learned map, the learned forward model inverted (``forward``, if the run babbled one), G
-corrected by that model (``corrected``, G + A⁺(I − A G)),
-where the URDF (``--urdf``, default robots/shadow_hand.urdf) has the
-plant's joints, the URDF pseudoinverse mapped onto the actuators, and in a MuJoCo plant the simulator's own
-Jacobian at each state mapped onto them (``mujoco-pinv``, :func:`cortex_ik.plant_reach.simulator_controller`: the
-model-based reference, which knows the posture the plant is in exactly). The suite also reports how far the hidden
-targets' fingertips move while their own command vectors are held 1 s longer (:func:`held_drift`). Writes
+corrected by that model (``corrected``, G + A⁺(I − A G)), the run's position model of the sensed joints
+carried onto the commands through the joints' response learned from sensing and pseudo-inverted (``position``,
+:func:`cortex_ik.plant_reach.position_controller`, where the run babbled one), and, where the URDF (``--urdf``,
+default robots/shadow_hand.urdf) has the plant's joints, the URDF pseudoinverse mapped onto the actuators, and in a
+MuJoCo plant the simulator's own Jacobian at each state mapped onto them (``mujoco-pinv``,
+:func:`cortex_ik.plant_reach.simulator_controller`: the model-based reference, which knows the posture the plant is
+in exactly). The suite also reports how far the hidden targets' fingertips move while their own command vectors are
+held 1 s longer (:func:`held_drift`). Writes
 ``DIR/plant_suite.json`` and ``DIR/plant_suite.md``. Errors are read from the sensed fingertips (a simulator's
 ground truth).
 """
@@ -127,7 +129,15 @@ def run(path: Path, out: Path, *, urdf: Path, n_hidden: int, seed: int, each_fin
     from cortex_ik import perturb as P
     from cortex_ik.checkpoint import load_checkpoint, plant_and_net, plant_forward_net, plant_kind, plant_position_net
     from cortex_ik.controllers import CorrectedController, DirectController, ForwardModelController
-    from cortex_ik.plant_reach import HOLD_GAIN, measure_lag, reach_plant, simulator_controller, urdf_controller
+    from cortex_ik.plant_reach import (
+        HOLD_GAIN,
+        learned_joint_response,
+        measure_lag,
+        position_controller,
+        reach_plant,
+        simulator_controller,
+        urdf_controller,
+    )
     from cortex_ik.training import PlantEvaluator
 
     ckpt = load_checkpoint(path)
@@ -151,6 +161,9 @@ def run(path: Path, out: Path, *, urdf: Path, n_hidden: int, seed: int, each_fin
         controllers["urdf-pinv"] = lambda p: urdf_controller(p, urdf, "pinv")
     except ValueError as exc:
         note = f"URDF baseline skipped: {exc}"
+    if pnet is not None:  # the position model carried onto the commands through the joints' learned response
+        response = learned_joint_response(plant)
+        controllers["position"] = lambda p: position_controller(p, pnet, response)
     if hasattr(plant.raw, "site_jacobian"):  # a simulator: its own Jacobian, the model-based reference
         controllers["mujoco-pinv"] = simulator_controller
     t0 = time.perf_counter()

@@ -33,13 +33,17 @@ tip_x,tip_y,tip_z,error_mm,reached,steps,peak_speed`` (the commands as sent last
 m/s; ``--submovements N`` adds ``submovements``: there a finger that ends farther than 0.1 mm moves its commands to
 those of the remembered command vector whose fingertip lay nearest the target, sensed once,
 :func:`cortex_ik.plant_reach.plant_posture_memory`, and closes the loop again).
-``--controller forward`` (the default there when the run babbled a forward model, as it does by default)
+``--controller position`` (the default there when the run babbled a position model of the sensed joints, as it
+does by default) carries that model onto the commands through the joints' response to them, learned from a posture
+memory sensed once (about 6 s on the Shadow hand), and pseudo-inverts the product
+(:func:`cortex_ik.plant_reach.position_controller`); ``forward`` (the default for a run without a position model)
 inverts the forward model babbled alongside the network, ``direct`` is the DIRECT network G, ``mujoco`` uses the
 simulator's own site Jacobian, ``pinv``/``dls`` the URDF's (``--urdf``, default robots/shadow_hand.urdf), each
 mapped onto the actuators. ``--clamp`` locks an actuator (or the joint servo of a named joint); ``--tool`` is not
 supported there. Under ``--delay`` or ``--noise`` the efference copy runs the commands through each finger's servo
-lag, measured from sensing (a step response, :func:`cortex_ik.plant_reach.measure_lag`), and the default controller
-is ``direct`` (the forward model's larger gains are less stable with delayed vision). ``--trace DIR`` (MuJoCo)
+lag, measured from sensing (a step response, :func:`cortex_ik.plant_reach.measure_lag`); without a position model
+the default controller there is ``direct`` (the forward model's larger gains are less stable with delayed vision;
+``position``'s are the pseudoinverse's). ``--trace DIR`` (MuJoCo)
 writes ``meta.json``, ``initial_state.csv`` and ``commands.csv`` (DESIGN.md): replaying those commands from that
 state with MuJoCo alone gives the reported fingertips.
 
@@ -88,7 +92,7 @@ from cortex_ik.kinematics import DEFAULT_URDF, RobotModel  # noqa: E402
 from cortex_ik.reach import REACHED_TOL_MM, DirectController, DLSController, PinvController, reach  # noqa: E402
 
 PROG = "reach.py"
-CONTROLLERS = ("direct", "pinv", "dls", "mujoco", "forward", "corrected")
+CONTROLLERS = ("direct", "pinv", "dls", "mujoco", "forward", "corrected", "position")
 TARGET_COLUMNS = ("x", "y", "z")
 
 
@@ -103,7 +107,9 @@ def build_parser() -> ArgumentParser:
                    help="the learned map G (default on a URDF), the pseudoinverse J+, damped least squares, the "
                         "learned forward model inverted (forward: a URDF hand run's, or a --forward-model run's; the "
                         "default on a command plant that babbled one), G corrected by that forward model "
-                        "(corrected: G + A+(I - AG)) or MuJoCo's own Jacobian (mujoco, command plants)")
+                        "(corrected: G + A+(I - AG)), the run's position model carried onto the commands (position, "
+                        "command plants; the default there when the run babbled one) or MuJoCo's own Jacobian "
+                        "(mujoco, command plants)")
     p.add_argument("--start", default=None, metavar="JOINT=DEG,...",
                    help="start angles by joint name, degrees (default: the checkpoint's start posture)")
     p.add_argument("--urdf", type=Path, default=None,
@@ -205,7 +211,7 @@ def load_plant_and_controller(args, ckpt: dict | None = None) -> tuple[Hand, obj
     """The hand, controller and start posture (F, W) the options ask for (float64 CPU without a checkpoint;
     ``ckpt``: the checkpoint of ``--checkpoint`` if already loaded)."""
     if args.checkpoint is None:
-        if args.controller in ("direct", "forward", "corrected"):
+        if args.controller in ("direct", "forward", "corrected", "position"):
             raise ValueError(f"--checkpoint: required for --controller {args.controller} (pinv and dls can do "
                              "without)")
         urdf = args.urdf or DEFAULT_URDF
@@ -296,8 +302,8 @@ def main(argv: list[str] | None = None) -> int:
         if getattr(args, flag) is not None:
             raise ValueError(f"--{flag.replace('_', '-')}: only for a checkpoint trained on a command plant "
                              "(train/babble.py --mjcf or --plant)")
-    if args.controller == "mujoco":
-        raise ValueError("--controller mujoco: needs a checkpoint trained on a command plant")
+    if args.controller in ("mujoco", "position"):
+        raise ValueError(f"--controller {args.controller}: needs a checkpoint trained on a command plant")
     hand, controller, q0 = load_plant_and_controller(args, ckpt)
     fingers = row_fingers(args, hand, targets.shape[0])
     q0 = start_posture(args, hand, q0)
@@ -406,17 +412,29 @@ def plant_main(args, ckpt: dict, targets: torch.Tensor) -> int:
     return 0
 
 
-def plant_controller(args, ckpt: dict, plant, net):
-    """``--controller`` on a command plant: the DIRECT map, the learned forward model inverted, the URDF pinv/DLS,
-    or MuJoCo's own Jacobian (the last three mapped onto the actuators)."""
-    from cortex_ik.checkpoint import plant_forward_net
-    from cortex_ik.plant_reach import simulator_controller, urdf_controller
+def plant_controller(args, ckpt: dict, plant, net, *, prefer_position: bool = True):
+    """``--controller`` on a command plant: the DIRECT map, the learned forward model inverted, the position model
+    carried onto the commands (``position``), the URDF pinv/DLS, or MuJoCo's own Jacobian (the last three mapped
+    onto the actuators). Without ``--controller``: ``position`` where the run babbled a position model (and
+    ``prefer_position``), else the forward model, or G under ``--delay`` or ``--noise``."""
+    from cortex_ik.checkpoint import plant_forward_net, plant_position_net
+    from cortex_ik.plant_reach import position_controller, simulator_controller, urdf_controller
 
     fnet = plant_forward_net(ckpt, plant)
     if fnet is not None:
         fnet.eval().requires_grad_(False)
+    pnet = plant_position_net(ckpt, plant) if prefer_position or args.controller == "position" else None
     if args.controller is None:  # the most accurate learned controller for the options given (docs/physics.md)
-        args.controller = "forward" if fnet is not None and not (args.delay or args.noise) else "direct"
+        if pnet is not None:
+            args.controller = "position"
+        else:
+            args.controller = "forward" if fnet is not None and not (args.delay or args.noise) else "direct"
+    if args.controller == "position":
+        if pnet is None:
+            raise ValueError("--controller position: this checkpoint has no position model of the sensed joints "
+                             "(runs babble one since --position-model; retrain, or pick another controller)")
+        pnet.eval().requires_grad_(False)
+        return position_controller(plant, pnet)
     if args.controller == "direct":
         return DirectController(net, forward_net=fnet)  # its efference copy uses the forward model, if babbled
     if args.controller in ("forward", "corrected"):

@@ -169,7 +169,7 @@ def plant_track(args, ckpt: dict) -> int:
         times, points = shape_path(args.shape, x0[0, f], size_m=args.size / 1000.0, frequency_hz=args.frequency,
                                    duration_s=args.duration)
     times, points = times.to(x0), points.to(x0)
-    controller = plant_controller(args, ckpt, plant, net)
+    controller = plant_controller(args, ckpt, plant, net, prefer_position=False)
     path = PathTarget(times, points, f, x0)
     settings = ReachSettings(max_duration=float(times[-1]))
     with torch.no_grad():

@@ -548,3 +548,27 @@ def test_reach_without_vision_in_physics_and_its_refusals(mujoco, toy_run, tmp_p
     message = refused_reach(capsys, tmp_path / "o3.csv", "--checkpoint", tmp_path / "bare.pt", "--targets", targets,
                             "--no-vision")
     assert "--no-vision: this checkpoint has no position model of the sensed joints" in message
+
+
+def test_the_position_controller_is_the_default_on_a_command_plant_and_its_refusals(mujoco, toy_run, tmp_path,
+                                                                                    capsys):
+    """Without --controller a command plant's run that babbled a position model reaches with it carried onto the
+    commands (position); --controller position on a run without one, or on a URDF run, is a one-line error."""
+    _reaches_the_reachable_target(toy_run, tmp_path, capsys, "position", "position")
+    out = tmp_path / "default.csv"
+    targets = targets_csv(tmp_path / "t2.csv", [REACHABLE])
+    assert reach_script.cli(["--checkpoint", str(toy_run / "checkpoint.pt"), "--targets", str(targets), "--out",
+                             str(out)]) == 0
+    assert "(position, mujoco plant)" in capsys.readouterr().out
+    bare = Trainer(BabbleConfig(plant="mujoco", model=str(TOY_FINGER), movements=100, eval_points=1,
+                                position_model=False))
+    bare.run()
+    save_checkpoint(tmp_path / "bare.pt", bare)
+    message = refused_reach(capsys, tmp_path / "o.csv", "--checkpoint", tmp_path / "bare.pt", "--targets", targets,
+                            "--controller", "position")
+    assert "--controller position: this checkpoint has no position model of the sensed joints" in message
+    assert reach_script.cli(["--checkpoint", str(tmp_path / "bare.pt"), "--targets", str(targets), "--out",
+                             str(tmp_path / "bare.csv")]) == 0
+    assert "(forward, mujoco plant)" in capsys.readouterr().out  # without the model, the forward model as before
+    message = refused_reach(capsys, tmp_path / "o2.csv", "--targets", targets, "--controller", "position")
+    assert "--controller position: needs a checkpoint trained on a command plant" in message

@@ -21,6 +21,7 @@ def test_hidden_targets_with_and_without_vision_and_the_perturbations(tmp_path, 
     res = json.loads((out / "plant_suite.json").read_text())
     assert set(res["hidden"]) == set(res["hidden_without_vision"]) >= {"direct", "forward"}
     assert "mujoco-pinv" not in res["hidden"]  # a user plant has no simulator Jacobian
+    assert "position" in res["hidden"] and "position" in res["perturbations"]["none"]  # it babbled a position model
     assert res["target_drift"]["all"]["n"] == 12 and res["target_drift"]["all"]["median_mm"] >= 0
     for name, rows in res["hidden_without_vision"].items():
         seen, blind = res["hidden"][name]["all"], rows["all"]
@@ -40,6 +41,7 @@ def test_hidden_targets_with_and_without_vision_and_the_perturbations(tmp_path, 
                        "--hidden", "4"]) == 0
     res = json.loads((tmp_path / "bare" / "plant_suite.json").read_text())
     assert res["hidden_without_vision"] == {}  # no model, no section
+    assert "position" not in res["hidden"]  # nor the controller built on it
     assert "without vision" not in (tmp_path / "bare" / "plant_suite.md").read_text()
     assert suite.run_cli(suite.main, "plant_suite.py", ["--checkpoint", str(tmp_path / "bare.pt"),
                                                         "--hidden", "0"]) == 2

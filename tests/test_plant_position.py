@@ -1,0 +1,85 @@
+"""The position model carried onto a command plant's commands: the joints' learned response S and G = (∂P/∂θ · S)⁺."""
+
+from __future__ import annotations
+
+from pathlib import Path
+
+import pytest
+import torch
+
+from cortex_ik.controllers import ForwardModelController
+from cortex_ik.plant_reach import PositionController, learned_joint_response, position_controller, reach_plant
+
+ROOT = Path(__file__).resolve().parent.parent
+
+
+def _hidden(plant, n: int, seed: int):
+    """(plant of batch n, start state, (n, F, 3) sensed fingertips of n command vectors drawn over the ranges)."""
+    p = plant.with_batch(n)
+    p.reset()
+    start = p.get_state()
+    gen = torch.Generator().manual_seed(seed)
+    lo, hi = p.command_lower, p.command_upper
+    drawn = (lo + torch.rand(n, *lo.shape, generator=gen, dtype=torch.float64).to(lo) * (hi - lo)) * p.command_mask
+    p.apply(drawn, 2.0)
+    targets = p.sense()[1]
+    p.set_state(start)
+    return p, start, targets
+
+
+def test_the_joint_response_finds_the_user_fingers_servos_and_its_passive_coupling(user_finger_run):
+    """examples/user_plant_finger.py: abduction, MCP and PIP follow their own commands one to one, and the
+    uncommanded DIP follows the PIP through its linkage, DIP = 0.7·PIP + 0.04·sin(2·PIP) (slope 0.7 to 0.78 over
+    the PIP's range); S learns both from sensing alone."""
+    plant = user_finger_run.plant
+    s = learned_joint_response(plant)  # (1, 4, 3): the sensed joints abd, MCP, PIP, DIP by the 3 commands
+    assert s.shape == (1, 4, 3)
+    torch.testing.assert_close(s[0, :3], torch.eye(3, dtype=s.dtype), rtol=0, atol=0.02)
+    assert 0.6 < float(s[0, 3, 2]) < 0.8  # the DIP rides on the PIP command
+    assert float(s[0, 3, :2].abs().max()) < 0.02
+    torch.testing.assert_close(learned_joint_response(plant), s, rtol=0, atol=1e-12)  # the same memory, refitted
+
+
+def test_a_tendon_splits_its_command_between_its_joints():
+    """The toy MuJoCo finger's J0 tendon sets J1 + J2: its column of S splits about one between them; J4 and J3
+    follow their servos."""
+    pytest.importorskip("mujoco")
+    from cortex_ik.plant import make_plant
+
+    plant = make_plant("mujoco", ROOT / "tests" / "data" / "toy_finger.xml", 1)
+    s = learned_joint_response(plant, size=256)[0]  # (W, U)
+    j0 = plant.command_names.index("A_J0")
+    col = plant.pack_commands(torch.eye(plant.n_commands, dtype=s.dtype)[j0]).reshape(-1).bool()  # J0's slot
+    split = s[:, col].reshape(-1)
+    names = list(plant.proprio_names)
+    assert 0.9 < float(split[names.index("J1")] + split[names.index("J2")]) < 1.1
+    assert float(split[names.index("J1")]) > 0.1 and float(split[names.index("J2")]) > 0.1
+    for joint, command in (("J4", "A_J4"), ("J3", "A_J3")):
+        slot = plant.pack_commands(torch.eye(plant.n_commands, dtype=s.dtype)[plant.command_names.index(command)])
+        assert abs(float(s[names.index(joint), slot.reshape(-1).bool()]) - 1.0) < 0.1
+
+
+def test_the_position_controller_is_the_pseudoinverse_of_its_model_and_reaches(user_finger_run):
+    trainer = user_finger_run
+    pnet = trainer.position_net
+    p, start, targets = _hidden(trainer.plant, 40, 7)
+    ctrl = position_controller(p, pnet)
+    assert isinstance(ctrl, PositionController) and ctrl.name == "position"
+    theta = p.sense()[0]
+    a = ctrl.forward_model(theta)  # (B, F, 3, U)
+    torch.testing.assert_close(a, pnet(theta) @ learned_joint_response(p), rtol=1e-12, atol=0)
+    torch.testing.assert_close(a @ ctrl(theta), torch.eye(3, dtype=a.dtype).expand(*a.shape[:-1], 3), rtol=0,
+                               atol=1e-9)  # A G = I: A has full rank 3 over three commands
+    mine = reach_plant(p, ctrl, targets, start_state=start).error_mm
+    theirs = reach_plant(p, ForwardModelController(trainer.forward_net), targets, start_state=start).error_mm
+    assert float((mine <= 0.01).double().mean()) >= 0.95
+    assert float((mine <= 0.01).double().mean()) >= float((theirs <= 0.01).double().mean()) - 0.05
+
+
+def test_bad_position_controllers_are_refused_in_one_line(user_finger_run):
+    trainer = user_finger_run
+    plant, pnet = trainer.plant, trainer.position_net
+    with pytest.raises(ValueError, match=r"^response: expected shape \(1, 4, 3\), got \(1, 3, 3\)$"):
+        position_controller(plant, pnet, torch.zeros(1, 3, 3, dtype=torch.float64))
+    with pytest.raises(ValueError, match=r"^internal_model: expected a PositionModel of the sensed joints"):
+        position_controller(plant, trainer.net)
