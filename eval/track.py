@@ -64,10 +64,12 @@ def build_parser() -> ArgumentParser:
     p.add_argument("--frequency", type=float, default=0.5, help="--shape laps per second, Hz")
     p.add_argument("--duration", type=float, default=None, help="--shape duration, s (default: two laps)")
     p.add_argument("--tip", default=None, help="the fingertip of a hand checkpoint that follows the path")
-    p.add_argument("--controller", choices=("direct", "pinv", "dls", "mujoco", "forward", "corrected"), default=None,
+    p.add_argument("--controller", choices=("direct", "pinv", "dls", "mujoco", "forward", "corrected", "position"),
+                   default=None,
                    help="the learned map (default on a URDF), the URDF pseudoinverse or DLS; on command plants also "
                         "the simulator's Jacobian (mujoco), the learned forward model inverted (forward: the "
-                        "default there when the run babbled one) or G corrected by it (corrected)")
+                        "default there when the run babbled one), G corrected by it (corrected) or the run's position "
+                        "model carried onto the commands (position)")
     p.add_argument("--urdf", type=Path, default=None,
                    help="command plants, --controller pinv|dls: the URDF (default robots/shadow_hand.urdf)")
     add_perturbation_arguments(p)
@@ -82,7 +84,7 @@ def main(argv: list[str] | None = None) -> int:
     ckpt = load_checkpoint(args.checkpoint)
     if plant_kind(ckpt) != "urdf":
         return plant_track(args, ckpt)
-    if args.controller in ("mujoco", "forward", "corrected"):
+    if args.controller in ("mujoco", "forward", "corrected", "position"):
         raise ValueError(f"--controller {args.controller}: needs a checkpoint trained on a command plant")
     args.controller = args.controller or "direct"
     if args.urdf is not None:

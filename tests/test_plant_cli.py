@@ -522,6 +522,11 @@ def test_track_follows_a_path_in_the_plant_with_perturbations(toy_run, tmp_path,
     assert "corrected, mujoco plant" in capsys.readouterr().out
     late = [float(r["error_mm"]) for r in read_rows(corrected)[1] if float(r["t"]) > 0.5]
     assert late and max(late) < 1.0
+    position = tmp_path / "position.csv"  # the run's position model carried onto the commands
+    assert track_script.cli([*args[:-1], str(position), "--controller", "position"]) == 0
+    assert "position, mujoco plant" in capsys.readouterr().out
+    late = [float(r["error_mm"]) for r in read_rows(position)[1] if float(r["t"]) > 0.5]
+    assert late and max(late) < 1.0
 
 
 def test_reach_without_vision_in_physics_and_its_refusals(mujoco, toy_run, tmp_path, capsys):

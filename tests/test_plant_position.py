@@ -67,7 +67,7 @@ def test_the_position_controller_is_the_pseudoinverse_of_its_model_and_reaches(u
     assert isinstance(ctrl, PositionController) and ctrl.name == "position"
     theta = p.sense()[0]
     a = ctrl.forward_model(theta)  # (B, F, 3, U)
-    torch.testing.assert_close(a, pnet(theta) @ learned_joint_response(p), rtol=1e-12, atol=0)
+    torch.testing.assert_close(a, pnet(theta) @ learned_joint_response(p), rtol=1e-9, atol=1e-12)  # refitted S
     torch.testing.assert_close(a @ ctrl(theta), torch.eye(3, dtype=a.dtype).expand(*a.shape[:-1], 3), rtol=0,
                                atol=1e-9)  # A G = I: A has full rank 3 over three commands
     mine = reach_plant(p, ctrl, targets, start_state=start).error_mm
