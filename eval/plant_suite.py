@@ -30,9 +30,8 @@ default robots/shadow_hand.urdf) has the plant's joints, the URDF pseudoinverse 
 MuJoCo plant the simulator's own Jacobian at each state mapped onto them (``mujoco-pinv``,
 :func:`cortex_ik.plant_reach.simulator_controller`: the model-based reference, which knows the posture the plant is
 in exactly). The suite also reports how far the hidden targets' fingertips move while their own command vectors are
-held 1 s longer (:func:`held_drift`). Writes
-``DIR/plant_suite.json`` and ``DIR/plant_suite.md``. Errors are read from the sensed fingertips (a simulator's
-ground truth).
+held 1 s longer (:func:`held_drift`). Writes ``DIR/plant_suite.json`` and ``DIR/plant_suite.md``. Errors are read
+from the sensed fingertips (a simulator's ground truth).
 """
 
 from __future__ import annotations
