@@ -49,21 +49,23 @@ PROG = "physics.py"
 REPO = Path(__file__).resolve().parent.parent
 DEFAULT_URDF = REPO / "robots" / "shadow_hand.urdf"
 #: Every controller, in table order: the learned map first, then the baselines.
-CONTROLLERS = ("direct", "forward", "corrected", "urdf-pinv", "urdf-dls", "mujoco-pinv")
+CONTROLLERS = ("direct", "forward", "corrected", "position", "urdf-pinv", "urdf-dls", "mujoco-pinv")
 #: Tolerances of the "within" columns, mm.
 WITHIN_MM = (0.1, 0.05)
 #: What each controller reads besides the sensed joints and fingertips.
 READS = {"direct": "sensing only", "forward": "sensing only (the forward model babbled alongside)",
          "corrected": "sensing only (G corrected by that forward model)",
+         "position": "sensing only (the position model babbled alongside, carried onto the commands)",
          "urdf-pinv": "the URDF's Jacobian", "urdf-dls": "the URDF's Jacobian",
          "mujoco-pinv": "the simulator's Jacobian (ground truth)"}
 
 
 # ---------------------------------------------------------------------------------------------- controllers
-def make_controllers(plant, net, urdf: Path, wanted, forward_net=None) -> tuple[dict, list[str]]:
-    """The controllers named in ``wanted`` ({name: controller}) and notes on any that had to be skipped."""
+def make_controllers(plant, net, urdf: Path, wanted, forward_net=None, position_net=None) -> tuple[dict, list[str]]:
+    """The controllers named in ``wanted`` ({name: controller}) and notes on any that had to be skipped (``forward``
+    and ``corrected`` need ``forward_net``, ``position`` needs ``position_net``; without them they are left out)."""
     from cortex_ik.controllers import CorrectedController, DirectController, ForwardModelController
-    from cortex_ik.plant_reach import simulator_controller, urdf_controller
+    from cortex_ik.plant_reach import position_controller, simulator_controller, urdf_controller
 
     out, skipped, why = {}, [], ""
     for name in wanted:
@@ -75,6 +77,9 @@ def make_controllers(plant, net, urdf: Path, wanted, forward_net=None) -> tuple[
         elif name == "corrected":
             if forward_net is not None:
                 out[name] = CorrectedController(net, forward_net)
+        elif name == "position":
+            if position_net is not None:
+                out[name] = position_controller(plant, position_net)
         elif name in ("urdf-pinv", "urdf-dls"):
             try:
                 out[name] = urdf_controller(plant, urdf, name.split("-")[1])
@@ -518,7 +523,8 @@ def run(path: Path, out: Path, *, urdf: Path = DEFAULT_URDF, kinematic_run: Path
     if pnet is not None:
         pnet.eval().requires_grad_(False)
     ctrls, notes = make_controllers(ev.plant, net, Path(urdf), wanted,
-                                    forward_net=None if fnet is None else fnet.eval().requires_grad_(False))
+                                    forward_net=None if fnet is None else fnet.eval().requires_grad_(False),
+                                    position_net=pnet)
     rows, timing, closed_direct = [], {}, None
     bar = tqdm(list(ctrls.items()), desc="controllers", unit="ctrl", disable=not progress, file=sys.stderr)
     for name, ctrl in bar:

@@ -140,11 +140,12 @@ def test_the_learned_map_reaches_in_physics(report):
 def test_only_the_simulator_baseline_reads_the_simulators_jacobian(report):
     _, res, calls = report
     assert calls.get("direct", 0) == 0 and calls.get("forward", 0) == 0 and calls.get("corrected", 0) == 0
+    assert calls.get("position", 0) == 0  # the position model and the joints' response are learned from sensing
     assert calls.get("urdf-pinv", 0) == 0 and calls.get("urdf-dls", 0) == 0
     assert calls.get("mujoco-pinv", 0) > 0
     assert set(calls) <= {"mujoco-pinv"}  # nothing outside an evaluation (the figure, the setup) read it either
     counted = {r["controller"]: r["simulator_jacobian_calls"] for r in res["rows"]}
-    assert counted == {"direct": 0, "forward": 0, "corrected": 0, "urdf-pinv": 0, "urdf-dls": 0,
+    assert counted == {"direct": 0, "forward": 0, "corrected": 0, "position": 0, "urdf-pinv": 0, "urdf-dls": 0,
                        "mujoco-pinv": calls["mujoco-pinv"]}
 
 
