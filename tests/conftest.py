@@ -61,6 +61,18 @@ def user_finger_run():
     return trainer
 
 
+def suite_hidden_targets(plant, n: int, seed: int):
+    """eval/plant_suite.py's ``hidden_targets``: (plant of batch n, its start state, (n, F, 3) the sensed fingertips
+    of n command vectors drawn over every command's range, held 2 s), for the plant tests that reach them."""
+    global _SUITE
+    if _SUITE is None:
+        _SUITE = load_script(Path(__file__).resolve().parent.parent / "eval" / "plant_suite.py", "_conftest_suite")
+    return _SUITE.hidden_targets(plant, n, seed)
+
+
+_SUITE = None
+
+
 def load_script(path: Path, name: str | None = None):
     """Import a script (``train/``, ``eval/``, ``examples/``) as a module, to call its ``main`` in-process."""
     import importlib.util

@@ -6,24 +6,20 @@ plant with servo lag and a rate limit, deterministic)."""
 from __future__ import annotations
 
 import math
-from pathlib import Path
 
 import pytest
 import torch
 
-from conftest import load_script
+from conftest import suite_hidden_targets
 from cortex_ik.controllers import DirectController
 from cortex_ik.perturb import Delay
 from cortex_ik.plant_reach import HOLD_FROM_S, HOLD_GAIN, HOLD_RAMP_S, holding_factor, reach_plant
-
-ROOT = Path(__file__).resolve().parent.parent
-hidden_targets = load_script(ROOT / "eval" / "plant_suite.py", "_test_plant_holding_suite").hidden_targets
 
 
 @pytest.fixture(scope="module")
 def trained(user_finger_run):
     """The user-finger run of conftest (1,000 movements) and 48 hidden targets over its whole command box."""
-    plant, start, targets = hidden_targets(user_finger_run.plant, 48, 5)
+    plant, start, targets = suite_hidden_targets(user_finger_run.plant, 48, 5)
     return user_finger_run, plant, start, targets
 
 

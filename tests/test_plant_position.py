@@ -7,24 +7,11 @@ from pathlib import Path
 import pytest
 import torch
 
+from conftest import suite_hidden_targets
 from cortex_ik.controllers import ForwardModelController
 from cortex_ik.plant_reach import PositionController, learned_joint_response, position_controller, reach_plant
 
 ROOT = Path(__file__).resolve().parent.parent
-
-
-def _hidden(plant, n: int, seed: int):
-    """(plant of batch n, start state, (n, F, 3) sensed fingertips of n command vectors drawn over the ranges)."""
-    p = plant.with_batch(n)
-    p.reset()
-    start = p.get_state()
-    gen = torch.Generator().manual_seed(seed)
-    lo, hi = p.command_lower, p.command_upper
-    drawn = (lo + torch.rand(n, *lo.shape, generator=gen, dtype=torch.float64).to(lo) * (hi - lo)) * p.command_mask
-    p.apply(drawn, 2.0)
-    targets = p.sense()[1]
-    p.set_state(start)
-    return p, start, targets
 
 
 def test_the_joint_response_finds_the_user_fingers_servos_and_its_passive_coupling(user_finger_run):
@@ -62,7 +49,7 @@ def test_a_tendon_splits_its_command_between_its_joints():
 def test_the_position_controller_is_the_pseudoinverse_of_its_model_and_reaches(user_finger_run):
     trainer = user_finger_run
     pnet = trainer.position_net
-    p, start, targets = _hidden(trainer.plant, 40, 7)
+    p, start, targets = suite_hidden_targets(trainer.plant, 40, 7)
     ctrl = position_controller(p, pnet)
     assert isinstance(ctrl, PositionController) and ctrl.name == "position"
     theta = p.sense()[0]

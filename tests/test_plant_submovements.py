@@ -4,24 +4,19 @@ On the user finger of examples/ (a numpy plant with servo lag and a rate limit, 
 
 from __future__ import annotations
 
-from pathlib import Path
-
 import pytest
 import torch
 
-from conftest import load_script
+from conftest import suite_hidden_targets
 from cortex_ik.controllers import DirectController, ForwardModelController
 from cortex_ik.perturb import Rotate
 from cortex_ik.plant_reach import plant_posture_memory, reach_plant
-
-ROOT = Path(__file__).resolve().parent.parent
-hidden_targets = load_script(ROOT / "eval" / "plant_suite.py", "_test_plant_submovements_suite").hidden_targets
 
 
 @pytest.fixture(scope="module")
 def trained(user_finger_run):
     """The user-finger run of conftest (1,000 movements) and 24 hidden targets over its whole command box."""
-    plant, start, targets = hidden_targets(user_finger_run.plant, 24, 5)
+    plant, start, targets = suite_hidden_targets(user_finger_run.plant, 24, 5)
     return user_finger_run, plant, start, targets
 
 
