@@ -105,6 +105,9 @@ class Plant:
             raise ValueError(f"plant: {type(raw).__name__} lacks {', '.join(missing)} (see DESIGN.md, 'Plants')")
         self.raw, self.kind = raw, kind
         self._rebuild = rebuild
+        #: What was sensed once for the model and start alone, whatever the batch (e.g. the posture memory of
+        #: :func:`cortex_ik.plant_reach.plant_posture_memory`): shared by every :meth:`with_batch` copy.
+        self.memo: dict = {}
         self.dtype, self.device = dtype, torch.device(device) if device is not None else torch.device("cpu")
         self.tips = _names(raw.tips, "tips")
         self.command_names = _names(raw.command_names, "command_names")
@@ -307,6 +310,7 @@ class Plant:
         else:
             raise ValueError(f"plant: {type(self.raw).__name__} cannot change its batch size")
         other = Plant(raw, self.kind, rebuild=self._rebuild, dtype=self.dtype, device=self.device)
+        other.memo = self.memo
         if self.proprio_lower is not None:
             other.proprio_lower, other.proprio_upper = self.proprio_lower, self.proprio_upper
         return other

@@ -590,10 +590,11 @@ def plant_posture_memory(plant, size: int = PLANT_MEMORY, *, seed: int = _PLANT_
     """What the plant senses at ``size`` command vectors spread over every command's range (a scrambled Sobol sample,
     seeded), each held :data:`MEMORY_HOLD_S` from its start state, all at once in a batch of ``size``:
     ``(commands (M, F, U), sensed joints (M, F, W), sensed fingertips (M, F, 3))``. The memory corrective
-    submovements start from (``reach_plant(..., submovements=N)``), sensed once per plant object and kept there
-    (about 4 s of wall time for robots/shadow_hand.xml at 1,024)."""
+    submovements start from (``reach_plant(..., submovements=N)``) and the joint response is fitted to
+    (:func:`learned_joint_response`), sensed once per plant and kept in its ``memo``, which the plant's
+    ``with_batch`` copies share (about 6 s of wall time for robots/shadow_hand.xml at 1,024)."""
     check_int("size", size)
-    cache = plant.__dict__.setdefault("_posture_memory", {})
+    cache = plant.memo.setdefault("posture_memory", {})
     if (size, seed) not in cache:
         p = plant.with_batch(size)
         p.reset()

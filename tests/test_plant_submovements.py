@@ -79,6 +79,7 @@ def test_the_posture_memory_is_sensed_once_inside_the_command_box(trained):
     assert commands.shape == (16, f, u) and x.shape == (16, f, 3) and theta.shape[:2] == (16, f)
     assert bool(((commands >= plant.command_lower) & (commands <= plant.command_upper)).all())
     assert plant_posture_memory(plant, 16)[0] is commands  # kept on the plant
+    assert plant_posture_memory(plant.with_batch(3), 16)[0] is commands  # and shared with its other batch sizes
     assert not torch.equal(plant_posture_memory(plant, 16, seed=1)[0], commands)
 
 
