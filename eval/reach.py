@@ -106,10 +106,10 @@ def build_parser() -> ArgumentParser:
     p.add_argument("--controller", choices=CONTROLLERS, default=None,
                    help="the learned map G (default on a URDF), the pseudoinverse J+, damped least squares, the "
                         "learned forward model inverted (forward: a URDF hand run's, or a --forward-model run's; the "
-                        "default on a command plant that babbled one), G corrected by that forward model "
-                        "(corrected: G + A+(I - AG)), the run's position model carried onto the commands (position, "
-                        "command plants; the default there when the run babbled one) or MuJoCo's own Jacobian "
-                        "(mujoco, command plants)")
+                        "default on a command plant whose run babbled one but no position model), G corrected by that "
+                        "forward model (corrected: G + A+(I - AG)), the run's position model carried onto the "
+                        "commands (position, command plants; the default there when the run babbled one) or MuJoCo's "
+                        "own Jacobian (mujoco, command plants)")
     p.add_argument("--start", default=None, metavar="JOINT=DEG,...",
                    help="start angles by joint name, degrees (default: the checkpoint's start posture)")
     p.add_argument("--urdf", type=Path, default=None,
