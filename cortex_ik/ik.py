@@ -20,9 +20,9 @@ fingers in one call. Two modes:
   fixed table (``restarts``): Gauss–Newton from one start can stop against a joint limit.
 * ``"movement"``: the GO-gated reach of the paper (:func:`cortex_ik.reach.reach` with the DIRECT
   controller), dθ = g(t) G(θ)(x_T − x(θ)) dt, clamped, each finger freezing once it has settled; the result
-  equals ``reach(finger, DirectController(net), target, q0).final_q`` (the same :func:`cortex_ik.reach.rollout`
-  and :class:`cortex_ik.reach.ReachSettings`). Slower (≈ 140–300 steps of 5 ms) but the trajectory is the
-  human-like one of the model.
+  equals ``reach(finger, DirectController(net), target, q0, submovements=0).final_q``, one movement (the same
+  :func:`cortex_ik.reach.rollout` and :class:`cortex_ik.reach.ReachSettings`). Slower (≈ 140–300 steps of 5 ms)
+  but the trajectory is the human-like one of the model.
 
 Gradients (``gradient=``):
 

@@ -415,15 +415,17 @@ def reach_plant(plant, controller, target: torch.Tensor, *, settings: ReachSetti
             fingertip where P puts it at the sensed joints (proprioception) and leads it as it leads vision;
             ``x``, ``error_mm`` and ``error_after_mm`` are the sensed fingertips (closed loop only, without
             perturbations; default None: the loop sees the fingertip).
-        submovements: corrective submovements (closed loop only, without perturbations; default 0). After the
-            movement, a finger seen farther than ``tol_mm`` from its target moves its commands, GO-gated, to those
-            of the remembered command vector whose fingertip lay nearest the target (:func:`plant_posture_memory`,
-            sensed once per plant; without vision, where its position model puts it), then closes the loop again
-            for ``max_duration``; the next submovement uses the next nearest. The other fingers' loops stay closed
-            meanwhile (under a held command a plant with dynamics drifts). ``error_mm`` is read at each item's own
-            end, after the last submovement one of its fingers made (at the movement's end if none did: the batch
-            runs on for the other items, and on robots/shadow_hand.xml a finger held on that long lets its J1/J2
-            split creep towards a limit), and ``error_after_mm`` ``after_s`` after that.
+        submovements: corrective submovements (closed loop only, without perturbations; default 0, unlike
+            :func:`cortex_ik.reach.reach`'s 4: their memory is sensed, :data:`PLANT_MEMORY` command vectors held
+            :data:`MEMORY_HOLD_S` each, a batch in simulation but about 34 minutes on a robot that holds one at a time).
+            After the movement, a finger seen farther than ``tol_mm`` from its target moves its commands, GO-gated, to
+            those of the remembered command vector whose fingertip lay nearest the target (:func:`plant_posture_memory`,
+            sensed once per plant; without vision, where its position model puts it), then closes the loop again for
+            ``max_duration``; the next submovement uses the next nearest. The other fingers' loops stay closed meanwhile
+            (under a held command a plant with dynamics drifts). ``error_mm`` is read at each item's own end, after the
+            last submovement one of its fingers made (at the movement's end if none did: the batch runs on for the other
+            items, and on robots/shadow_hand.xml a finger held on that long lets its J1/J2 split creep towards a limit),
+            and ``error_after_mm`` ``after_s`` after that.
         tol_mm: the distance, mm, beyond which a finger makes a submovement (default ``settings.tol_mm``).
         hold_gain: the closed loop's gain once the movement is made, in times the GO signal (:data:`HOLD_GAIN`,
             :func:`holding_factor`; 1: the GO signal alone, as before 2026-12-24). Off (1) under delayed or noisy

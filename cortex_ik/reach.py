@@ -65,6 +65,7 @@ __all__ = [
     "SUBMOVEMENT_MARGIN",
     "SUBMOVEMENT_SETTLE",
     "SUBMOVEMENT_DURATION",
+    "DEFAULT_SUBMOVEMENTS",
     "posture_memory",
 ]
 
@@ -90,6 +91,13 @@ SUBMOVEMENT_MARGIN = 0.15
 #: start 0), all reached this way.
 SUBMOVEMENT_SETTLE = 0.1
 SUBMOVEMENT_DURATION = 3.0
+#: Corrective submovements a closed-loop reach without perturbations makes by default (``reach(...,
+#: submovements=None)``). One movement is a local method: from a start far from the target a straight line runs into
+#: limits and stops, tens of millimetres off, with the exact pseudoinverse as with the learned maps (76–100 % of
+#: eval/starts.py's hidden targets within 0.01 mm on the four hands); up to 4 submovements bring the forward model and
+#: the corrected map to 99.5–100 %. A finger that reached its target makes none, so its movement is the one of a
+#: single-movement reach, bit for bit. The paper's scripts pass 0: their figures are of one movement.
+DEFAULT_SUBMOVEMENTS = 4
 _NEAREST_CHUNK = 256  # targets per nearest-neighbour search (a (F, chunk, M) distance matrix)
 
 
@@ -644,7 +652,7 @@ def _corrective(plant, controller, target, q, steps, peak, settings: ReachSettin
 
 
 def reach(plant, controller, target, q0=None, *, settings: ReachSettings | None = None, open_loop: bool = False,
-          perturbations=(), submovements: int = 0, internal_model=None, **options) -> ReachResult:
+          perturbations=(), submovements: int | None = None, internal_model=None, **options) -> ReachResult:
     """Reach a batch of targets with a GO-gated controller (see the module docstring).
 
     Args:
@@ -662,15 +670,17 @@ def reach(plant, controller, target, q0=None, *, settings: ReachSettings | None 
             for it: nothing would make up a slower movement).
         perturbations: :mod:`cortex_ik.perturb` objects (a clamped joint, a tool, delayed or noisy vision, a target
             jump...); the controller is not re-learned. With a tool, ``x`` and the error are the tool end's.
-        submovements: corrective submovements (closed loop only, without perturbations; default 0). A finger whose
-            movement ends farther than ``tol_mm`` from its target (stopped against a joint limit short of a
-            reachable target, or crawling where the map's gain is small) moves again: in joint space to the
-            remembered posture whose fingertip lay nearest the target (:func:`posture_memory`: 2 × 2,048 postures
-            per finger, half of them with joints on their limits; the next nearest at the next submovement), then
-            closes the loop from there, carefully: it settles at a tenth of ``settle_speed`` and may last three
-            times ``max_duration`` (:data:`SUBMOVEMENT_SETTLE`, :data:`SUBMOVEMENT_DURATION`), so a crawl where the
-            map's gain is small goes on to the target. The finger ends where its last movement put it; fingers
-            within ``tol_mm`` hold still, bit for bit. The trajectory goes on through the submovements.
+        submovements: corrective submovements (closed loop only, without perturbations). Default None:
+            :data:`DEFAULT_SUBMOVEMENTS` (4) in a closed-loop reach without perturbations, otherwise 0; pass 0 for
+            one movement (the paper's protocol). A finger whose movement ends farther than ``tol_mm`` from its
+            target (stopped against a joint limit short of a reachable target, or crawling where the map's gain is
+            small) moves again: in joint space to the remembered posture whose fingertip lay nearest the target
+            (:func:`posture_memory`: 2 × 2,048 postures per finger, half of them with joints on their limits; the
+            next nearest at the next submovement), then closes the loop from there, carefully: it settles at a
+            tenth of ``settle_speed`` and may last three times ``max_duration`` (:data:`SUBMOVEMENT_SETTLE`,
+            :data:`SUBMOVEMENT_DURATION`), so a crawl where the map's gain is small goes on to the target. The
+            finger ends where its last movement put it; fingers within ``tol_mm`` hold still, bit for bit. The
+            trajectory goes on through the submovements.
         internal_model: reach without vision: a learned position model x ≈ P(θ) of this plant's fingers
             (:class:`~cortex_ik.direct.PositionModel`, e.g. the forward model a URDF run babbles,
             :func:`cortex_ik.checkpoint.hand_forward_net`). The loop sees each fingertip where P puts it at the
@@ -693,8 +703,10 @@ def reach(plant, controller, target, q0=None, *, settings: ReachSettings | None 
     _check_loop_args(plant, controller)
     settings = (settings or ReachSettings()).with_options(**options)
     perturbations = list(perturbations)
+    if submovements is None:
+        submovements = 0 if open_loop or perturbations else DEFAULT_SUBMOVEMENTS
     if isinstance(submovements, bool) or not isinstance(submovements, int) or submovements < 0:
-        raise ValueError(f"submovements: expected an integer >= 0, got {submovements!r}")
+        raise ValueError(f"submovements: expected an integer >= 0 or None, got {submovements!r}")
     if submovements and (open_loop or perturbations):
         why = "an open-loop reach has no feedback to see a miss" if open_loop else "perturbations act on one movement"
         raise ValueError(f"submovements: expected 0 here ({why}), got {submovements}")

@@ -428,8 +428,8 @@ def ik_methods(finger: Finger, net: DirectNet, q0: torch.Tensor, seed: int) -> l
         ("DirectIK solve (12 DIRECT steps)", solve, True),
         ("DirectIK solve hybrid (8 DIRECT + 1 GN)", hybrid, True),
         ("DirectIK movement (GO-gated)", movement, False),
-        ("pinv reaching loop", lambda t: reach(finger, pinv, t, q0).final_q, False),
-        ("DLS reaching loop", lambda t: reach(finger, dls, t, q0).final_q, False),
+        ("pinv reaching loop", lambda t: reach(finger, pinv, t, q0, submovements=0).final_q, False),
+        ("DLS reaching loop", lambda t: reach(finger, dls, t, q0, submovements=0).final_q, False),
         ("pk PseudoInverseIK, 1 start (q0)", pk_ik_solver(finger, q0, 1, seed), False),
         ("pk PseudoInverseIK, 10 restarts", pk_ik_solver(finger, q0, 10, seed), False),
     ]

@@ -74,7 +74,7 @@ def evaluate(ckpt: dict, finger, net, *, q0=None) -> dict:
     q0 = protocol.start_posture(dtype=finger.lower.dtype) if q0 is None else q0
     targets = protocol.targets(finger.fk(q0))
     planes = protocol.target_planes()
-    result = reach(finger, DirectController(net), targets, q0)
+    result = reach(finger, DirectController(net), targets, q0, submovements=0)
     total = int(ckpt.get("movements") or ckpt["config"]["movements"])
     data = learning_data(ckpt.get("history") or [], int(ckpt["config"]["movements"]), planes)
     data.update({

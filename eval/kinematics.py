@@ -75,7 +75,7 @@ def evaluate(finger, net, *, q0=None) -> dict:
     """Closed-loop reaches of the 18 centre-out targets with the learned map, and :func:`claims` on them."""
     q0 = protocol.start_posture(dtype=finger.lower.dtype) if q0 is None else q0
     targets = protocol.targets(finger.fk(q0))
-    result = reach(finger, DirectController(net), targets, q0)
+    result = reach(finger, DirectController(net), targets, q0, submovements=0)
     t = result.t.cpu().numpy()
     xs = result.x.cpu().numpy()
     return {"result": result, "t": t, "xs": xs, "claims": claims(t, xs), "planes": protocol.target_planes()}

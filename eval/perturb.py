@@ -224,7 +224,8 @@ def run(path: Path, out: Path, *, tip: str | None = None) -> dict:
     for cond in conditions(finger, q0):
         for name, ctrl in controllers.items():
             with torch.no_grad():
-                res = reach(finger, ctrl, cond["targets"], q0, perturbations=cond["perturbations"])
+                res = reach(finger, ctrl, cond["targets"], q0, perturbations=cond["perturbations"],
+                            submovements=0)
             if "final_targets" in cond:  # a jump: the error is to where the target went
                 res.error_mm = (res.final_x - cond["final_targets"]).norm(dim=-1) * 1000
                 res.reached = res.error_mm <= 0.1

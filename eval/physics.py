@@ -269,7 +269,7 @@ def kinematic_reach(finger, controller, names: list[str], theta0: torch.Tensor, 
     q0 = finger.clamp(q0)
     p0 = finger.fk(q0)  # (3,)
     goal = p0 + (target - x0).to(p0)  # the same displacement: frames and start fingertips may differ slightly
-    res = reach(finger, controller, goal[None], q0, settings=settings)
+    res = reach(finger, controller, goal[None], q0, settings=settings, submovements=0)
     order = [finger.joint_names.index(n) for n in names]
     t, theta, x = res.t.numpy(), res.q[:, 0][:, order].numpy(), res.x[:, 0].numpy()
     peak = float(metrics.tip_speed(t, x).max())

@@ -10,7 +10,10 @@ one row per target in the input order. For a one-finger checkpoint the columns a
 
 (final joint angles in rad, fingertip in metres, ``error_mm`` the final fingertip–target distance,
 ``reached`` true/false, ``steps`` the integration steps until the finger settled, ``peak_joint_speed`` in
-rad/s). An unreachable target is not an error: it comes back ``reached=false`` with finite numbers.
+rad/s). An unreachable target is not an error: it comes back ``reached=false`` with finite numbers. A target the
+movement ends farther than 0.1 mm from gets up to 4 corrective submovements (the library's default,
+:data:`cortex_ik.reach.DEFAULT_SUBMOVEMENTS`; ``--submovements 0`` for one movement, ``--submovements N`` adds a
+``submovements`` column); under a perturbation the reach is one movement.
 
 A hand checkpoint (several tips) needs a ``tip`` column in ``T.csv`` naming the fingertip link that reaches
 each row; that finger reaches it from the start posture while the others keep their start angles, and ``O.csv``
@@ -117,10 +120,11 @@ def build_parser() -> ArgumentParser:
     p.add_argument("--tip", default=None, help="tip link(s) without a checkpoint, comma-separated (default: the "
                                                "Shadow fingertips the URDF has)")
     p.add_argument("--base", default=None, help="base link without a checkpoint (default: as train/babble.py)")
-    p.add_argument("--submovements", type=int, default=0, metavar="N",
+    p.add_argument("--submovements", type=int, default=None, metavar="N",
                    help="corrective submovements after a reach that ends farther than 0.1 mm: to the remembered "
                         "posture (a command plant: command vector) whose fingertip lay nearest the target, then the "
-                        "loop again (default 0; adds a submovements column)")
+                        "loop again (default: the library's, 4 on a URDF run without a perturbation, 0 on a command "
+                        "plant, whose memory of postures is sensed; given, it adds a submovements column)")
     p.add_argument("--no-vision", action="store_true",
                    help="reach without vision: the loop sees each fingertip where the run's learned position model "
                         "puts it at the sensed joint angles (a URDF run's forward model, a command plant's position "
@@ -287,7 +291,7 @@ def result_csv(targets: torch.Tensor, hand: Hand, fingers: list[int], result, su
 
 def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
-    if args.submovements < 0:
+    if args.submovements is not None and args.submovements < 0:
         raise ValueError(f"--submovements: expected an integer >= 0, got {args.submovements}")
     if args.hold_gain is not None and not 1 <= args.hold_gain < math.inf:
         raise ValueError(f"--hold-gain: expected a finite number >= 1, got {args.hold_gain:g}")
@@ -329,7 +333,8 @@ def main(argv: list[str] | None = None) -> int:
         result = reach(hand, controller, frames, q0, perturbations=perturbations,
                        limit_method=limit_plan(ckpt)["limit_method"], submovements=args.submovements,
                        internal_model=model)
-    atomic_write_bytes(args.out, result_csv(targets, hand, fingers, result, bool(args.submovements)).encode())
+    column = args.submovements is not None and args.submovements > 0
+    atomic_write_bytes(args.out, result_csv(targets, hand, fingers, result, column).encode())
     index = torch.tensor(fingers)
     err, n_reached = result.error_mm[rows, index], int(result.reached[rows, index].sum())
     print(f"{PROG}: {n_reached}/{targets.shape[0]} targets reached ({controller.name}"
@@ -400,7 +405,8 @@ def plant_main(args, ckpt: dict, targets: torch.Tensor) -> int:
     with torch.no_grad():
         result = reach_plant(plant, controller, frames, start_state=state, perturbations=perturbations,
                              lag_s=vision_lag(args, plant), on_command=None if trace is None else trace.record,
-                             internal_model=model, submovements=args.submovements, tol_mm=REACHED_TOL_MM, **hold)
+                             internal_model=model, submovements=args.submovements or 0, tol_mm=REACHED_TOL_MM,
+                             **hold)
     if trace is not None:
         trace.write(args.trace, result)
     atomic_write_bytes(args.out, plant_csv(targets, plant, fingers, result, bool(args.submovements)).encode())

@@ -123,7 +123,7 @@ def evaluate(finger, net, *, dt: float = 0.005, damping: float = DLS_DAMPING_M, 
     best_x, best_q = best_reachable(finger, targets)
     controllers = {"direct": DirectController(net), "pinv": PinvController(finger),
                    "dls": DLSController(finger, damping)}
-    results = {name: reach(finger, c, targets, q0, dt=dt) for name, c in controllers.items()}
+    results = {name: reach(finger, c, targets, q0, dt=dt, submovements=0) for name, c in controllers.items()}
     measures = {name: movement_measures(r, best_x, dt) for name, r in results.items()}
     beyond = [1, 2]  # the targets the finger cannot reach
     d, p, s = measures["direct"], measures["pinv"], measures["dls"]

@@ -23,9 +23,11 @@ fingertip where P puts it at the joint angles (``reach(..., internal_model=P)``)
 Last, with G among the controllers, how far each other controller's final postures from the checkpoint's start lie
 from G's (mean |θ − θ_G| per joint, degrees): the joint coordination it shares with the network.
 
-``--submovements N`` lets each reach make up to N corrective submovements (:func:`cortex_ik.reach.reach`): a
-finger that ends farther than 0.01 mm from its target moves in joint space to the remembered posture whose
-fingertip lay nearest the target, then closes the loop again from there. The table then also counts them.
+``--submovements N`` lets each reach make up to N corrective submovements (:func:`cortex_ik.reach.reach`; default
+4, the library's :data:`cortex_ik.reach.DEFAULT_SUBMOVEMENTS`; ``--submovements 0`` for one movement): a finger that
+ends farther than 0.01 mm from its target moves in joint space to the remembered posture whose fingertip lay nearest
+the target, then closes the loop again from there. The table then also counts them. The maps' open and blind loops
+below are one movement each: they measure the map.
 
 ``--no-vision`` makes every reach of the table one without vision, closed on the run's position model
 (``reach(..., internal_model=P)``; the counts and the worst error are the true fingertips'), and ``--tol-mm T``
@@ -49,6 +51,7 @@ import torch  # noqa: E402
 
 from _common import ArgumentParser, load_checkpoint, run_cli, write_json  # noqa: E402
 from cortex_ik.limits import METHODS as LIMIT_METHODS  # noqa: E402
+from cortex_ik.reach import DEFAULT_SUBMOVEMENTS  # noqa: E402
 
 PROG = "starts.py"
 TOL_MM = 0.01
@@ -77,17 +80,20 @@ def hidden_targets(hand, n: int, seed: int) -> torch.Tensor:
         return hand.fk(hand.clamp(hand.lower + u * (hand.upper - hand.lower)))
 
 
-def measure(path: Path, n_random: int, seed: int, limit_method: str | None = None, submovements: int = 0,
+def measure(path: Path, n_random: int, seed: int, limit_method: str | None = None, submovements: int | None = None,
             only: tuple[str, ...] | None = None, *, no_vision: bool = False, tol_mm: float = TOL_MM,
             scale_damping: bool = True, hidden: int = 0) -> dict:
     """The table's rows and maps (``limit_method`` None: the checkpoint's own plan, :func:`limit_plan`), and with
-    ``hidden`` > 0 the hidden targets' rows (:func:`hidden_targets`)."""
+    ``hidden`` > 0 the hidden targets' rows (:func:`hidden_targets`); ``submovements`` None: the library's default
+    (:data:`cortex_ik.reach.DEFAULT_SUBMOVEMENTS`)."""
     from cortex_ik import protocol
     from cortex_ik.checkpoint import hand_and_net, hand_forward_net, limit_plan, plant_kind
     from cortex_ik.controllers import CorrectedController, ForwardModelController
     from cortex_ik.direct import POSITION_MODELS
-    from cortex_ik.reach import DirectController, PinvController, reach
+    from cortex_ik.reach import DEFAULT_SUBMOVEMENTS, DirectController, PinvController, reach
     from cortex_ik.training import Evaluator
+
+    submovements = DEFAULT_SUBMOVEMENTS if submovements is None else submovements
 
     ckpt = load_checkpoint(path)
     if plant_kind(ckpt) != "urdf":
@@ -153,7 +159,7 @@ def measure(path: Path, n_random: int, seed: int, limit_method: str | None = Non
             blind = None
             if isinstance(fnet, POSITION_MODELS):
                 blind = reach(hand, ctrl, evaluator.targets, q0, limit_method=limit_method, internal_model=fnet,
-                              scale_damping=scale_damping).error_mm.mean(0)  # (F,)
+                              scale_damping=scale_damping, submovements=0).error_mm.mean(0)  # (F,), one movement
         from_g = None
         if "G" in postures and cname != "G":  # how far its answers lie from G's: mean |θ − θ_G| per joint, degrees
             mask = hand.joint_mask.to(q0.dtype)
@@ -181,8 +187,9 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--limit-method", choices=LIMIT_METHODS, default=None,
                    help="how the loop plans around joints blocked at a limit (cortex_ik.limits; default: the "
                         "checkpoint's own, replan for a hand run, project for a finger)")
-    p.add_argument("--submovements", type=int, default=0, metavar="N",
-                   help="corrective submovements a reach may make after it ends farther than --tol-mm (default 0)")
+    p.add_argument("--submovements", type=int, default=DEFAULT_SUBMOVEMENTS, metavar="N",
+                   help="corrective submovements a reach may make after it ends farther than --tol-mm (default "
+                        f"{DEFAULT_SUBMOVEMENTS}, the library's; 0 for one movement)")
     p.add_argument("--controllers", default=None, metavar="C,C",
                    help=f"only these controllers, comma-separated, of {', '.join(CONTROLLERS)} (default: every one the "
                         "checkpoint has)")

@@ -104,7 +104,7 @@ def evaluate(finger, net, *, side_mm: float = DEFAULT_SIDE_MM, q0=None) -> dict:
     q, paths, errors, sides = q0, [], [], []
     for k in range(3):
         a, b = verts[k], verts[(k + 1) % 3]
-        res = reach(finger, ctrl, b, q)
+        res = reach(finger, ctrl, b, q, submovements=0)
         path = res.x[: int(res.steps[0]) + 1, 0]  # (T_k, 3) up to the settling step
         paths.append(path)
         errors.append(float(res.error_mm[0]))

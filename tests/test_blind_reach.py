@@ -102,7 +102,8 @@ def test_a_hand_reaches_blind_with_corrective_submovements_and_the_pseudoinverse
     targets = torch.stack([finger_targets(f, q0[i, : f.n_joints])[0] for i, f in enumerate(hand.fingers)], 1)[:6]
     with torch.no_grad():
         for ctrl in (ForwardModelController(model), PinvController(hand)):
-            short = reach(hand, ctrl, targets, q0, internal_model=model, tol_mm=0.01, max_duration=0.5)
+            short = reach(hand, ctrl, targets, q0, internal_model=model, tol_mm=0.01, max_duration=0.5,
+                              submovements=0)
             result = reach(hand, ctrl, targets, q0, internal_model=model, submovements=2, tol_mm=0.01,
                            max_duration=0.5)
             assert result.error_mm.shape == (6, 5)

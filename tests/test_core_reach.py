@@ -110,20 +110,20 @@ def test_reach_errors_is_both_reaches():
     u = torch.rand(7, *q0.shape, generator=g, dtype=torch.float64)
     target = hand.fk(hand.lower + u * (hand.upper - hand.lower))  # (7, F, 3)
     closed, open_ = reach_errors(hand, ctrl, target, q0)
-    alone = reach(hand, ctrl, target, q0)
+    alone = reach(hand, ctrl, target, q0, submovements=0)  # an evaluation is one movement
     same = {"rtol": 0, "atol": 1e-9}  # mm
     torch.testing.assert_close(closed, alone.error_mm.detach(), **same)
     torch.testing.assert_close(open_, reach(hand, ctrl, target, q0, open_loop=True).error_mm.detach(), **same)
     assert float(open_.min()) > 1e-3  # the open loop is not the closed loop's answer
     assert int(alone.steps.min()) < int(alone.steps.max())  # the fingers settled at different times
     single = reach_errors(hand, ctrl, target[0], q0)  # an unbatched target: B = 1, as reach gives
-    torch.testing.assert_close(single[0], reach(hand, ctrl, target[0], q0).error_mm.detach(), **same)
+    torch.testing.assert_close(single[0], reach(hand, ctrl, target[0], q0, submovements=0).error_mm.detach(), **same)
     # re-planning around the limits with the exact Jacobian, whose re-plans are faster than its plain plan: the
     # closed-loop items of the batch are not slowed to the plain plan's speed either (keep_speed is off)
     replan = ReachSettings(limit_method="replan")
     pinv = PinvController(hand)
     closed, open_ = reach_errors(hand, pinv, target, q0, settings=replan)
-    torch.testing.assert_close(closed, reach(hand, pinv, target, q0, settings=replan).error_mm, **same)
+    torch.testing.assert_close(closed, reach(hand, pinv, target, q0, settings=replan, submovements=0).error_mm, **same)
     torch.testing.assert_close(open_, reach(hand, pinv, target, q0, settings=replan, open_loop=True).error_mm, **same)
 
 
@@ -153,7 +153,7 @@ def _stalling(finger64):
 def test_a_corrective_submovement_reaches_what_the_movement_stopped_short_of(finger64):
     q0, targets = _stalling(finger64)
     ctrl = PinvController(finger64)
-    plain = reach(finger64, ctrl, targets, q0, tol_mm=0.01)
+    plain = reach(finger64, ctrl, targets, q0, tol_mm=0.01, submovements=0)
     fixed = reach(finger64, ctrl, targets, q0, tol_mm=0.01, submovements=2)
     missed = plain.error_mm > 0.01
     assert bool(missed.any()), "the start no longer makes the loop stop short: pick another"
@@ -173,10 +173,30 @@ def test_a_corrective_submovement_reaches_what_the_movement_stopped_short_of(fin
 
 
 def test_no_submovement_is_made_when_every_finger_reached(finger64, targets):
-    plain = reach(finger64, PinvController(finger64), targets)
+    plain = reach(finger64, PinvController(finger64), targets, submovements=0)
     again = reach(finger64, PinvController(finger64), targets, submovements=3)
     assert torch.equal(plain.q, again.q) and torch.equal(plain.error_mm, again.error_mm)
     assert int(again.submovements.sum()) == 0 and int(plain.submovements.sum()) == 0
+
+
+def test_a_closed_loop_reach_makes_submovements_by_default(finger64):
+    """reach's default (submovements=None) is DEFAULT_SUBMOVEMENTS in a closed loop without perturbations, and one
+    movement otherwise, where submovements cannot be made (no refusal then)."""
+    from cortex_ik.perturb import Noise
+    from cortex_ik.reach import DEFAULT_SUBMOVEMENTS
+
+    assert DEFAULT_SUBMOVEMENTS >= 1
+    q0, targets = _stalling(finger64)
+    ctrl = PinvController(finger64)
+    default = reach(finger64, ctrl, targets, q0, tol_mm=0.01)
+    spelled = reach(finger64, ctrl, targets, q0, tol_mm=0.01, submovements=DEFAULT_SUBMOVEMENTS)
+    one = reach(finger64, ctrl, targets, q0, tol_mm=0.01, submovements=0)
+    assert torch.equal(default.q, spelled.q) and torch.equal(default.submovements, spelled.submovements)
+    assert int(default.submovements.sum()) >= 1 and float(default.error_mm.max()) <= 0.01
+    assert float(one.error_mm.max()) > 0.01
+    for kwargs in ({"open_loop": True}, {"perturbations": [Noise(0.0, seed=0)]}):
+        assert torch.equal(reach(finger64, ctrl, targets, q0, **kwargs).q,
+                           reach(finger64, ctrl, targets, q0, submovements=0, **kwargs).q)
 
 
 def test_submovements_on_a_hand_move_only_the_fingers_that_missed():
@@ -190,7 +210,7 @@ def test_submovements_on_a_hand_move_only_the_fingers_that_missed():
     targets = torch.stack([protocol.posture_targets(f, start[i, : f.n_joints]) for i, f in enumerate(hand.fingers)],
                           dim=1)  # (18, F, 3)
     ctrl = PinvController(hand)
-    plain = reach(hand, ctrl, targets, start, tol_mm=0.01)
+    plain = reach(hand, ctrl, targets, start, tol_mm=0.01, submovements=0)
     fixed = reach(hand, ctrl, targets, start, tol_mm=0.01, submovements=2)
     missed = plain.error_mm > 0.01
     assert bool(missed.any()) and bool((~missed[missed.any(-1)]).any()), "no item with a hit beside a miss"
@@ -262,7 +282,7 @@ def test_a_corrective_submovement_closes_its_loop_carefully(finger64, monkeypatc
     q0 = protocol.default_start(finger64)
     target = finger64.fk(finger64.clamp(q0 + 0.02))[None]  # one target near the start
     ctrl = _Weak(finger64)
-    plain = reach(finger64, ctrl, target, q0, tol_mm=0.01)
+    plain = reach(finger64, ctrl, target, q0, tol_mm=0.01, submovements=0)
     assert float(plain.error_mm.max()) > 0.01, "the weak loop reached: make it weaker"
     careful = reach(finger64, ctrl, target, q0, tol_mm=0.01, submovements=1)
     assert float(careful.error_mm.max()) <= 0.01 and int(careful.submovements.sum()) == 1

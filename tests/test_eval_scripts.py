@@ -349,9 +349,11 @@ def test_starts_runs_only_the_controllers_asked_for(run_dir, tmp_path, capsys):
 def test_starts_with_submovements_never_ends_farther_and_counts_them(run_dir, tmp_path, capsys):
     starts = load_eval("starts")
     path = run_dir / "checkpoint.pt"
-    plain = starts.measure(path, 1, 0)
-    fixed = starts.measure(path, 1, 0, submovements=2)
-    assert fixed["submovements"] == 2 and plain["submovements"] == 0
+    from cortex_ik.reach import DEFAULT_SUBMOVEMENTS
+
+    plain = starts.measure(path, 1, 0, submovements=0)
+    fixed = starts.measure(path, 1, 0)  # the library's default
+    assert fixed["submovements"] == DEFAULT_SUBMOVEMENTS and plain["submovements"] == 0
     for a, b in zip(plain["rows"], fixed["rows"], strict=True):
         tip = plain["tips"][0]
         assert (a["start"], a["controller"]) == (b["start"], b["controller"]) and a["submovements"] == 0

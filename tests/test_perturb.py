@@ -459,7 +459,7 @@ def test_a_clamp_on_one_finger_of_a_hand_leaves_the_other_fingers_reaches_alone(
     q = hand.clamp(start + (2 * torch.rand(6, *start.shape, generator=gen, dtype=torch.float64) - 1) * 0.2)
     targets = hand.fk(q * hand.joint_mask)
     controller = DirectController(net.requires_grad_(False))
-    plain = reach(hand, controller, targets, start)
+    plain = reach(hand, controller, targets, start, submovements=0)  # a perturbed reach is one movement
     clamped = reach(hand, controller, targets, start, perturbations=[P.Clamp("rh_FFJ4")])
     ff = hand.tips.index("rh_fftip")
     others = [f for f in range(hand.n_fingers) if f != ff]

@@ -143,11 +143,14 @@ def test_submovements_reach_what_the_movement_stopped_short_of(tmp_path):
     path = tmp_path / "t.csv"
     path.write_text("x,y,z\n" + "".join(f"{x!r},{y!r},{z!r}\n" for x, y, z in targets.tolist()))
     base = ["--targets", str(path), "--controller", "pinv", "--start", ",".join(f"{math.degrees(a)!r}" for a in start)]
-    assert reach_script.cli([*base, "--out", str(tmp_path / "plain.csv")]) == 0
-    assert reach_script.cli([*base, "--out", str(tmp_path / "fixed.csv"), "--submovements", "3"]) == 0
+    assert reach_script.cli([*base, "--out", str(tmp_path / "plain.csv"), "--submovements", "0"]) == 0
+    assert reach_script.cli([*base, "--out", str(tmp_path / "fixed.csv"), "--submovements", "4"]) == 0
+    assert reach_script.cli([*base, "--out", str(tmp_path / "default.csv")]) == 0  # the library's default: 4
     plain = check_table(tmp_path / "plain.csv", targets, finger)
     header, fixed = read_out(tmp_path / "fixed.csv")
     assert header == [*COLUMNS, "submovements"]
+    default = check_table(tmp_path / "default.csv", targets, finger)  # without the column
+    assert [[r[c] for c in COLUMNS] for r in default] == [[r[c] for c in COLUMNS] for r in fixed]
     missed = [r["reached"] == "false" for r in plain]
     assert any(missed) and all(r["reached"] == "true" for r in fixed)
     assert [int(r["submovements"]) > 0 for r in fixed] == missed

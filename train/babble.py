@@ -304,7 +304,8 @@ def main(argv: list[str] | None = None) -> int:
     hand, ev = trainer.hand, trainer.evaluator
     with torch.no_grad():
         if trainer.plant is None:
-            final = reach(hand, trainer.controller(), ev.targets, ev.q0, settings=ev.settings)
+            final = reach(hand, trainer.controller(), ev.targets, ev.q0, settings=ev.settings,
+                          submovements=0)
         else:
             from cortex_ik.plant_reach import reach_plant
 
