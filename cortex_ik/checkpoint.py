@@ -31,7 +31,7 @@ from cortex_ik.kinematics import DEFAULT_URDF, RobotModel
 
 __all__ = ["FORMAT", "RESUME_STATE_KEYS", "save_checkpoint", "CheckpointWriter", "load_checkpoint", "resume_files",
            "hand_and_net", "hand_forward_net", "limit_plan", "finger_and_net", "plant_and_net", "plant_forward_net",
-           "plant_position_net",
+           "plant_position_net", "plant_joint_response",
            "plant_kind", "atomic_write_bytes", "json_ready", "write_json"]
 
 #: Identifies the layout; bump it when the layout changes. Format 3 added the ``plant`` record; format 4 moves the
@@ -470,6 +470,25 @@ def plant_position_net(ckpt: dict, plant, *, device=None, dtype=None):
                              device=device, dtype=dtype, **args)
     _load_weights(net, state, dtype, "position-model")
     return net
+
+
+def plant_joint_response(ckpt: dict, plant, *, device=None, dtype=None) -> torch.Tensor | None:
+    """(F, W, U) how a command plant's sensed joints follow its commands, θ ≈ S u + b, as the run's babbling fitted
+    it (:class:`~cortex_ik.plant_reach.JointResponseLearner`; what :func:`~cortex_ik.plant_reach.position_controller`
+    takes as ``response``), or None for a run saved before it (2026-12-24) or before its first movement, whose S
+    :func:`~cortex_ik.plant_reach.learned_joint_response` fits by sensing instead.
+
+    Raises:
+        ValueError: a state that does not fit the plant.
+    """
+    from cortex_ik.plant_reach import JointResponseLearner
+
+    state = ckpt.get("joint_response")
+    if not isinstance(state, dict) or not state.get("count"):
+        return None
+    learner = JointResponseLearner(plant.command_mask, plant.proprio_mask)
+    learner.load_state_dict(state)
+    return learner.solve().to(dtype=dtype or plant.dtype, device=device or plant.device)
 
 
 def _forward_net(ckpt: dict, lower, upper, mask, n_space: int, *, device=None, dtype=None):

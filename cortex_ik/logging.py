@@ -8,9 +8,10 @@ finger pooled), ``reach_error_mm/<tip>`` (each finger's own mean), ``reach_error
 :class:`~cortex_ik.training.Trainer`); at the end of a run that measures it, the closed loop without vision
 (``reach_error_mm/without_vision``: a command plant's G on its position model; ``forward_model/without_vision_mm``:
 a URDF run's forward model on itself), G corrected by the forward model (``corrected/reach_error_mm``,
-``corrected/open_loop_mm``; :class:`~cortex_ik.controllers.CorrectedController`),
-``phase/{early,middle,late}_{mean,sd}_mm``, the hparams with the final metrics,
-and the figure ``figures/center_out`` (``figures/hand`` for several fingers).
+``corrected/open_loop_mm``; :class:`~cortex_ik.controllers.CorrectedController`), a command plant's position
+model carried onto the commands (``position/reach_error_mm``, ``position/open_loop_mm``;
+:class:`~cortex_ik.plant_reach.PositionController`), ``phase/{early,middle,late}_{mean,sd}_mm``, the hparams
+with the final metrics, and the figure ``figures/center_out`` (``figures/hand`` for several fingers).
 """
 
 from __future__ import annotations
@@ -66,7 +67,9 @@ class RunLogger:
         for key, tag in (("blind_error_mm", "reach_error_mm/without_vision"),
                          ("forward_blind_error_mm", "forward_model/without_vision_mm"),
                          ("corrected_reach_error_mm", "corrected/reach_error_mm"),
-                         ("corrected_open_loop_error_mm", "corrected/open_loop_mm")):
+                         ("corrected_open_loop_error_mm", "corrected/open_loop_mm"),
+                         ("position_reach_error_mm", "position/reach_error_mm"),
+                         ("position_open_loop_error_mm", "position/open_loop_mm")):
             if key in rec:  # measured once, at the end of the run
                 w.add_scalar(tag, float(rec[key].mean()), step)
         if rec["loss"] == rec["loss"]:  # NaN at a command plant's start (no movement yet)

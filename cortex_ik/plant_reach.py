@@ -37,7 +37,7 @@ from cortex_ik.perturb import Perturbation
 from cortex_ik.reach import ReachSettings, _check_position_model, _nearest_postures, _planned_speed, _vision, go_signal
 
 __all__ = ["PlantReach", "reach_plant", "MappedJacobianController", "urdf_controller", "simulator_controller",
-           "learned_joint_response", "PositionController", "position_controller",
+           "learned_joint_response", "JointResponseLearner", "PositionController", "position_controller",
            "PathTarget", "measure_lag", "plant_posture_memory", "holding_factor", "OPEN_LOOP_SETTLE_S", "LEAD_S",
            "HOLD_GAIN", "HOLD_FROM_S", "HOLD_RAMP_S", "PLANT_MEMORY", "MEMORY_HOLD_S"]
 
@@ -211,28 +211,99 @@ def simulator_controller(plant) -> MappedJacobianController:
     return MappedJacobianController(jacobian, command_map, name="mujoco-pinv")
 
 
+_RESPONSE_RIDGE = 1e-10  # relative to the Gram matrix's mean diagonal (:class:`JointResponseLearner`)
+
+
+class JointResponseLearner:
+    """The least squares of how each finger's sensed joints follow its commands, θ ≈ S u + b, accumulated from
+    (commands, sensed joints) pairs as they come: a (U + 1)² Gram matrix and a (U + 1) × W cross product per finger,
+    whatever the number of pairs. A command plant's run feeds it every babbling movement's held command and the
+    joints sensed after the hold (:class:`~cortex_ik.training.Trainer`), so the run's S (:meth:`solve`, saved in its
+    checkpoint as ``joint_response``) costs no sensing of its own; :func:`learned_joint_response` feeds it a posture
+    memory instead.
+
+    Args:
+        command_mask: (F, U) the plant's real commands (``plant.command_mask``).
+        proprio_mask: (F, W) its real sensed joints (``plant.proprio_mask``).
+    """
+
+    def __init__(self, command_mask: torch.Tensor, proprio_mask: torch.Tensor):
+        self.command_mask, self.proprio_mask = command_mask.bool(), proprio_mask.bool()
+        (n_fingers, n_commands), width = command_mask.shape, proprio_mask.shape[-1]
+        if proprio_mask.shape[0] != n_fingers:
+            raise ValueError(f"proprio_mask: expected {n_fingers} fingers, got shape {tuple(proprio_mask.shape)}")
+        kw = {"dtype": torch.float64, "device": command_mask.device}
+        self.gram = torch.zeros(n_fingers, n_commands + 1, n_commands + 1, **kw)
+        self.cross = torch.zeros(n_fingers, n_commands + 1, width, **kw)
+        self.count = 0
+
+    @torch.no_grad()
+    def step(self, commands: torch.Tensor, theta: torch.Tensor) -> None:
+        """Add (B, F, U) commands held and the (B, F, W) joints sensed at them."""
+        want_u, want_w = (*self.command_mask.shape,), (*self.proprio_mask.shape,)
+        if commands.ndim != 3 or tuple(commands.shape[1:]) != want_u:
+            raise ValueError(f"commands: expected shape (B, {', '.join(map(str, want_u))}), got "
+                             f"{tuple(commands.shape)}")
+        if tuple(theta.shape) != (commands.shape[0], *want_w):
+            raise ValueError(f"theta: expected shape ({commands.shape[0]}, {', '.join(map(str, want_w))}), got "
+                             f"{tuple(theta.shape)}")
+        u = torch.where(self.command_mask, commands, 0).to(self.gram)
+        a = torch.cat([u, torch.ones_like(u[..., :1])], -1)  # (B, F, U + 1)
+        self.gram += torch.einsum("bfi,bfj->fij", a, a)
+        self.cross += torch.einsum("bfi,bfw->fiw", a, torch.where(self.proprio_mask, theta, 0).to(self.gram))
+        self.count += int(commands.shape[0])
+
+    def solve(self) -> torch.Tensor:
+        """(F, W, U) S, float64, zero on padding.
+
+        Raises:
+            ValueError: no pairs yet.
+        """
+        if self.count == 0:
+            raise ValueError("joint response: no (commands, sensed joints) pairs to fit yet")
+        n_fingers, n_commands = self.command_mask.shape
+        out = self.gram.new_zeros(n_fingers, self.proprio_mask.shape[-1], n_commands)
+        for f in range(n_fingers):
+            joints = torch.nonzero(self.proprio_mask[f]).reshape(-1)
+            rows = torch.nonzero(self.command_mask[f]).reshape(-1)
+            idx = torch.cat([rows, rows.new_tensor([n_commands])])  # the finger's commands and the constant
+            gram, cross = self.gram[f][idx[:, None], idx[None, :]], self.cross[f][idx[:, None], joints[None, :]]
+            # a vanishing ridge keeps a command that never moved solvable; a plain solve, unlike lstsq on the CPU,
+            # gives the same digits every call
+            ridge = _RESPONSE_RIDGE * gram.diagonal().mean() * torch.eye(len(idx), dtype=gram.dtype, device=gram.device)
+            solution = torch.linalg.solve(gram + ridge, cross).to(out)  # (u + 1, w)
+            out[f, joints[:, None], rows[None, :]] = solution[:-1].T
+        return out
+
+    def state_dict(self) -> dict:
+        return {"gram": self.gram.clone(), "cross": self.cross.clone(), "count": self.count}
+
+    def load_state_dict(self, state: dict) -> None:
+        """Raises: ValueError: a state of another plant's shape."""
+        gram, cross = state["gram"], state["cross"]
+        if tuple(gram.shape) != tuple(self.gram.shape) or tuple(cross.shape) != tuple(self.cross.shape):
+            raise ValueError(f"joint response: a state of shape {tuple(gram.shape)} / {tuple(cross.shape)}, expected "
+                             f"{tuple(self.gram.shape)} / {tuple(self.cross.shape)} for this plant")
+        self.gram, self.cross = gram.to(self.gram).clone(), cross.to(self.cross).clone()
+        self.count = int(state["count"])
+
+
 def learned_joint_response(plant, size: int = PLANT_MEMORY) -> torch.Tensor:
     """(F, W, U) S ≈ ∂θ/∂u, how each finger's sensed joints follow its commands, learned from what the plant senses.
 
     Every sensed joint of a finger is fitted, by least squares, as an affine function of that finger's commands
     over the plant's posture memory (:func:`plant_posture_memory`: ``size`` command vectors drawn over every
-    command's range, held 2 s each, sensed once per plant): θ ≈ S u + b. A joint servo's column picks out its
-    joint, a tendon's column holds the average split it makes between its joints, and a passive joint coupled to a
-    driven one gets the coupling's slope; what gravity and friction add is averaged in. Zero on padding. It reads
-    nothing of the actuators' own transmission (``command_map``), so a user plant needs none. On
-    robots/shadow_hand.xml (1,024 postures, about 6 s of sensing) it splits every J0 command 0.49 / 0.50–0.51
-    between J2 and J1, and gives each joint servo's own joint 0.87–1.00."""
+    command's range, held 2 s each, sensed once per plant): θ ≈ S u + b (:class:`JointResponseLearner`). A joint
+    servo's column picks out its joint, a tendon's column holds the average split it makes between its joints, and
+    a passive joint coupled to a driven one gets the coupling's slope; what gravity and friction add is averaged in.
+    Zero on padding. It reads nothing of the actuators' own transmission (``command_map``), so a user plant needs
+    none. On robots/shadow_hand.xml (1,024 postures, about 6 s of sensing) it splits every J0 command 0.49 /
+    0.50–0.51 between J2 and J1, and gives each joint servo's own joint 0.87–1.00. A run's checkpoint carries the S
+    its babbling fitted (:func:`cortex_ik.checkpoint.plant_joint_response`), which needs no sensing."""
     commands, theta, _ = plant_posture_memory(plant, size)
-    n_fingers, width = plant.proprio_mask.shape
-    out = theta.new_zeros(n_fingers, width, plant.command_mask.shape[-1])
-    for f in range(n_fingers):
-        joints = torch.nonzero(plant.proprio_mask[f]).reshape(-1)
-        rows = torch.nonzero(plant.command_mask[f]).reshape(-1)
-        u = commands[:, f, rows].to(theta)
-        a = torch.cat([u, torch.ones_like(u[:, :1])], -1)  # (M, u + 1)
-        solution = torch.linalg.lstsq(a.cpu(), theta[:, f, joints].cpu()).solution.to(theta)  # (u + 1, w)
-        out[f, joints[:, None], rows[None, :]] = solution[:-1].T
-    return out
+    learner = JointResponseLearner(plant.command_mask, plant.proprio_mask)
+    learner.step(commands.to(theta), theta)
+    return learner.solve().to(theta)
 
 
 class PositionController:

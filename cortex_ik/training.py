@@ -579,6 +579,7 @@ class Trainer:
         self.plant = None
         self.forward_net = self.forward_learner = None
         self.position_net = self.position_learner = None  # a URDF run's forward model is its position model
+        self.response_learner = None  # a command plant's: how its sensed joints follow its commands
         self.net = DirectNet(self.hand.lower, self.hand.upper, joint_mask=self.hand.joint_mask, n_basis=cfg.n_basis,
                              shared_context=cfg.shared_context, width=cfg.width,
                              generator=self.generator, device=device, dtype=dtype)
@@ -615,6 +616,7 @@ class Trainer:
         """A command plant's run: the plant, a network from sensed joints to commands, its babbler and evaluator."""
         from cortex_ik.babbling import PlantBabbler
         from cortex_ik.plant import make_plant
+        from cortex_ik.plant_reach import JointResponseLearner
 
         cfg = self.config
         self.plant = make_plant(cfg.plant, cfg.model, cfg.batch, tips=cfg.tips, base=cfg.base, start=cfg.start,
@@ -632,6 +634,9 @@ class Trainer:
                              shared_context=cfg.shared_context, width=cfg.width, generator=self.generator,
                              device=device, dtype=dtype)
         self.babbler = PlantBabbler(self.plant, step=cfg.step_rad, hold_s=cfg.hold_s, generator=self.generator)
+        # θ ≈ S u + b over every babbling movement's held command and the joints sensed after it: the joint response
+        # the position controller carries the position model onto the commands through (no sensing of its own)
+        self.response_learner = JointResponseLearner(self.plant.command_mask, self.plant.proprio_mask)
         self.learner = self._make_learner()
         if cfg.forward_model is not False:
             self._init_forward(self.plant.proprio_lower, self.plant.proprio_upper, self.plant.proprio_mask,
@@ -708,6 +713,7 @@ class Trainer:
                if self.forward_net is not None else {}),
             **({"position_net": self.position_net.state_dict(),
                 "position_learner": self.position_learner.state_dict()} if self.position_net is not None else {}),
+            **({"joint_response": self.response_learner.state_dict()} if self.response_learner is not None else {}),
         }
 
     def load_state_dict(self, state: dict) -> None:
@@ -750,6 +756,11 @@ class Trainer:
                     raise KeyError("position_net (a run without its position model cannot resume with one)")
                 self.position_net.load_state_dict(state["position_net"])
                 self.position_learner.load_state_dict(state["position_learner"])
+            if self.response_learner is not None:
+                if "joint_response" not in state:
+                    raise KeyError("joint_response (a command-plant run saved before it was babbled, 2026-12-24, "
+                                   "has none to go on with)")
+                self.response_learner.load_state_dict(state["joint_response"])
             self.generator.set_state(state["generator"])
         except (RuntimeError, KeyError, TypeError, AttributeError) as exc:
             first = (str(exc).strip().splitlines() or [type(exc).__name__])[0][:200]
@@ -800,6 +811,8 @@ class Trainer:
             if self.position_learner is not None:  # a command plant: the fingertips seen at the sensed joints
                 self.position_learner.step(self.babbler.q, self.babbler.x, torch.ones_like(self.babbler.x[..., :1]),
                                            solve=False)
+            if self.response_learner is not None:  # and the joints sensed at the command held
+                self.response_learner.step(self.babbler.c, self.babbler.q)
         if not bool(torch.isfinite(loss)):  # the divergence guard: one scalar check per update
             raise DivergenceError(
                 f"training diverged: the babbling loss is {float(loss)} after {self.movements} movements",
@@ -867,6 +880,13 @@ class Trainer:
         if self.position_learner is not None and self.movements >= cfg.movements:
             self.position_learner.sync()  # measured once, at the end: G's loop without vision, closed on P
             rec["blind_error_mm"] = self.evaluator.blind_errors(self.controller(), self.position_net)
+            if self.response_learner is not None:  # and P carried onto the commands (eval/reach.py's default)
+                from cortex_ik.plant_reach import PositionController
+
+                response = self.response_learner.solve().to(dtype=self.plant.dtype, device=self.plant.device)
+                res = self.evaluator(None, controller=PositionController(self.position_net, response))
+                keys = ("reach_error_mm", "open_loop_error_mm", "reach_error_after_mm", "inverse_error_fingers")
+                rec.update({f"position_{k}": res[k] for k in keys if k in res})
 
     def _snapshot(self) -> dict:
         """What an evaluation now reads, kept for a later block (:meth:`_evaluate_block`): the movements, the loss
@@ -1005,7 +1025,8 @@ class Trainer:
                 fingers[tip]["final"].update(reach_error_after_mm_mean=float(after.mean()),
                                              reach_error_after_mm_max=float(after.max()),
                                              within_0_1_mm=int((err <= 0.1).sum()))
-            for prefix in ("forward", "corrected"):  # the forward model's inverse, G corrected by it
+            for prefix in ("forward", "corrected", "position"):  # the forward model's inverse, G corrected by it,
+                # and a command plant's position model carried onto the commands
                 if f"{prefix}_reach_error_mm" in last:
                     fingers[tip]["final"][prefix] = _final_of(last, prefix, i)
         return {

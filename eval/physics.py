@@ -61,9 +61,11 @@ READS = {"direct": "sensing only", "forward": "sensing only (the forward model b
 
 
 # ---------------------------------------------------------------------------------------------- controllers
-def make_controllers(plant, net, urdf: Path, wanted, forward_net=None, position_net=None) -> tuple[dict, list[str]]:
+def make_controllers(plant, net, urdf: Path, wanted, forward_net=None, position_net=None,
+                     response=None) -> tuple[dict, list[str]]:
     """The controllers named in ``wanted`` ({name: controller}) and notes on any that had to be skipped (``forward``
-    and ``corrected`` need ``forward_net``, ``position`` needs ``position_net``; without them they are left out)."""
+    and ``corrected`` need ``forward_net``, ``position`` needs ``position_net``; without them they are left out).
+    ``response``: the run's joint response for ``position`` (None: sensed now, :func:`position_controller`)."""
     from cortex_ik.controllers import CorrectedController, DirectController, ForwardModelController
     from cortex_ik.plant_reach import position_controller, simulator_controller, urdf_controller
 
@@ -79,7 +81,7 @@ def make_controllers(plant, net, urdf: Path, wanted, forward_net=None, position_
                 out[name] = CorrectedController(net, forward_net)
         elif name == "position":
             if position_net is not None:
-                out[name] = position_controller(plant, position_net)
+                out[name] = position_controller(plant, position_net, response)
         elif name in ("urdf-pinv", "urdf-dls"):
             try:
                 out[name] = urdf_controller(plant, urdf, name.split("-")[1])
@@ -516,7 +518,7 @@ def run(path: Path, out: Path, *, urdf: Path = DEFAULT_URDF, kinematic_run: Path
     # The figure's kinematic finger first, so a bad --kinematic-run fails before the long evaluation.
     finger, kin_ctrl, kin_label = kinematic_finger(Path(urdf), ev.plant.tips[0], raw.base, kinematic_run)
     reads = _JacobianReads(raw)
-    from cortex_ik.checkpoint import plant_forward_net, plant_position_net
+    from cortex_ik.checkpoint import plant_forward_net, plant_joint_response, plant_position_net
 
     fnet = plant_forward_net(ckpt, plant)
     pnet = plant_position_net(ckpt, plant)  # None for runs saved before it: no "without vision" column
@@ -524,7 +526,7 @@ def run(path: Path, out: Path, *, urdf: Path = DEFAULT_URDF, kinematic_run: Path
         pnet.eval().requires_grad_(False)
     ctrls, notes = make_controllers(ev.plant, net, Path(urdf), wanted,
                                     forward_net=None if fnet is None else fnet.eval().requires_grad_(False),
-                                    position_net=pnet)
+                                    position_net=pnet, response=plant_joint_response(ckpt, plant))
     rows, timing, closed_direct = [], {}, None
     bar = tqdm(list(ctrls.items()), desc="controllers", unit="ctrl", disable=not progress, file=sys.stderr)
     for name, ctrl in bar:

@@ -126,7 +126,14 @@ SUBMOVEMENT_TOL_MM = 0.01
 def run(path: Path, out: Path, *, urdf: Path, n_hidden: int, seed: int, each_finger: bool = False,
         submovements: int = 0, hold_gain: float | None = None) -> dict:
     from cortex_ik import perturb as P
-    from cortex_ik.checkpoint import load_checkpoint, plant_and_net, plant_forward_net, plant_kind, plant_position_net
+    from cortex_ik.checkpoint import (
+        load_checkpoint,
+        plant_and_net,
+        plant_forward_net,
+        plant_joint_response,
+        plant_kind,
+        plant_position_net,
+    )
     from cortex_ik.controllers import CorrectedController, DirectController, ForwardModelController
     from cortex_ik.plant_reach import (
         HOLD_GAIN,
@@ -161,7 +168,8 @@ def run(path: Path, out: Path, *, urdf: Path, n_hidden: int, seed: int, each_fin
     except ValueError as exc:
         note = f"URDF baseline skipped: {exc}"
     if pnet is not None:  # the position model carried onto the commands through the joints' learned response
-        response = learned_joint_response(plant)
+        response = plant_joint_response(ckpt, plant)  # the run's babbled one; an older run's is sensed now
+        response = learned_joint_response(plant) if response is None else response
         controllers["position"] = lambda p: position_controller(p, pnet, response)
     if hasattr(plant.raw, "site_jacobian"):  # a simulator: its own Jacobian, the model-based reference
         controllers["mujoco-pinv"] = simulator_controller

@@ -37,8 +37,9 @@ m/s; ``--submovements N`` adds ``submovements``: there a finger that ends farthe
 those of the remembered command vector whose fingertip lay nearest the target, sensed once,
 :func:`cortex_ik.plant_reach.plant_posture_memory`, and closes the loop again).
 ``--controller position`` (the default there when the run babbled a position model of the sensed joints, as it
-does by default) carries that model onto the commands through the joints' response to them, learned from a posture
-memory sensed once (about 6 s on the Shadow hand), and pseudo-inverts the product
+does by default) carries that model onto the commands through the joints' response to them, which the run fitted
+while it babbled and saved in its checkpoint (a run saved before 2026-12-24 has none; it is then learned from a
+posture memory sensed once, about 6 s on the Shadow hand), and pseudo-inverts the product
 (:func:`cortex_ik.plant_reach.position_controller`); ``forward`` (the default for a run without a position model)
 inverts the forward model babbled alongside the network, ``direct`` is the DIRECT network G, ``mujoco`` uses the
 simulator's own site Jacobian, ``pinv``/``dls`` the URDF's (``--urdf``, default robots/shadow_hand.urdf), each
@@ -423,7 +424,7 @@ def plant_controller(args, ckpt: dict, plant, net, *, prefer_position: bool = Tr
     carried onto the commands (``position``), the URDF pinv/DLS, or MuJoCo's own Jacobian (the last three mapped
     onto the actuators). Without ``--controller``: ``position`` where the run babbled a position model (and
     ``prefer_position``), else the forward model, or G under ``--delay`` or ``--noise``."""
-    from cortex_ik.checkpoint import plant_forward_net, plant_position_net
+    from cortex_ik.checkpoint import plant_forward_net, plant_joint_response, plant_position_net
     from cortex_ik.plant_reach import position_controller, simulator_controller, urdf_controller
 
     fnet = plant_forward_net(ckpt, plant)
@@ -440,7 +441,7 @@ def plant_controller(args, ckpt: dict, plant, net, *, prefer_position: bool = Tr
             raise ValueError("--controller position: this checkpoint has no position model of the sensed joints "
                              "(runs babble one since --position-model; retrain, or pick another controller)")
         pnet.eval().requires_grad_(False)
-        return position_controller(plant, pnet)
+        return position_controller(plant, pnet, plant_joint_response(ckpt, plant))  # None: sensed now
     if args.controller == "direct":
         return DirectController(net, forward_net=fnet)  # its efference copy uses the forward model, if babbled
     if args.controller in ("forward", "corrected"):

@@ -263,6 +263,8 @@ def _snapshot_resume(cfg: BabbleConfig) -> None:
             else:
                 assert a[key] == b[key], key
     assert torch.equal(full.net.w, resumed.net.w) and torch.equal(full.babbler.c, resumed.babbler.c)
+    assert torch.equal(full.response_learner.solve(), resumed.response_learner.solve())  # the babbled S too
+    assert "position_reach_error_mm" in full.history[-1]  # measured at the end, resumed or not (compared above)
 
 
 def test_resuming_a_user_plant_run_repeats_it_bit_for_bit():

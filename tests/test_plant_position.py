@@ -27,6 +27,46 @@ def test_the_joint_response_finds_the_user_fingers_servos_and_its_passive_coupli
     torch.testing.assert_close(learned_joint_response(plant), s, rtol=0, atol=1e-12)  # the same memory, refitted
 
 
+def test_the_run_babbles_the_joint_response_its_checkpoint_carries(user_finger_run, tmp_path):
+    """A command plant's run fits S from every babbling movement's held command and the joints sensed after the
+    hold, with no sensing of its own: near the posture memory's S (the DIP's coupling included). The checkpoint
+    carries it, the position controller of eval/reach.py takes it, and the run measured that controller at its end;
+    a checkpoint without it (saved before it) gives None, and the S is sensed instead."""
+    from cortex_ik.checkpoint import load_checkpoint, plant_joint_response, save_checkpoint
+
+    trainer = user_finger_run
+    learner = trainer.response_learner
+    assert learner.count == trainer.movements
+    babbled, sensed = learner.solve(), learned_joint_response(trainer.plant)
+    torch.testing.assert_close(babbled, sensed, rtol=0, atol=0.03)
+    assert 0.6 < float(babbled[0, 3, 2]) < 0.8
+    save_checkpoint(tmp_path / "c.pt", trainer)
+    ckpt = load_checkpoint(tmp_path / "c.pt")
+    torch.testing.assert_close(plant_joint_response(ckpt, trainer.plant), babbled, rtol=0, atol=0)
+    assert plant_joint_response({k: v for k, v in ckpt.items() if k != "joint_response"}, trainer.plant) is None
+    last = trainer.history[-1]
+    assert last["position_reach_error_mm"].shape == last["reach_error_mm"].shape
+    assert float(last["position_reach_error_mm"].max()) < 0.1  # the 18 targets, with the babbled S
+    final = trainer.summary()["fingers"][trainer.plant.tips[0]]["final"]
+    assert final["position"]["reach_error_mm_mean"] == pytest.approx(float(last["position_reach_error_mm"].mean()))
+
+
+def test_bad_joint_response_input_is_refused_in_one_line(user_finger_run):
+    from cortex_ik.plant_reach import JointResponseLearner
+
+    plant = user_finger_run.plant
+    learner = JointResponseLearner(plant.command_mask, plant.proprio_mask)
+    with pytest.raises(ValueError, match=r"^joint response: no \(commands, sensed joints\) pairs to fit yet$"):
+        learner.solve()
+    with pytest.raises(ValueError, match=r"^commands: expected shape \(B, 1, 3\), got \(2, 1, 4\)$"):
+        learner.step(torch.zeros(2, 1, 4, dtype=torch.float64), torch.zeros(2, 1, 4, dtype=torch.float64))
+    with pytest.raises(ValueError, match=r"^theta: expected shape \(2, 1, 4\), got \(2, 1, 3\)$"):
+        learner.step(torch.zeros(2, 1, 3, dtype=torch.float64), torch.zeros(2, 1, 3, dtype=torch.float64))
+    other = JointResponseLearner(plant.command_mask[:, :2], plant.proprio_mask)
+    with pytest.raises(ValueError, match=r"^joint response: a state of shape"):
+        learner.load_state_dict(other.state_dict())
+
+
 def test_a_tendon_splits_its_command_between_its_joints():
     """The toy MuJoCo finger's J0 tendon sets J1 + J2: its column of S splits about one between them; J4 and J3
     follow their servos."""

@@ -350,7 +350,8 @@ def main(argv: list[str] | None = None) -> int:
     print(f"final: reach {f['reach_error_mm_mean']:.4f} mm (max {f['reach_error_mm_max']:.4f}), open loop "
           f"{f['open_loop_error_mm_mean']:.3f} mm, inverse error ||JG-I|| {f['inverse_error']:.3f}")
     for key, title in (("forward", "forward model (babbled alongside, its damped inverse as the controller)"),
-                       ("corrected", "G corrected by the forward model, G + A+(I - AG)")):
+                       ("corrected", "G corrected by the forward model, G + A+(I - AG)"),
+                       ("position", "the position model carried onto the commands (eval/reach.py's default)")):
         measured = {tip: row["final"][key] for tip, row in summary["fingers"].items() if key in row["final"]}
         if measured:  # a displacement model babbled only to plan with is not measured: no table
             blind = all("blind_error_mm_mean" in fw for fw in measured.values())
