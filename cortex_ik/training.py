@@ -756,10 +756,8 @@ class Trainer:
                     raise KeyError("position_net (a run without its position model cannot resume with one)")
                 self.position_net.load_state_dict(state["position_net"])
                 self.position_learner.load_state_dict(state["position_learner"])
-            if self.response_learner is not None:
-                if "joint_response" not in state:
-                    raise KeyError("joint_response (a command-plant run saved before it was babbled, 2026-12-24, "
-                                   "has none to go on with)")
+            if self.response_learner is not None and "joint_response" in state:  # a run saved before it was babbled
+                # (2026-12-24) fits S from the movements after the resumption (none: it is sensed when needed)
                 self.response_learner.load_state_dict(state["joint_response"])
             self.generator.set_state(state["generator"])
         except (RuntimeError, KeyError, TypeError, AttributeError) as exc:
@@ -880,7 +878,8 @@ class Trainer:
         if self.position_learner is not None and self.movements >= cfg.movements:
             self.position_learner.sync()  # measured once, at the end: G's loop without vision, closed on P
             rec["blind_error_mm"] = self.evaluator.blind_errors(self.controller(), self.position_net)
-            if self.response_learner is not None:  # and P carried onto the commands (eval/reach.py's default)
+            if self.response_learner is not None and self.response_learner.count:  # and P carried onto the
+                # commands (eval/reach.py's default)
                 from cortex_ik.plant_reach import PositionController
 
                 response = self.response_learner.solve().to(dtype=self.plant.dtype, device=self.plant.device)

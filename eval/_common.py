@@ -95,6 +95,13 @@ def write_text(path: str | Path, text: str) -> Path:
     atomic_write_bytes(path, text.encode("utf-8"))
     return Path(path)
 
+
+def check_hold_gain(value: float | None) -> None:
+    """``--hold-gain`` of eval/reach.py and eval/plant_suite.py: None (the default) or a finite number >= 1."""
+    if value is not None and not 1 <= value < math.inf:
+        raise ValueError(f"--hold-gain: expected a finite number >= 1, got {value:g}")
+
+
 def fmt(value: float, digits: int = 3) -> str:
     """A number for a Markdown table: fixed digits, or scientific when tiny; 'n/a' when not finite."""
     value = float(value)

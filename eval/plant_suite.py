@@ -36,7 +36,6 @@ from the sensed fingertips (a simulator's ground truth).
 
 from __future__ import annotations
 
-import math
 import sys
 import time
 from pathlib import Path
@@ -44,7 +43,16 @@ from pathlib import Path
 sys.path.insert(0, str(Path(__file__).resolve().parent))
 import torch  # noqa: E402
 
-from _common import ArgumentParser, add_io_arguments, checkpoint_path, fmt, run_cli, write_json, write_text  # noqa: E402
+from _common import (  # noqa: E402
+    ArgumentParser,
+    add_io_arguments,
+    check_hold_gain,
+    checkpoint_path,
+    fmt,
+    run_cli,
+    write_json,
+    write_text,
+)
 
 PROG = "plant_suite.py"
 DEFAULT_URDF = Path(__file__).resolve().parent.parent / "robots" / "shadow_hand.urdf"
@@ -305,8 +313,7 @@ def main(argv: list[str] | None = None) -> int:
         raise ValueError(f"--hidden: expected a positive integer, got {args.hidden}")
     if args.submovements < 0:
         raise ValueError(f"--submovements: expected an integer >= 0, got {args.submovements}")
-    if args.hold_gain is not None and not 1 <= args.hold_gain < math.inf:
-        raise ValueError(f"--hold-gain: expected a finite number >= 1, got {args.hold_gain:g}")
+    check_hold_gain(args.hold_gain)
     torch.set_num_threads(1)
     res = run(checkpoint_path(args), args.out, urdf=args.urdf, n_hidden=args.hidden, seed=args.seed,
               each_finger=args.each_finger, submovements=args.submovements, hold_gain=args.hold_gain)

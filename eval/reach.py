@@ -76,9 +76,11 @@ import sys
 from pathlib import Path
 
 sys.path.insert(0, str(Path(__file__).resolve().parent.parent))  # run from a checkout without installing
+sys.path.insert(0, str(Path(__file__).resolve().parent))
 
 import torch  # noqa: E402
 
+from _common import check_hold_gain  # noqa: E402
 from cortex_ik import protocol  # noqa: E402
 from cortex_ik._validate import ArgumentParser, read_csv_columns, read_csv_text_column, run_cli  # noqa: E402
 from cortex_ik.checkpoint import (  # noqa: E402
@@ -158,8 +160,6 @@ def add_perturbation_arguments(p) -> None:
 
 def perturbations_from(args, plant) -> list:
     """The options as :mod:`cortex_ik.perturb` objects, each checked against the plant (one-line errors)."""
-    import math
-
     from cortex_ik import perturb as P
 
     out = []
@@ -294,8 +294,7 @@ def main(argv: list[str] | None = None) -> int:
     args = build_parser().parse_args(argv)
     if args.submovements is not None and args.submovements < 0:
         raise ValueError(f"--submovements: expected an integer >= 0, got {args.submovements}")
-    if args.hold_gain is not None and not 1 <= args.hold_gain < math.inf:
-        raise ValueError(f"--hold-gain: expected a finite number >= 1, got {args.hold_gain:g}")
+    check_hold_gain(args.hold_gain)
     if args.out.is_dir():
         raise ValueError(f"--out: {str(args.out)!r} is a folder; expected a CSV file name")
     targets = read_csv_columns(args.targets, TARGET_COLUMNS, name="--targets")  # (B, 3) float64, finite

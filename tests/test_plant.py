@@ -271,6 +271,20 @@ def test_resuming_a_user_plant_run_repeats_it_bit_for_bit():
     _snapshot_resume(BabbleConfig(plant="user", model=str(USER_PLANT), movements=400, batch=50, eval_points=2))
 
 
+def test_a_run_saved_before_the_joint_response_resumes_and_fits_it_from_then_on():
+    """A command-plant checkpoint without ``joint_response`` (saved before 2026-12-24) still resumes: S is fitted
+    from the movements after the resumption, and the end of the run measures the position controller with it."""
+    cfg = BabbleConfig(plant="user", model=str(USER_PLANT), movements=400, batch=50, eval_points=2)
+    snapshots = []
+    Trainer(cfg).run(on_checkpoint=lambda t: snapshots.append(copy.deepcopy(t.state_dict())))
+    old = {k: v for k, v in snapshots[1].items() if k != "joint_response"}
+    resumed = Trainer.from_checkpoint(old)
+    assert resumed.response_learner.count == 0
+    resumed.run()
+    assert resumed.response_learner.count == cfg.movements // 2
+    assert "position_reach_error_mm" in resumed.history[-1]
+
+
 def test_resuming_a_mujoco_run_repeats_it_bit_for_bit(mujoco):
     _snapshot_resume(BabbleConfig(plant="mujoco", model=str(TOY_FINGER), movements=200, batch=50, eval_points=2,
                                   after_s=0.0))
