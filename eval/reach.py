@@ -49,7 +49,8 @@ lag, measured from sensing (a step response, :func:`cortex_ik.plant_reach.measur
 the default controller there is ``direct`` (the forward model's larger gains are less stable with delayed vision;
 ``position``'s are the pseudoinverse's). ``--trace DIR`` (MuJoCo)
 writes ``meta.json``, ``initial_state.csv`` and ``commands.csv`` (DESIGN.md): replaying those commands from that
-state with MuJoCo alone gives the reported fingertips.
+state with MuJoCo alone gives the reported fingertips. Each row's commands end where its reach ended
+(``meta.json``'s ``end_steps``): with ``--submovements`` a row that reached holds on while the others correct.
 
 Perturbations, all on the same checkpoint (no re-learning; :mod:`cortex_ik.perturb`): ``--clamp JOINT[=DEG]``
 (repeatable; the joint locked at its start angle or at DEG), ``--tool [TIP:]DX,DY,DZ`` (a rigid tool on the tip
@@ -549,6 +550,11 @@ class _Trace:
                 "mujoco": mujoco.__version__, "tips": list(raw.tips), "base": raw.base,
                 "state_spec": "mjSTATE_INTEGRATION", "rows": int(self.initial.shape[0]),
                 "end_step": int(result.end_index)}
+        # each row's own end: with --submovements a row that reached holds on while the others correct, and O.csv
+        # reports it at the end of its own reach, so its commands stop there
+        rows = int(self.initial.shape[0])
+        ends = [int(result.end_index)] * rows if result.end_rows is None else [int(v) for v in result.end_rows]
+        meta["end_steps"] = ends
         atomic_write_bytes(folder / "meta.json", (json.dumps(meta, indent=2) + "\n").encode())
         buf = io.StringIO()
         buf.write("row,state\n")
@@ -557,9 +563,10 @@ class _Trace:
         atomic_write_bytes(folder / "initial_state.csv", buf.getvalue().encode())
         buf = io.StringIO()
         buf.write(",".join(["row", "step", "t", *raw.actuator_names]) + "\n")
-        for b in range(self.initial.shape[0]):
+        for b in range(rows):
             for step, t, ctrl in self.rows:
-                buf.write(f"{b},{step},{t!r}," + ",".join(repr(float(v)) for v in ctrl[b]) + "\n")
+                if step < ends[b]:
+                    buf.write(f"{b},{step},{t!r}," + ",".join(repr(float(v)) for v in ctrl[b]) + "\n")
         atomic_write_bytes(folder / "commands.csv", buf.getvalue().encode())
 
 

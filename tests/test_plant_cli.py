@@ -269,6 +269,38 @@ def test_replaying_the_trace_with_mujoco_alone_gives_the_reported_fingertips(muj
     assert float(rows[1]["error_mm"]) > 50  # the far row moved far from its start too: not a trivial replay
 
 
+def test_a_trace_with_submovements_replays_each_row_to_its_own_end(mujoco, toy_run, tmp_path):
+    """--trace with --submovements: the far row corrects while the reachable one holds on, and O.csv reports each at
+    the end of its own reach; each row's commands stop there (meta.json's end_steps), so replaying all of them gives
+    the reported fingertip."""
+    targets = targets_csv(tmp_path / "targets.csv", [REACHABLE, FAR])
+    out, trace = tmp_path / "out.csv", tmp_path / "trace"
+    assert reach_script.cli(["--checkpoint", str(toy_run / "checkpoint.pt"), "--targets", str(targets), "--out",
+                             str(out), "--trace", str(trace), "--submovements", "1"]) == 0
+    meta = json.loads((trace / "meta.json").read_text())
+    model = mujoco.MjModel.from_xml_path(meta["model"])
+    _, states = read_rows(trace / "initial_state.csv")
+    _, commands = read_rows(trace / "commands.csv")
+    _, rows = read_rows(out)
+    assert [r["submovements"] for r in rows] == ["0", "1"]
+    ends = meta["end_steps"]
+    assert ends[0] < ends[1] == meta["end_step"]
+    actuators = [model.actuator(i).name for i in range(model.nu)]
+    site, base = model.site(meta["tips"][0]).id, model.body(meta["base"]).id
+    for b, row in enumerate(rows):
+        data = mujoco.MjData(model)
+        mujoco.mj_setState(model, data, np.array([float(v) for v in states[b]["state"].split(" ")]),
+                           mujoco.mjtState.mjSTATE_INTEGRATION)
+        mine = sorted((c for c in commands if int(c["row"]) == b), key=lambda c: int(c["step"]))
+        assert [int(c["step"]) for c in mine] == list(range(ends[b]))
+        for c in mine:
+            data.ctrl[:] = [float(c[name]) for name in actuators]
+            for _ in range(meta["physics_steps_per_command"]):
+                mujoco.mj_step(model, data)
+        reported = np.array([float(row["tip_x"]), float(row["tip_y"]), float(row["tip_z"])])
+        np.testing.assert_allclose(_tip_in_base(mujoco, model, data, site, base), reported, rtol=0, atol=1e-6)
+
+
 # ------------------------------------------------------------------------------------------------ baselines
 def _reaches_the_reachable_target(toy_run, tmp_path, capsys, controller: str, label: str) -> None:
     """eval/reach.py --controller ``controller`` in the toy finger: it says ``label`` and reaches REACHABLE."""
