@@ -391,7 +391,8 @@ def plant_main(args, ckpt: dict, targets: torch.Tensor) -> int:
     if args.no_vision:
         from cortex_ik.checkpoint import plant_position_net
 
-        model = plant_position_net(ckpt, plant)
+        model = getattr(controller, "position_net", None)  # the position controller's own, already loaded
+        model = plant_position_net(ckpt, plant) if model is None else model
         if model is None:
             raise ValueError("--no-vision: this checkpoint has no position model of the sensed joints (runs babble "
                              "one since --position-model; retrain, or drop --no-vision)")
