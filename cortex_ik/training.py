@@ -880,10 +880,10 @@ class Trainer:
             rec["blind_error_mm"] = self.evaluator.blind_errors(self.controller(), self.position_net)
             if self.response_learner is not None and self.response_learner.count:  # and P carried onto the
                 # commands (eval/reach.py's default)
-                from cortex_ik.plant_reach import PositionController
+                from cortex_ik.plant_reach import position_controller
 
-                response = self.response_learner.solve().to(dtype=self.plant.dtype, device=self.plant.device)
-                res = self.evaluator(None, controller=PositionController(self.position_net, response))
+                ctrl = position_controller(self.plant, self.position_net, self.response_learner.solve())
+                res = self.evaluator(None, controller=ctrl)
                 keys = ("reach_error_mm", "open_loop_error_mm", "reach_error_after_mm", "inverse_error_fingers")
                 rec.update({f"position_{k}": res[k] for k in keys if k in res})
 

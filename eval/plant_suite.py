@@ -145,7 +145,6 @@ def run(path: Path, out: Path, *, urdf: Path, n_hidden: int, seed: int, each_fin
     from cortex_ik.controllers import CorrectedController, DirectController, ForwardModelController
     from cortex_ik.plant_reach import (
         HOLD_GAIN,
-        learned_joint_response,
         measure_lag,
         position_controller,
         reach_plant,
@@ -176,8 +175,7 @@ def run(path: Path, out: Path, *, urdf: Path, n_hidden: int, seed: int, each_fin
     except ValueError as exc:
         note = f"URDF baseline skipped: {exc}"
     if pnet is not None:  # the position model carried onto the commands through the joints' learned response
-        response = plant_joint_response(ckpt, plant)  # the run's babbled one; an older run's is sensed now
-        response = learned_joint_response(plant) if response is None else response
+        response = plant_joint_response(ckpt, plant)  # the run's babbled one; None: position_controller senses it
         controllers["position"] = lambda p: position_controller(p, pnet, response)
     if hasattr(plant.raw, "site_jacobian"):  # a simulator: its own Jacobian, the model-based reference
         controllers["mujoco-pinv"] = simulator_controller
