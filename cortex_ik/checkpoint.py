@@ -31,7 +31,7 @@ from cortex_ik.kinematics import DEFAULT_URDF, RobotModel
 
 __all__ = ["FORMAT", "RESUME_STATE_KEYS", "save_checkpoint", "CheckpointWriter", "load_checkpoint", "resume_files",
            "hand_and_net", "hand_forward_net", "limit_plan", "finger_and_net", "plant_and_net", "plant_forward_net",
-           "plant_position_net", "plant_joint_response",
+           "plant_position_net", "plant_joint_response", "babbled_posture_memory",
            "plant_kind", "atomic_write_bytes", "json_ready", "write_json"]
 
 #: Identifies the layout; bump it when the layout changes. Format 3 added the ``plant`` record; format 4 moves the
@@ -489,6 +489,27 @@ def plant_joint_response(ckpt: dict, plant, *, device=None, dtype=None) -> torch
     learner = JointResponseLearner(plant.command_mask, plant.proprio_mask)
     learner.load_state_dict(state)
     return learner.solve().to(dtype=dtype or plant.dtype, device=device or plant.device)
+
+
+def babbled_posture_memory(ckpt: dict, plant, *, device=None, dtype=None):
+    """``(commands (M, F, U), sensed joints (M, F, W), sensed fingertips (M, F, 3))``: a uniform sample of a command
+    plant's babbling movements, each held command with what was sensed at the end of its hold
+    (:class:`~cortex_ik.plant_reach.PostureMemory`, M ≤ 1,024), the memory that
+    :func:`~cortex_ik.plant_reach.reach_plant`'s corrective submovements start from when it is passed as ``memory``;
+    or None for a run saved before it (2026-12-24) or before its first movement, whose memory
+    :func:`~cortex_ik.plant_reach.plant_posture_memory` senses instead.
+
+    Raises:
+        ValueError: a state that does not fit the plant.
+    """
+    from cortex_ik.plant_reach import PostureMemory
+
+    state = ckpt.get("posture_memory")
+    if not isinstance(state, dict) or not state.get("seen"):
+        return None
+    memory = PostureMemory(plant.command_mask, plant.proprio_mask, size=int(state.get("size", 1)))
+    memory.load_state_dict(state)
+    return tuple(t.to(dtype=dtype or plant.dtype, device=device or plant.device) for t in memory.memory())
 
 
 def _forward_net(ckpt: dict, lower, upper, mask, n_space: int, *, device=None, dtype=None):

@@ -18,8 +18,9 @@ is made, its gain rises to :data:`HOLD_GAIN` times the GO signal (:func:`holding
 against friction four times faster where the error left is small (not under delayed or noisy vision). A movement runs
 ``settings.max_duration`` (no finger is frozen early: a fingertip at rest may still be held off the target by
 friction while its command creeps on), then optionally ``after_s`` more with the loop still on, which measures
-whether it stays there. With ``submovements``, the fingers that missed make corrective submovements in between,
-from a memory of command vectors the plant senses once (:func:`plant_posture_memory`). The open loop plans once,
+whether it stays there. With ``submovements`` (by default where a posture memory is given, e.g. a run's babbled one,
+:class:`PostureMemory`), the fingers that missed make corrective submovements in between, from that memory of command
+vectors or one the plant senses once (:func:`plant_posture_memory`). The open loop plans once,
 runs ``settings.open_loop_duration``, then holds its last command for ``settle_s`` so that a lagging servo arrives.
 """
 
@@ -37,9 +38,9 @@ from cortex_ik.perturb import Perturbation
 from cortex_ik.reach import ReachSettings, _check_position_model, _nearest_postures, _planned_speed, _vision, go_signal
 
 __all__ = ["PlantReach", "reach_plant", "MappedJacobianController", "urdf_controller", "simulator_controller",
-           "learned_joint_response", "JointResponseLearner", "PositionController", "position_controller",
-           "PathTarget", "measure_lag", "plant_posture_memory", "holding_factor", "OPEN_LOOP_SETTLE_S", "LEAD_S",
-           "HOLD_GAIN", "HOLD_FROM_S", "HOLD_RAMP_S", "PLANT_MEMORY", "MEMORY_HOLD_S"]
+           "learned_joint_response", "JointResponseLearner", "PostureMemory", "PositionController",
+           "position_controller", "PathTarget", "measure_lag", "plant_posture_memory", "holding_factor",
+           "OPEN_LOOP_SETTLE_S", "LEAD_S", "HOLD_GAIN", "HOLD_FROM_S", "HOLD_RAMP_S", "PLANT_MEMORY", "MEMORY_HOLD_S"]
 
 #: Seconds an open-loop movement holds its last command before its error is read (servo lag).
 OPEN_LOOP_SETTLE_S = 0.5
@@ -64,8 +65,8 @@ HOLD_GAIN = 4.0
 HOLD_FROM_S = 1.0
 #: Seconds the holding gain takes to rise from 1 to :data:`HOLD_GAIN` times the GO signal.
 HOLD_RAMP_S = 1.0
-#: Command vectors in a plant's posture memory (:func:`plant_posture_memory`), the starts of its corrective
-#: submovements (``reach_plant(..., submovements=N)``).
+#: Command vectors in a plant's posture memory (:func:`plant_posture_memory`, and at most in a run's babbled one,
+#: :class:`PostureMemory`), the starts of its corrective submovements (``reach_plant(..., submovements=N)``).
 PLANT_MEMORY = 1024
 #: Seconds each remembered command vector is held before its fingertips are sensed (as eval/plant_suite.py's
 #: hidden targets are made).
@@ -288,6 +289,85 @@ class JointResponseLearner:
         self.count = int(state["count"])
 
 
+class PostureMemory:
+    """A uniform sample of at most ``size`` (commands, sensed joints, sensed fingertips) triples out of all that
+    come, kept by reservoir sampling (Vitter's algorithm R) with a generator of its own, so the stream itself is
+    untouched. A command plant's run feeds it every babbling movement's held command and what it sensed at the end
+    of the hold (:class:`~cortex_ik.training.Trainer`) and saves it in its checkpoint (``posture_memory``,
+    :func:`cortex_ik.checkpoint.babbled_posture_memory`): the memory the corrective submovements of
+    :func:`reach_plant` start from, at no sensing of its own, where :func:`plant_posture_memory` holds
+    :data:`PLANT_MEMORY` command vectors 2 s each (about 34 minutes on a robot that holds one at a time).
+
+    Args:
+        command_mask: (F, U) the plant's real commands. proprio_mask: (F, W) its real sensed joints.
+        size: the most triples kept (:data:`PLANT_MEMORY`). seed: the reservoir's generator's seed.
+    """
+
+    def __init__(self, command_mask: torch.Tensor, proprio_mask: torch.Tensor, *, size: int = PLANT_MEMORY,
+                 seed: int = _PLANT_MEMORY_SEED):
+        check_int("size", size, minimum=1)
+        (n_fingers, n_commands), width = command_mask.shape, proprio_mask.shape[-1]
+        if proprio_mask.shape[0] != n_fingers:
+            raise ValueError(f"proprio_mask: expected {n_fingers} fingers, got shape {tuple(proprio_mask.shape)}")
+        kw = {"dtype": torch.float64, "device": command_mask.device}
+        self.commands = torch.zeros(size, n_fingers, n_commands, **kw)
+        self.joints = torch.zeros(size, n_fingers, width, **kw)
+        self.tips = torch.zeros(size, n_fingers, 3, **kw)
+        self.size, self.seen = int(size), 0
+        self.generator = torch.Generator().manual_seed(int(seed))
+
+    @torch.no_grad()
+    def step(self, commands: torch.Tensor, theta: torch.Tensor, x: torch.Tensor) -> None:
+        """Offer (B, F, U) commands held, the (B, F, W) joints and (B, F, 3) fingertips sensed at them."""
+        want = {"commands": (commands, self.commands), "theta": (theta, self.joints), "x": (x, self.tips)}
+        for name, (got, kept) in want.items():
+            if got.ndim != 3 or tuple(got.shape[1:]) != tuple(kept.shape[1:]) or got.shape[0] != commands.shape[0]:
+                raise ValueError(f"{name}: expected shape ({commands.shape[0] if commands.ndim else 'B'}, "
+                                 f"{', '.join(map(str, kept.shape[1:]))}), got {tuple(got.shape)}")
+        n = int(commands.shape[0])
+        index = torch.arange(self.seen, self.seen + n, dtype=torch.float64)
+        # algorithm R: the t-th item (from 0) replaces a uniform slot of [0, t] if that slot is one of the kept
+        slot = (torch.rand(n, generator=self.generator, dtype=torch.float64) * (index + 1)).floor().long()
+        slot = torch.where(index < self.size, index.long(), slot)
+        slots: dict[int, int] = {}
+        for i, j in enumerate(slot.tolist()):  # in order: a later item that draws the same slot replaces it
+            if j < self.size:
+                slots[j] = i
+        if slots:
+            rows = torch.tensor(list(slots.values()), device=self.commands.device)
+            to = torch.tensor(list(slots.keys()), device=self.commands.device)
+            self.commands[to] = commands[rows].to(self.commands)
+            self.joints[to] = theta[rows].to(self.joints)
+            self.tips[to] = x[rows].to(self.tips)
+        self.seen += n
+
+    def memory(self) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor] | None:
+        """``(commands (M, F, U), sensed joints (M, F, W), sensed fingertips (M, F, 3))``, M = min(seen, size), as
+        :func:`plant_posture_memory` gives them; None before the first triple."""
+        m = min(self.seen, self.size)
+        return (self.commands[:m], self.joints[:m], self.tips[:m]) if m else None
+
+    def state_dict(self) -> dict:
+        m = min(self.seen, self.size)
+        return {"commands": self.commands[:m].clone(), "joints": self.joints[:m].clone(),
+                "tips": self.tips[:m].clone(), "seen": self.seen, "size": self.size,
+                "generator": self.generator.get_state()}
+
+    def load_state_dict(self, state: dict) -> None:
+        """Raises: ValueError: a state of another plant's shape or size."""
+        m = min(int(state["seen"]), self.size)
+        shapes = [tuple(state[k].shape) for k in ("commands", "joints", "tips")]
+        want = [(m, *t.shape[1:]) for t in (self.commands, self.joints, self.tips)]
+        if int(state.get("size", self.size)) != self.size or shapes != want:
+            raise ValueError(f"posture memory: a state of shapes {shapes} (size {state.get('size')}), expected "
+                             f"{want} (size {self.size}) for this plant")
+        for kept, k in ((self.commands, "commands"), (self.joints, "joints"), (self.tips, "tips")):
+            kept.zero_()
+            kept[:m] = state[k].to(kept)
+        self.seen = int(state["seen"])
+        self.generator.set_state(state["generator"])
+
+
 def learned_joint_response(plant, size: int = PLANT_MEMORY) -> torch.Tensor:
     """(F, W, U) S ≈ ∂θ/∂u, how each finger's sensed joints follow its commands, learned from what the plant senses.
 
@@ -450,8 +530,9 @@ def _replan(controller, theta: torch.Tensor, gain: torch.Tensor, step: torch.Ten
 def reach_plant(plant, controller, target: torch.Tensor, *, settings: ReachSettings | None = None,
                 start_state=None, start_commands: torch.Tensor | None = None, open_loop: bool = False,
                 after_s: float = 0.0, settle_s: float = OPEN_LOOP_SETTLE_S, lead_s: float = LEAD_S,
-                lag_s=None, perturbations=(), on_command=None, internal_model=None, submovements: int = 0,
-                tol_mm: float | None = None, hold_gain: float = HOLD_GAIN) -> PlantReach:
+                lag_s=None, perturbations=(), on_command=None, internal_model=None,
+                submovements: int | None = None, memory=None, tol_mm: float | None = None,
+                hold_gain: float = HOLD_GAIN) -> PlantReach:
     """Reach (B, F, 3) targets in ``plant`` (see the module docstring).
 
     Args:
@@ -486,17 +567,22 @@ def reach_plant(plant, controller, target: torch.Tensor, *, settings: ReachSetti
             fingertip where P puts it at the sensed joints (proprioception) and leads it as it leads vision;
             ``x``, ``error_mm`` and ``error_after_mm`` are the sensed fingertips (closed loop only, without
             perturbations; default None: the loop sees the fingertip).
-        submovements: corrective submovements (closed loop only, without perturbations; default 0, unlike
-            :func:`cortex_ik.reach.reach`'s 4: their memory is sensed, :data:`PLANT_MEMORY` command vectors held
-            :data:`MEMORY_HOLD_S` each, a batch in simulation but about 34 minutes on a robot that holds one at a time).
-            After the movement, a finger seen farther than ``tol_mm`` from its target moves its commands, GO-gated, to
-            those of the remembered command vector whose fingertip lay nearest the target (:func:`plant_posture_memory`,
-            sensed once per plant; without vision, where its position model puts it), then closes the loop again for
+        submovements: corrective submovements (closed loop only, without perturbations). Default None: up to
+            :data:`~cortex_ik.reach.DEFAULT_SUBMOVEMENTS` (as :func:`cortex_ik.reach.reach`) where a ``memory`` is given
+            and the reach is a closed loop without perturbations, else none: a memory left to sense is
+            :data:`PLANT_MEMORY` command vectors held :data:`MEMORY_HOLD_S` each, a batch in simulation but about 34
+            minutes on a robot that holds one at a time. After the movement, a finger seen farther than ``tol_mm`` from
+            its target moves its commands, GO-gated, to those of the remembered command vector whose fingertip lay
+            nearest the target (without vision, where its position model puts it), then closes the loop again for
             ``max_duration``; the next submovement uses the next nearest. The other fingers' loops stay closed meanwhile
             (under a held command a plant with dynamics drifts). ``error_mm`` is read at each item's own end, after the
             last submovement one of its fingers made (at the movement's end if none did: the batch runs on for the other
             items, and on robots/shadow_hand.xml a finger held on that long lets its J1/J2 split creep towards a limit),
             and ``error_after_mm`` ``after_s`` after that.
+        memory: the remembered ``(commands (M, F, U), sensed joints (M, F, W), sensed fingertips (M, F, 3))`` the
+            submovements start from: a run's babbled one (:func:`cortex_ik.checkpoint.babbled_posture_memory`,
+            :class:`PostureMemory`, no sensing) or None: :func:`plant_posture_memory`, sensed once per plant when a
+            finger first misses.
         tol_mm: the distance, mm, beyond which a finger makes a submovement (default ``settings.tol_mm``).
         hold_gain: the closed loop's gain once the movement is made, in times the GO signal (:data:`HOLD_GAIN`,
             :func:`holding_factor`; 1: the GO signal alone, as before 2026-12-24). Off (1) under delayed or noisy
@@ -515,8 +601,14 @@ def reach_plant(plant, controller, target: torch.Tensor, *, settings: ReachSetti
         if not getattr(p, "on_plant", False):
             raise ValueError(f"perturbation: {p.describe()} has no meaning on a {plant.kind} plant (clamp, delay, "
                              "noise, rotation and target jumps do)")
+    if memory is not None:
+        memory = _check_memory(memory, plant)
+    if submovements is None:
+        from cortex_ik.reach import DEFAULT_SUBMOVEMENTS
+
+        submovements = DEFAULT_SUBMOVEMENTS if memory is not None and not open_loop and not perturbations else 0
     if isinstance(submovements, bool) or not isinstance(submovements, int) or submovements < 0:
-        raise ValueError(f"submovements: expected an integer >= 0, got {submovements!r}")
+        raise ValueError(f"submovements: expected an integer >= 0 or None, got {submovements!r}")
     if submovements and (open_loop or perturbations):
         why = "an open-loop reach senses nothing to correct" if open_loop else "perturbations change the plant"
         raise ValueError(f"submovements: expected 0 here ({why}), got {submovements}")
@@ -637,7 +729,7 @@ def reach_plant(plant, controller, target: torch.Tensor, *, settings: ReachSetti
     if submovements:
         made, error_end, end_rows = _corrective_plant(plant, step, loop, n_move, dt, settings, submovements,
                                                       settings.tol_mm if tol_mm is None else tol_mm, internal_model,
-                                                      len(ts) - 1)
+                                                      len(ts) - 1, memory)
     else:
         error_end = (loop["target"] - loop["x"]).norm(dim=-1) * 1000.0
     end_index = len(ts) - 1
@@ -657,6 +749,24 @@ def reach_plant(plant, controller, target: torch.Tensor, *, settings: ReachSetti
         error_after_mm=None if open_loop or n_extra == 0 else error_last, reached=error_end <= settings.tol_mm,
         steps=loop["last_moving"], peak_speed=loop["peak"], end_index=end_index, submovements=made, end_rows=end_rows,
     )
+
+
+def _check_memory(memory, plant) -> tuple[torch.Tensor, torch.Tensor, torch.Tensor]:
+    """``reach_plant``'s ``memory`` as three tensors in the plant's dtype and device, or a one-line ValueError."""
+    if not isinstance(memory, (tuple, list)) or len(memory) != 3:
+        size = f" of {len(memory)}" if isinstance(memory, (tuple, list)) else ""
+        raise ValueError(f"memory: expected (commands, sensed joints, sensed fingertips), got {type(memory).__name__}"
+                         f"{size}")
+    commands, theta, x = (torch.as_tensor(t) for t in memory)
+    n_f, n_u = plant.command_mask.shape
+    want = {"commands": (commands, n_u), "sensed joints": (theta, plant.proprio_mask.shape[-1]), "fingertips": (x, 3)}
+    m = commands.shape[0] if commands.ndim else 0
+    for name, (t, width) in want.items():
+        if t.ndim != 3 or tuple(t.shape) != (m, n_f, width) or m == 0:
+            raise ValueError(f"memory: expected {name} of shape (M >= 1, {n_f}, {width}), got {tuple(t.shape)}")
+        if not bool(torch.isfinite(t).all()):
+            raise ValueError(f"memory: its {name} hold NaN or inf")
+    return tuple(t.to(dtype=plant.dtype, device=plant.device) for t in (commands, theta, x))
 
 
 def plant_posture_memory(plant, size: int = PLANT_MEMORY, *, seed: int = _PLANT_MEMORY_SEED):
@@ -681,7 +791,7 @@ def plant_posture_memory(plant, size: int = PLANT_MEMORY, *, seed: int = _PLANT_
 
 
 def _corrective_plant(plant, step, loop, n_move: int, dt: float, settings: ReachSettings, submovements: int,
-                      tol_mm: float, internal_model, k: int):
+                      tol_mm: float, internal_model, k: int, memory=None):
     """Up to ``submovements`` corrective submovements of each finger seen farther than ``tol_mm`` from its target
     (:func:`reach_plant`), through its ``step`` from control step ``k`` on: the (B, F) count each finger made, the
     (B, F) errors, mm, and the (B,) rows at the end of each item's own reach (the end of the last submovement it
@@ -698,7 +808,7 @@ def _corrective_plant(plant, step, loop, n_move: int, dt: float, settings: Reach
         if not bool(miss.any()):
             break
         if seeds is None:  # the remembered commands nearest each target, the k-th for the k-th submovement
-            commands, theta, x = plant_posture_memory(plant)
+            commands, theta, x = plant_posture_memory(plant) if memory is None else memory
             if internal_model is not None:  # without vision, where the model puts the remembered fingertips
                 with torch.no_grad():
                     x = internal_model.position(theta)

@@ -579,7 +579,8 @@ class Trainer:
         self.plant = None
         self.forward_net = self.forward_learner = None
         self.position_net = self.position_learner = None  # a URDF run's forward model is its position model
-        self.response_learner = None  # a command plant's: how its sensed joints follow its commands
+        self.response_learner = self.posture_memory = None  # a command plant's: how its sensed joints follow its
+        # commands, and a sample of its babbled postures
         self.net = DirectNet(self.hand.lower, self.hand.upper, joint_mask=self.hand.joint_mask, n_basis=cfg.n_basis,
                              shared_context=cfg.shared_context, width=cfg.width,
                              generator=self.generator, device=device, dtype=dtype)
@@ -616,7 +617,7 @@ class Trainer:
         """A command plant's run: the plant, a network from sensed joints to commands, its babbler and evaluator."""
         from cortex_ik.babbling import PlantBabbler
         from cortex_ik.plant import make_plant
-        from cortex_ik.plant_reach import JointResponseLearner
+        from cortex_ik.plant_reach import JointResponseLearner, PostureMemory
 
         cfg = self.config
         self.plant = make_plant(cfg.plant, cfg.model, cfg.batch, tips=cfg.tips, base=cfg.base, start=cfg.start,
@@ -637,6 +638,9 @@ class Trainer:
         # θ ≈ S u + b over every babbling movement's held command and the joints sensed after it: the joint response
         # the position controller carries the position model onto the commands through (no sensing of its own)
         self.response_learner = JointResponseLearner(self.plant.command_mask, self.plant.proprio_mask)
+        # and a uniform sample of those movements (held commands, sensed joints and fingertips), with a generator of
+        # its own: the memory the corrective submovements of reach_plant start from, without sensing one
+        self.posture_memory = PostureMemory(self.plant.command_mask, self.plant.proprio_mask, seed=cfg.seed + 3)
         self.learner = self._make_learner()
         if cfg.forward_model is not False:
             self._init_forward(self.plant.proprio_lower, self.plant.proprio_upper, self.plant.proprio_mask,
@@ -713,7 +717,8 @@ class Trainer:
                if self.forward_net is not None else {}),
             **({"position_net": self.position_net.state_dict(),
                 "position_learner": self.position_learner.state_dict()} if self.position_net is not None else {}),
-            **({"joint_response": self.response_learner.state_dict()} if self.response_learner is not None else {}),
+            **({"joint_response": self.response_learner.state_dict(),
+                "posture_memory": self.posture_memory.state_dict()} if self.response_learner is not None else {}),
         }
 
     def load_state_dict(self, state: dict) -> None:
@@ -759,6 +764,9 @@ class Trainer:
             if self.response_learner is not None and "joint_response" in state:  # a run saved before it was babbled
                 # (2026-12-24) fits S from the movements after the resumption (none: it is sensed when needed)
                 self.response_learner.load_state_dict(state["joint_response"])
+            if self.response_learner is not None and "posture_memory" in state:  # likewise (2026-12-24): a run saved
+                # before it samples its memory from the movements after the resumption
+                self.posture_memory.load_state_dict(state["posture_memory"])
             self.generator.set_state(state["generator"])
         except (RuntimeError, KeyError, TypeError, AttributeError) as exc:
             first = (str(exc).strip().splitlines() or [type(exc).__name__])[0][:200]
@@ -811,6 +819,7 @@ class Trainer:
                                            solve=False)
             if self.response_learner is not None:  # and the joints sensed at the command held
                 self.response_learner.step(self.babbler.c, self.babbler.q)
+                self.posture_memory.step(self.babbler.c, self.babbler.q, self.babbler.x)
         if not bool(torch.isfinite(loss)):  # the divergence guard: one scalar check per update
             raise DivergenceError(
                 f"training diverged: the babbling loss is {float(loss)} after {self.movements} movements",

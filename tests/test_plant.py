@@ -264,6 +264,8 @@ def _snapshot_resume(cfg: BabbleConfig) -> None:
                 assert a[key] == b[key], key
     assert torch.equal(full.net.w, resumed.net.w) and torch.equal(full.babbler.c, resumed.babbler.c)
     assert torch.equal(full.response_learner.solve(), resumed.response_learner.solve())  # the babbled S too
+    for a, b in zip(full.posture_memory.memory(), resumed.posture_memory.memory(), strict=True):  # and its memory
+        assert torch.equal(a, b)
     assert "position_reach_error_mm" in full.history[-1]  # measured at the end, resumed or not (compared above)
 
 
@@ -272,16 +274,17 @@ def test_resuming_a_user_plant_run_repeats_it_bit_for_bit():
 
 
 def test_a_run_saved_before_the_joint_response_resumes_and_fits_it_from_then_on():
-    """A command-plant checkpoint without ``joint_response`` (saved before 2026-12-24) still resumes: S is fitted
-    from the movements after the resumption, and the end of the run measures the position controller with it."""
+    """A command-plant checkpoint without ``joint_response`` and ``posture_memory`` (saved before 2026-12-24) still
+    resumes: S is fitted and the memory sampled from the movements after the resumption, and the end of the run
+    measures the position controller with that S."""
     cfg = BabbleConfig(plant="user", model=str(USER_PLANT), movements=400, batch=50, eval_points=2)
     snapshots = []
     Trainer(cfg).run(on_checkpoint=lambda t: snapshots.append(copy.deepcopy(t.state_dict())))
-    old = {k: v for k, v in snapshots[1].items() if k != "joint_response"}
+    old = {k: v for k, v in snapshots[1].items() if k not in ("joint_response", "posture_memory")}
     resumed = Trainer.from_checkpoint(old)
-    assert resumed.response_learner.count == 0
+    assert resumed.response_learner.count == 0 and resumed.posture_memory.seen == 0
     resumed.run()
-    assert resumed.response_learner.count == cfg.movements // 2
+    assert resumed.response_learner.count == resumed.posture_memory.seen == cfg.movements // 2
     assert "position_reach_error_mm" in resumed.history[-1]
 
 
