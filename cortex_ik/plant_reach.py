@@ -91,8 +91,8 @@ class PlantReach:
         peak_speed: (B, F) largest fingertip speed, m/s.
         end_index: the row of ``t`` at the end of the movement (after the batch's last corrective submovement, if
             any).
-        submovements: (B, F) corrective submovements each finger made (``reach_plant(..., submovements=N)``; None
-            without them).
+        submovements: (B, F) corrective submovements each finger made (``reach_plant(..., submovements=N)``: at most
+            N, and one more for a finger that went back to where it was best; None without them).
         end_rows: (B,) with submovements, the row of each item's own end: the end of the last submovement one of its
             fingers made, or of the movement if none did (the batch runs on for the others, and a finger held on
             meanwhile may drift); None without submovements (every item ends at ``end_index``).
@@ -574,7 +574,9 @@ def reach_plant(plant, controller, target: torch.Tensor, *, settings: ReachSetti
             minutes on a robot that holds one at a time. After the movement, a finger seen farther than ``tol_mm`` from
             its target moves its commands, GO-gated, to those of the remembered command vector whose fingertip lay
             nearest the target (without vision, where its position model puts it), then closes the loop again for
-            ``max_duration``; the next submovement uses the next nearest. The other fingers' loops stay closed meanwhile
+            ``max_duration``; the next submovement uses the next nearest. A finger the submovements left seen more than
+            ``tol_mm`` farther from its target than it was at its best then makes one more, back to the commands it
+            held there (a remembered seed can lead the loop astray). The other fingers' loops stay closed meanwhile
             (under a held command a plant with dynamics drifts). ``error_mm`` is read at each item's own end, after the
             last submovement one of its fingers made (at the movement's end if none did: the batch runs on for the other
             items, and on robots/shadow_hand.xml a finger held on that long lets its J1/J2 split creep towards a limit),
@@ -793,31 +795,26 @@ def plant_posture_memory(plant, size: int = PLANT_MEMORY, *, seed: int = _PLANT_
 def _corrective_plant(plant, step, loop, n_move: int, dt: float, settings: ReachSettings, submovements: int,
                       tol_mm: float, internal_model, k: int, memory=None):
     """Up to ``submovements`` corrective submovements of each finger seen farther than ``tol_mm`` from its target
-    (:func:`reach_plant`), through its ``step`` from control step ``k`` on: the (B, F) count each finger made, the
-    (B, F) errors, mm, and the (B,) rows at the end of each item's own reach (the end of the last submovement it
-    took part in; the movement's end for an item that made none, however long the batch ran on for the others)."""
+    (:func:`reach_plant`), through its ``step`` from control step ``k`` on, and then, for a finger they left seen
+    more than ``tol_mm`` farther from it than it was at its best, one more back to the commands it held there: the
+    (B, F) count each finger made (at most ``submovements`` + 1), the (B, F) errors, mm, and the (B,) rows at the end of
+    each item's own reach (the end of the last submovement it took part in; the movement's end for an item that made
+    none, however long the batch ran on for the others)."""
     made = torch.zeros(loop["x"].shape[:-1], dtype=torch.long, device=loop["x"].device)
     error_end = (loop["target"] - loop["x"]).norm(dim=-1) * 1000.0  # (B, F) each item's, at the end of its own reach
     end_rows = torch.full(made.shape[:1], k, dtype=torch.long, device=made.device)  # (B,)
     s = torch.cumsum(_planned_speed(replace(settings, dt=dt), loop["x"]), 0) * dt  # (T,) rising to 1, bell-shaped
-    seeds = None
-    going = torch.ones_like(end_rows, dtype=torch.bool)  # (B,) the items whose reach goes on
-    for sub in range(submovements):
+
+    def seen_mm() -> torch.Tensor:  # (B, F) how far each finger sees itself from its target (without vision: P's)
         seen = internal_model.position(loop["theta"]) if internal_model is not None else loop["x"]
-        miss = ((loop["target"] - seen).norm(dim=-1) * 1000.0 > tol_mm) & going[:, None]  # (B, F)
-        if not bool(miss.any()):
-            break
-        if seeds is None:  # the remembered commands nearest each target, the k-th for the k-th submovement
-            commands, theta, x = plant_posture_memory(plant) if memory is None else memory
-            if internal_model is not None:  # without vision, where the model puts the remembered fingertips
-                with torch.no_grad():
-                    x = internal_model.position(theta)
-            seeds = _nearest_postures((commands, x), loop["target"], submovements)  # (k, B, F, U)
-        if sub >= seeds.shape[0]:
-            break
+        return (loop["target"] - seen).norm(dim=-1) * 1000.0
+
+    def correct(miss: torch.Tensor, goal: torch.Tensor) -> None:
+        """The fingers ``miss`` (B, F) move their commands, GO-gated, to ``goal`` (B, F, U) and close the loop again."""
+        nonlocal k, made, going, error_end, end_rows
         m = miss[..., None]  # (B, F, 1)
         c_from = loop["c"]
-        c_goal = torch.where(m, seeds[sub].to(c_from), c_from)
+        c_goal = torch.where(m, goal.to(c_from), c_from)
         # the others' loops stay closed (a plant with dynamics drifts under a held command), their GO signal risen
         settled = torch.full(m.shape, settings.max_duration, dtype=c_from.dtype, device=c_from.device)
         for j in range(s.shape[0]):  # the move in command space
@@ -831,4 +828,30 @@ def _corrective_plant(plant, step, loop, n_move: int, dt: float, settings: Reach
         going = miss.any(-1)  # (B,) the items that took part: their reach ends here, the others' had ended before
         error_end = torch.where(going[:, None], (loop["target"] - loop["x"]).norm(dim=-1) * 1000.0, error_end)
         end_rows = torch.where(going, torch.full_like(end_rows, k), end_rows)
+
+    seeds = None
+    going = torch.ones_like(end_rows, dtype=torch.bool)  # (B,) the items whose reach goes on
+    best_mm, best_c = seen_mm(), loop["c"].clone()  # each finger's best seen error so far and the commands held there
+    for sub in range(submovements):
+        miss = (seen_mm() > tol_mm) & going[:, None]  # (B, F)
+        if not bool(miss.any()):
+            break
+        if seeds is None:  # the remembered commands nearest each target, the k-th for the k-th submovement
+            commands, theta, x = plant_posture_memory(plant) if memory is None else memory
+            if internal_model is not None:  # without vision, where the model puts the remembered fingertips
+                with torch.no_grad():
+                    x = internal_model.position(theta)
+            seeds = _nearest_postures((commands, x), loop["target"], submovements)  # (k, B, F, U)
+        if sub >= seeds.shape[0]:
+            break
+        correct(miss, seeds[sub])
+        now = seen_mm()
+        better = now < best_mm
+        best_mm, best_c = torch.where(better, now, best_mm), torch.where(better[..., None], loop["c"], best_c)
+    # a seed can lead the loop somewhere worse (on robots/shadow_hand.xml 15-20 of 1,000 hidden-target reaches ended
+    # 0.1-5 mm farther than their movement had): such a finger goes back to where it saw itself nearest
+    now = seen_mm()
+    back = (now > tol_mm) & (now > best_mm + tol_mm) & (made > 0) & going[:, None]
+    if bool(back.any()):
+        correct(back, best_c)
     return made, error_end, end_rows

@@ -172,3 +172,30 @@ def test_a_submovement_starts_from_the_memory_given(user_finger_run):
     assert bool(missed.any()), "the draw should leave some target missed in one movement (1.9 mm when written)"
     own = reach_plant(p, ctrl, targets, start_state=start, memory=(commands, theta, targets), tol_mm=0.01)
     assert bool((own.submovements[missed] == 1).all()) and float(own.error_mm.max()) <= 0.01
+
+
+def test_a_finger_that_a_submovement_left_worse_off_goes_back_to_where_it_was_best(user_finger_run):
+    """A controller that never moves (G = 0) and a one-entry memory at a corner of the command box: every finger
+    makes its submovement to the corner; one that ends there more than tol_mm farther than at its best (the start)
+    goes back to the commands it held there and ends where it had been; the others stay at the corner."""
+    trainer, n = user_finger_run, 24
+    still = copy.deepcopy(trainer.net)
+    with torch.no_grad():
+        still.w.zero_()
+        still.z.zero_()
+    plant, start, targets = suite_hidden_targets(trainer.plant, n, 5)
+    one = reach_plant(plant, DirectController(still), targets, start_state=start)
+    corner = plant.command_lower[None] * plant.command_mask  # (1, F, U)
+    p = plant.with_batch(1)
+    p.reset(corner)
+    p.apply(corner, 2.0)
+    theta, x = p.sense()
+    away = (targets - x).norm(dim=-1) * 1000.0  # (B, F) at the corner
+    tol = 0.01
+    r = reach_plant(plant, DirectController(still), targets, start_state=start, memory=(corner, theta, x),
+                    submovements=1, tol_mm=tol)
+    back = away > one.error_mm + tol
+    assert bool(back.any()) and bool((~back).any()), "the draw should put some targets on either side"
+    assert bool((r.submovements[back] == 2).all()) and bool((r.submovements[~back] == 1).all())
+    torch.testing.assert_close(r.error_mm[back], one.error_mm[back], rtol=0, atol=1e-3)
+    torch.testing.assert_close(r.error_mm[~back], away[~back], rtol=0, atol=1e-3)

@@ -47,7 +47,7 @@ def test_submovements_reach_what_one_movement_missed(trained, which):
     missed = one.error_mm > tol
     assert bool(missed.any()), "the fixture should leave some target missed in one movement"
     made = corrected.submovements
-    assert made.shape == one.error_mm.shape and int(made.max()) <= 2
+    assert made.shape == one.error_mm.shape and int(made.max()) <= 2 + 1  # N, and a return to the best
     assert bool((made[missed] >= 1).all()) and int(made[~missed].sum()) == 0
     assert int((corrected.error_mm > tol).sum()) < int(missed.sum())
     assert float(corrected.error_mm[~missed].max()) <= tol
