@@ -8,10 +8,13 @@ For a checkpoint of ``train/babble.py --mjcf`` or ``--plant`` (the plant is re-c
   closed loop, 3 s (:func:`cortex_ik.plant_reach.reach_plant`). Where the run babbled a position model of the
   sensed joints (``--position-model``, the default), the same targets are also reached without vision, the loop
   closed on that model (``reach_plant(..., internal_model=P)``).
-* **corrective submovements** — with ``--submovements N``, every hidden-target reach above (and below) may make up
-  to N: a finger seen farther than 0.01 mm from its target after the movement moves its commands to those of the
-  remembered command vector whose fingertip lay nearest the target, then closes the loop again
-  (``reach_plant(..., submovements=N)``, :func:`cortex_ik.plant_reach.plant_posture_memory`).
+* **corrective submovements** — every hidden-target reach above (and below) may make up to 4 by default, as
+  :func:`cortex_ik.plant_reach.reach_plant` does with a memory (``--submovements N``: up to N, 0: one movement): a
+  finger seen farther than 0.01 mm from its target after the movement moves its commands to those of the
+  remembered command vector whose fingertip lay nearest the target, then closes the loop again. The memory is the
+  one the run babbled (:func:`cortex_ik.checkpoint.babbled_posture_memory`); a run saved before 2026-12-24 has none
+  and reaches in one movement by default, and ``--submovements N`` (or ``--memory sensed``) senses one
+  (:func:`cortex_ik.plant_reach.plant_posture_memory`).
 * **one finger at a time** — with ``--each-finger``, the same command vectors finger by finger: only that finger's
   commands are drawn (the others hold their start), so its target and its reach are made with no other finger
   moving, and no finger touches another that the draw moved. Set beside the table above, it tells the misses that
@@ -132,9 +135,13 @@ SUBMOVEMENT_TOL_MM = 0.01
 
 
 def run(path: Path, out: Path, *, urdf: Path, n_hidden: int, seed: int, each_finger: bool = False,
-        submovements: int = 0, hold_gain: float | None = None) -> dict:
+        submovements: int | None = None, hold_gain: float | None = None, progress: bool = True,
+        memory_kind: str = "babbled") -> dict:
+    from tqdm import tqdm
+
     from cortex_ik import perturb as P
     from cortex_ik.checkpoint import (
+        babbled_posture_memory,
         load_checkpoint,
         plant_and_net,
         plant_forward_net,
@@ -151,6 +158,7 @@ def run(path: Path, out: Path, *, urdf: Path, n_hidden: int, seed: int, each_fin
         simulator_controller,
         urdf_controller,
     )
+    from cortex_ik.reach import DEFAULT_SUBMOVEMENTS
     from cortex_ik.training import PlantEvaluator
 
     ckpt = load_checkpoint(path)
@@ -181,49 +189,70 @@ def run(path: Path, out: Path, *, urdf: Path, n_hidden: int, seed: int, each_fin
         controllers["mujoco-pinv"] = simulator_controller
     t0 = time.perf_counter()
     res = {"command": "python eval/plant_suite.py " + " ".join(sys.argv[1:]), "checkpoint": str(path),
-           "plant": plant.kind, "tips": plant.tips, "note": note, "submovements": submovements, "hidden": {},
+           "plant": plant.kind, "tips": plant.tips, "note": note, "submovements": None, "hidden": {},
            "hidden_without_vision": {}, "perturbations": {}, "drift_s": DRIFT_S}
     hold_gain = HOLD_GAIN if hold_gain is None else hold_gain
     res["hold_gain"] = hold_gain
+    if memory_kind not in ("babbled", "sensed"):
+        raise ValueError(f"--memory: expected babbled or sensed, got {memory_kind!r}")
+    # None: a run saved before it, or a memory asked to be sensed (reach_plant senses one when it is needed)
+    memory = babbled_posture_memory(ckpt, plant) if memory_kind == "babbled" else None
+    if submovements is None:  # the library's default (reach_plant's, with a memory)
+        submovements = DEFAULT_SUBMOVEMENTS if memory is not None or memory_kind == "sensed" else 0
+    res["submovements"] = submovements
+    res["memory"] = None if not submovements else "babbled" if memory is not None else "sensed"
     options = {"hold_gain": hold_gain}  # every hidden-target reach's
     if submovements:
-        options.update(submovements=submovements, tol_mm=SUBMOVEMENT_TOL_MM)
+        options.update(submovements=submovements, tol_mm=SUBMOVEMENT_TOL_MM, memory=memory)
     hp, start, targets = hidden_targets(plant, n_hidden, seed)
     drift = held_drift(plant, n_hidden, seed)
     res["target_drift"] = {"all": _drift_stats(drift), **{tip: _drift_stats(drift[:, f]) for f, tip in
                                                           enumerate(plant.tips)}}
+    first = plant.finger_command_names[0]
+    locked = first[1] if len(first) > 1 else first[0]
+    cases = {"none": [], "delay 50 ms": [P.Delay(50)], "delay 100 ms": [P.Delay(100)],
+             "noise 0.5 mm": [P.Noise(0.5, seed=seed)], "rotation 20°": [P.Rotate(20)],
+             f"{locked} locked": [P.Clamp(locked)]}
+    reaches = len(controllers) * (1 + (pnet is not None) + (plant.n_fingers if each_finger else 0) + len(cases))
+    bar = tqdm(total=reaches, desc="reaches", unit="batch", disable=not progress, file=sys.stderr)
+
+    def done(section: str, name: str) -> None:
+        bar.set_postfix_str(f"{section}, {name}")
+        bar.update()
+
     for name, make in controllers.items():
         r = reach_plant(hp, make(hp), targets, start_state=start, **options)
+        done("hidden", name)
         res["hidden"][name] = {"all": _stats(r.error_mm, r.submovements),
                                **{tip: _stats(r.error_mm[:, f]) for f, tip in enumerate(plant.tips)}}
         if pnet is not None:
             r = reach_plant(hp, make(hp), targets, start_state=start, internal_model=pnet, **options)
+            done("without vision", name)
             res["hidden_without_vision"][name] = {"all": _stats(r.error_mm, r.submovements),
                                                   **{tip: _stats(r.error_mm[:, f]) for f, tip in enumerate(plant.tips)}}
     if each_finger:
         res["hidden_each_finger"] = {}
         ep, start_e, per = hidden_targets_each(plant, n_hidden, seed)
         for name, make in controllers.items():
-            res["hidden_each_finger"][name] = {
-                tip: _stats(reach_plant(ep, make(ep), per[f], start_state=start_e, **options).error_mm[:, f])
-                for f, tip in enumerate(plant.tips)}
+            res["hidden_each_finger"][name] = {}
+            for f, tip in enumerate(plant.tips):
+                r = reach_plant(ep, make(ep), per[f], start_state=start_e, **options)
+                done(f"{tip} alone", name)
+                res["hidden_each_finger"][name][tip] = _stats(r.error_mm[:, f])
     ev = PlantEvaluator(plant)
     lag = measure_lag(plant)  # the servos' lag from a step response, for the efference copy under delay or noise
     res["servo_lag_s"] = lag.tolist()
-    first = plant.finger_command_names[0]
-    locked = first[1] if len(first) > 1 else first[0]
-    cases = {"none": [], "delay 50 ms": [P.Delay(50)], "delay 100 ms": [P.Delay(100)],
-             "noise 0.5 mm": [P.Noise(0.5, seed=seed)], "rotation 20°": [P.Rotate(20)],
-             f"{locked} locked": [P.Clamp(locked)]}
     for case, perts in cases.items():
         res["perturbations"][case] = {}
         for name, make in controllers.items():
             sensing = any(x.sensing() is not None for x in perts)
             r = reach_plant(ev.plant, make(ev.plant), ev.targets, start_state=ev.start_state, perturbations=perts,
                             lag_s=lag if sensing else None, hold_gain=hold_gain)
+            done(case, name)
             row = _stats(r.error_mm)
             row["peak_speed_mps"] = float(r.peak_speed.mean())
             res["perturbations"][case][name] = row
+    bar.close()
     res["wall_s"] = time.perf_counter() - t0
     out.mkdir(parents=True, exist_ok=True)
     write_json(out / "plant_suite.json", res)
@@ -253,9 +282,10 @@ def render(res: dict) -> str:
              f"`{res['command']}` ({res['wall_s']:.0f} s). Errors from the sensed fingertips, closed loop, 3 s"
              + (f", its gain rising to {res['hold_gain']:g}× the GO signal from 1 s on (the holding gain; off under "
                 "delayed or noisy vision)" if res.get("hold_gain", 1.0) != 1.0 else "")
-             + (f"; every hidden-target reach with up to {res['submovements']} corrective submovements (made: "
+             + (f"; every hidden-target reach with up to {res['submovements']} corrective submovements from the "
+                f"{res.get('memory') or 'sensed'} posture memory (made: "
                 + ", ".join(f"{n} {res['hidden'][n]['all']['submovements_made']}" for n in res["hidden"]) + ")"
-                if res.get("submovements") else "") + ".", ""]
+                if res.get("submovements") else "; one movement each") + ".", ""]
     if res["note"]:
         lines += [res["note"], ""]
     lines += ["## Hidden targets over the whole command box", "",
@@ -298,23 +328,30 @@ def main(argv: list[str] | None = None) -> int:
     p.add_argument("--urdf", type=Path, default=DEFAULT_URDF, help="the URDF of the pseudoinverse baseline")
     p.add_argument("--hidden", type=int, default=200, help="hidden targets (command vectors)")
     p.add_argument("--seed", type=int, default=123)
-    p.add_argument("--submovements", type=int, default=0, metavar="N",
+    p.add_argument("--submovements", type=int, default=None, metavar="N",
                    help="corrective submovements each hidden-target reach may make after it ends farther than 0.01 mm "
-                        "(default 0)")
+                        "(default: the library's, 4 from the run's babbled posture memory; 0 for a run saved before "
+                        "2026-12-24, which has none; 0: one movement)")
+    p.add_argument("--memory", choices=("babbled", "sensed"), default="babbled",
+                   help="the posture memory the submovements start from: the one the run babbled (default; a run "
+                        "saved before 2026-12-24 has none and senses one) or one sensed now, 1,024 command vectors "
+                        "held 2 s (cortex_ik.plant_reach.plant_posture_memory), as before 2026-12-24")
     p.add_argument("--hold-gain", type=float, default=None, metavar="X",
                    help="the closed loop's gain once the movement is made, in times the GO signal (default "
                         "cortex_ik.plant_reach.HOLD_GAIN; 1: the GO signal alone, as before 2026-12-24)")
+    p.add_argument("--no-progress", action="store_true", help="no progress bar")
     p.add_argument("--each-finger", action="store_true",
                    help="also reach the hidden command vectors one finger at a time (the others held at their start)")
     args = p.parse_args(argv)
     if args.hidden < 1:
         raise ValueError(f"--hidden: expected a positive integer, got {args.hidden}")
-    if args.submovements < 0:
+    if args.submovements is not None and args.submovements < 0:
         raise ValueError(f"--submovements: expected an integer >= 0, got {args.submovements}")
     check_hold_gain(args.hold_gain)
     torch.set_num_threads(1)
     res = run(checkpoint_path(args), args.out, urdf=args.urdf, n_hidden=args.hidden, seed=args.seed,
-              each_finger=args.each_finger, submovements=args.submovements, hold_gain=args.hold_gain)
+              each_finger=args.each_finger, submovements=args.submovements, hold_gain=args.hold_gain,
+              progress=not args.no_progress, memory_kind=args.memory)
     for name, row in res["hidden"].items():
         s = row["all"]
         print(f"{PROG}: hidden targets, {name}: mean {s['mean_mm']:.4f} mm, {100 * s['within_0_01_mm']:.1f} % within "

@@ -33,9 +33,12 @@ A checkpoint of a command plant (``train/babble.py --mjcf`` or ``--plant``) re-c
 SHA-256 is checked; ``--mjcf``/``--plant`` name a moved one) and reaches every row in it from its start state,
 from sensing alone (:func:`cortex_ik.plant_reach.reach_plant`); ``O.csv`` is then ``tip,x,y,z,<command names>,
 tip_x,tip_y,tip_z,error_mm,reached,steps,peak_speed`` (the commands as sent last, ``peak_speed`` of the fingertip in
-m/s; ``--submovements N`` adds ``submovements``: there a finger that ends farther than 0.1 mm moves its commands to
-those of the remembered command vector whose fingertip lay nearest the target, sensed once,
-:func:`cortex_ik.plant_reach.plant_posture_memory`, and closes the loop again).
+m/s; ``--submovements N`` adds ``submovements``). There too a finger that ends farther than 0.1 mm makes up to 4
+corrective submovements by default: it moves its commands to those of the remembered command vector whose fingertip
+lay nearest the target and closes the loop again. The memory is the one the run babbled
+(:func:`cortex_ik.checkpoint.babbled_posture_memory`, 1,024 of its movements); a run saved before 2026-12-24 has
+none, so it reaches in one movement unless ``--submovements N`` asks for a memory sensed once
+(:func:`cortex_ik.plant_reach.plant_posture_memory`, 1,024 command vectors held 2 s).
 ``--controller position`` (the default there when the run babbled a position model of the sensed joints, as it
 does by default) carries that model onto the commands through the joints' response to them, which the run fitted
 while it babbled and saved in its checkpoint (a run saved before 2026-12-24 has none; it is then learned from a
@@ -50,7 +53,7 @@ the default controller there is ``direct`` (the forward model's larger gains are
 ``position``'s are the pseudoinverse's). ``--trace DIR`` (MuJoCo)
 writes ``meta.json``, ``initial_state.csv`` and ``commands.csv`` (DESIGN.md): replaying those commands from that
 state with MuJoCo alone gives the reported fingertips. Each row's commands end where its reach ended
-(``meta.json``'s ``end_steps``): with ``--submovements`` a row that reached holds on while the others correct.
+(``meta.json``'s ``end_steps``): with submovements a row that reached holds on while the others correct.
 
 Perturbations, all on the same checkpoint (no re-learning; :mod:`cortex_ik.perturb`): ``--clamp JOINT[=DEG]``
 (repeatable; the joint locked at its start angle or at DEG), ``--tool [TIP:]DX,DY,DZ`` (a rigid tool on the tip
@@ -127,8 +130,9 @@ def build_parser() -> ArgumentParser:
     p.add_argument("--submovements", type=int, default=None, metavar="N",
                    help="corrective submovements after a reach that ends farther than 0.1 mm: to the remembered "
                         "posture (a command plant: command vector) whose fingertip lay nearest the target, then the "
-                        "loop again (default: the library's, 4 on a URDF run without a perturbation, 0 on a command "
-                        "plant, whose memory of postures is sensed; given, it adds a submovements column)")
+                        "loop again (default: the library's, 4 without a perturbation; on a command plant only with "
+                        "the memory its run babbled, 0 for a run saved before 2026-12-24, whose memory would be "
+                        "sensed; given, it adds a submovements column)")
     p.add_argument("--no-vision", action="store_true",
                    help="reach without vision: the loop sees each fingertip where the run's learned position model "
                         "puts it at the sensed joint angles (a URDF run's forward model, a command plant's position "
@@ -353,7 +357,7 @@ def _no_vision_alone(perturbations) -> None:
 
 def plant_main(args, ckpt: dict, targets: torch.Tensor) -> int:
     """eval/reach.py on a command plant: re-create it from the checkpoint and reach every row in it."""
-    from cortex_ik.checkpoint import plant_and_net
+    from cortex_ik.checkpoint import babbled_posture_memory, plant_and_net
     from cortex_ik.plant_reach import reach_plant
 
     kind = plant_kind(ckpt)
@@ -398,6 +402,9 @@ def plant_main(args, ckpt: dict, targets: torch.Tensor) -> int:
                              "one since --position-model; retrain, or drop --no-vision)")
         _no_vision_alone(perturbations)
         model.eval().requires_grad_(False)
+    # the run's babbled posture memory: the library's default submovements start from it (None, a run saved before
+    # it: none by default, and --submovements N senses one)
+    memory = babbled_posture_memory(ckpt, plant)
     plant.reset()
     state = plant.get_state()
     frames = plant.sense()[1].clone()  # (B, F, 3): every other finger is asked to stay where it starts
@@ -407,8 +414,8 @@ def plant_main(args, ckpt: dict, targets: torch.Tensor) -> int:
     with torch.no_grad():
         result = reach_plant(plant, controller, frames, start_state=state, perturbations=perturbations,
                              lag_s=vision_lag(args, plant), on_command=None if trace is None else trace.record,
-                             internal_model=model, submovements=args.submovements or 0, tol_mm=REACHED_TOL_MM,
-                             **hold)
+                             internal_model=model, submovements=args.submovements, memory=memory,
+                             tol_mm=REACHED_TOL_MM, **hold)
     if trace is not None:
         trace.write(args.trace, result)
     atomic_write_bytes(args.out, plant_csv(targets, plant, fingers, result, bool(args.submovements)).encode())
@@ -551,7 +558,7 @@ class _Trace:
                 "mujoco": mujoco.__version__, "tips": list(raw.tips), "base": raw.base,
                 "state_spec": "mjSTATE_INTEGRATION", "rows": int(self.initial.shape[0]),
                 "end_step": int(result.end_index)}
-        # each row's own end: with --submovements a row that reached holds on while the others correct, and O.csv
+        # each row's own end: with submovements a row that reached holds on while the others correct, and O.csv
         # reports it at the end of its own reach, so its commands stop there
         rows = int(self.initial.shape[0])
         ends = [int(result.end_index)] * rows if result.end_rows is None else [int(v) for v in result.end_rows]

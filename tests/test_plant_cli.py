@@ -191,6 +191,31 @@ def test_reach_with_submovements_in_a_plant_tries_again_only_where_it_missed(toy
     assert "--submovements: expected 0 with a perturbation" in message
 
 
+def test_reach_in_a_plant_makes_submovements_by_default_from_the_runs_babbled_memory(toy_run, toy_reach, tmp_path):
+    """By default a command plant's row that misses makes up to 4 corrective submovements from the memory its run
+    babbled: the default's rows are --submovements 4's without the column; a checkpoint saved before the memory
+    (none in it) reaches in one movement by default, as --submovements 0 does."""
+    import torch
+
+    targets = targets_csv(tmp_path / "targets.csv", [REACHABLE, FAR])
+    args = ["--checkpoint", str(toy_run / "checkpoint.pt"), "--targets", str(targets)]
+    four = tmp_path / "four.csv"
+    assert reach_script.cli([*args, "--out", str(four), "--submovements", "4"]) == 0
+    header, rows = read_rows(four)
+    default_header, default = read_rows(toy_reach[0])
+    assert header == [*default_header, "submovements"] and [r["submovements"] for r in rows] == ["0", "4"]
+    assert [{k: r[k] for k in default_header} for r in rows] == default
+    old = torch.load(toy_run / "checkpoint.pt", weights_only=False)
+    assert "posture_memory" in old
+    del old["posture_memory"]
+    torch.save(old, tmp_path / "old.pt")
+    args = ["--checkpoint", str(tmp_path / "old.pt"), "--targets", str(targets)]
+    assert reach_script.cli([*args, "--out", str(tmp_path / "old.csv")]) == 0
+    assert reach_script.cli([*args, "--out", str(tmp_path / "one.csv"), "--submovements", "0"]) == 0
+    assert read_rows(tmp_path / "old.csv") == read_rows(tmp_path / "one.csv")
+    assert read_rows(tmp_path / "old.csv")[1] != default  # the far row ends elsewhere in one movement
+
+
 def test_reach_hold_gain_in_a_plant_and_its_refusals(toy_run, toy_reach, tmp_path, capsys):
     """--hold-gain 1 reaches with the GO signal alone (the movement the same, its end another); a gain below 1, a
     non-finite one, or one given for a URDF checkpoint is a one-line error with nothing written."""
@@ -226,8 +251,13 @@ def test_the_trace_is_in_the_documented_formats(mujoco, toy_reach):
     assert all(len(s["state"].split(" ")) == size for s in states)
     header, commands = read_rows(trace / "commands.csv")
     assert header == ["row", "step", "t", *[model.actuator(i).name for i in range(model.nu)]]
-    steps = [int(c["step"]) for c in commands if c["row"] == "0"]
-    assert steps == list(range(len(steps))) and len(steps) >= meta.get("end_step", 1)
+    ends = meta["end_steps"]  # each row's own end; the batch's is the latest
+    assert len(ends) == 2 and max(ends) == meta["end_step"]
+    for row, end in zip(("0", "1"), ends, strict=True):
+        steps = [int(c["step"]) for c in commands if c["row"] == row]
+        assert steps == list(range(end))
+    # by default the far row, which misses, makes corrective submovements: it ends after the reachable one
+    assert ends[1] > ends[0]
 
 
 def _tip_in_base(mujoco, model, data, site: int, base: int) -> np.ndarray:

@@ -75,15 +75,34 @@ def test_one_finger_at_a_time_is_the_same_draw_and_on_one_finger_the_same_reache
         assert rows[tip] == res["hidden"][name][tip]
     assert "## The same command vectors, one finger at a time" in (out / "plant_suite.md").read_text()
     assert "hidden targets one finger at a time, direct" in capsys.readouterr().out
-    sub = tmp_path / "sub"  # --submovements: every hidden-target reach may make corrective submovements
+    # by default every hidden-target reach may make up to 4 corrective submovements, from the run's babbled memory
+    assert res["submovements"] == 4 and res["memory"] == "babbled"
+    text = (out / "plant_suite.md").read_text()
+    assert "with up to 4 corrective submovements from the babbled posture memory" in text
+    one = tmp_path / "one"  # --submovements 0: one movement each
+    assert suite.main(["--checkpoint", str(tmp_path / "checkpoint.pt"), "--out", str(one), "--hidden", "8",
+                       "--submovements", "0"]) == 0
+    single = json.loads((one / "plant_suite.json").read_text())
+    assert single["submovements"] == 0 and single["memory"] is None
+    assert "one movement each" in (one / "plant_suite.md").read_text()
+    sub = tmp_path / "sub"  # --submovements N: up to N
     assert suite.main(["--checkpoint", str(tmp_path / "checkpoint.pt"), "--out", str(sub), "--hidden", "8",
                        "--submovements", "2"]) == 0
     corrected = json.loads((sub / "plant_suite.json").read_text())
-    assert corrected["submovements"] == 2 and res["submovements"] == 0
+    assert corrected["submovements"] == 2
     for name, rows in corrected["hidden"].items():
-        assert 0 <= rows["all"]["submovements_made"] <= 2 * 8
-        assert rows["all"]["within_0_01_mm"] >= res["hidden"][name]["all"]["within_0_01_mm"]
+        assert 0 <= rows["all"]["submovements_made"] <= (2 + 1) * 8  # with a return to the best
+        assert rows["all"]["within_0_01_mm"] >= single["hidden"][name]["all"]["within_0_01_mm"]
+        assert res["hidden"][name]["all"]["within_0_01_mm"] >= single["hidden"][name]["all"]["within_0_01_mm"]
+        assert "submovements_made" not in single["hidden"][name]["all"]
     assert "with up to 2 corrective submovements" in (sub / "plant_suite.md").read_text()
+    sensed = tmp_path / "sensed"  # --memory sensed: from a memory sensed now, as before the run babbled one
+    assert suite.main(["--checkpoint", str(tmp_path / "checkpoint.pt"), "--out", str(sensed), "--hidden", "8",
+                       "--memory", "sensed", "--no-progress"]) == 0
+    from_sensed = json.loads((sensed / "plant_suite.json").read_text())
+    assert from_sensed["submovements"] == 4 and from_sensed["memory"] == "sensed"
+    assert "from the sensed posture memory" in (sensed / "plant_suite.md").read_text()
+    assert single["perturbations"] == res["perturbations"]  # one movement each, whatever --submovements says
     assert suite.run_cli(suite.main, "plant_suite.py", ["--checkpoint", str(tmp_path / "checkpoint.pt"),
                                                         "--submovements", "-1"]) == 2
 
