@@ -620,6 +620,7 @@ def _corrective(plant, controller, target, q, steps, peak, settings: ReachSettin
     seeds = None
     careful = replace(settings, settle_speed=settings.settle_speed * SUBMOVEMENT_SETTLE,
                       max_duration=settings.max_duration * SUBMOVEMENT_DURATION)
+    best_mm, best_q = (target - x).norm(dim=-1) * 1000.0, q  # (B, *C) each finger's nearest so far, and its posture
     for k in range(submovements):
         miss = (target - x).norm(dim=-1) * 1000.0 > settings.tol_mm  # (B, *C)
         rows = miss.reshape(miss.shape[0], -1).any(-1).nonzero()[:, 0]
@@ -648,6 +649,30 @@ def _corrective(plant, controller, target, q, steps, peak, settings: ReachSettin
                                                                              torch.maximum(move_peak, sub_peak)),
                                                     peak[rows]))
         made = made.index_copy(0, rows, made[rows] + miss_rows.to(made.dtype))
+        now = (target - x).norm(dim=-1) * 1000.0
+        better = now < best_mm
+        best_mm, best_q = torch.where(better, now, best_mm), torch.where(better[..., None], q, best_q)
+    # a seed can lead the loop astray (a LEAP finger ended 94 mm off where its movement had ended 3.9 mm off): a
+    # finger left more than tol_mm farther than at its best moves back there in joint space, where it saw itself nearest
+    now = (target - x).norm(dim=-1) * 1000.0
+    back = (now > settings.tol_mm) & (now > best_mm + settings.tol_mm) & (made > 0)  # (B, *C)
+    rows = back.reshape(back.shape[0], -1).any(-1).nonzero()[:, 0]
+    if rows.numel():
+        m = back[rows][..., None]
+        start = q[rows]
+        path = _posture_move(start, torch.where(m, best_q[rows], start), settings)  # (T, b, *C, n)
+        path_x = plant._fk(path.reshape(-1, *path.shape[2:])).reshape(*path.shape[:-1], 3)
+        for frame_q, frame_x in zip(path, path_x, strict=True):
+            q = q.index_copy(0, rows, torch.where(m, frame_q, q[rows]))
+            x = x.index_copy(0, rows, torch.where(m, frame_x, x[rows]))
+            qs.append(q)
+            xs.append(x)
+        back_rows = m[..., 0]
+        moved = torch.cat([start[None], path])
+        move_peak = (moved[1:] - moved[:-1]).abs().amax(-1).amax(0) / settings.dt  # (b, *C)
+        steps = steps.index_copy(0, rows, steps[rows] + torch.where(back_rows, len(path), 0))
+        peak = peak.index_copy(0, rows, torch.where(back_rows, torch.maximum(peak[rows], move_peak), peak[rows]))
+        made = made.index_copy(0, rows, made[rows] + back_rows.to(made.dtype))
     return q, steps, peak, made
 
 
@@ -679,8 +704,10 @@ def reach(plant, controller, target, q0=None, *, settings: ReachSettings | None 
             next nearest at the next submovement), then closes the loop from there, carefully: it settles at a
             tenth of ``settle_speed`` and may last three times ``max_duration`` (:data:`SUBMOVEMENT_SETTLE`,
             :data:`SUBMOVEMENT_DURATION`), so a crawl where the map's gain is small goes on to the target. The
-            finger ends where its last movement put it; fingers within ``tol_mm`` hold still, bit for bit. The
-            trajectory goes on through the submovements.
+            finger ends where its last movement put it, except that one the submovements left more than ``tol_mm``
+            farther from its target than it was at its best moves back to that posture (one more submovement, in
+            joint space); fingers within ``tol_mm`` hold still, bit for bit. The trajectory goes on through the
+            submovements.
         internal_model: reach without vision: a learned position model x ≈ P(θ) of this plant's fingers
             (:class:`~cortex_ik.direct.PositionModel`, e.g. the forward model a URDF run babbles,
             :func:`cortex_ik.checkpoint.hand_forward_net`). The loop sees each fingertip where P puts it at the

@@ -291,3 +291,31 @@ def test_a_corrective_submovement_closes_its_loop_carefully(finger64, monkeypatc
     hasty = reach(finger64, ctrl, target, q0, tol_mm=0.01, submovements=1)
     assert float(hasty.error_mm.max()) > 0.01
     assert len(careful.t) > len(hasty.t)
+
+
+class _Still(_Weak):
+    """A loop that never moves the finger (G = 0), with the pseudoinverse's forward model for the limit plan."""
+
+    def __call__(self, q):
+        return 0.0 * self.pinv(q)
+
+
+def test_a_finger_that_a_submovement_left_worse_off_goes_back_to_its_best_posture(finger64, monkeypatch):
+    """A remembered posture that lies (its fingertip recorded at the target, the posture at the joints' lower limits)
+    and a loop that never moves: the submovement leaves the finger far off, so it moves back, in joint space, to the
+    posture where it was nearest (the start) and ends there exactly, one submovement more."""
+    import sys
+
+    reach_module = sys.modules["cortex_ik.reach"]
+    q0 = protocol.default_start(finger64)
+    target = finger64.fk(finger64.clamp(q0 + 0.1))[None]  # (1, 3) a few millimetres from the start
+    liar = (finger64.lower[None].clone(), target.clone())  # (1, n), (1, 3)
+    monkeypatch.setattr(reach_module, "_submovement_memory", lambda plant: liar)
+    ctrl = _Still(finger64)
+    one = reach(finger64, ctrl, target, q0, tol_mm=0.01, submovements=0)
+    back = reach(finger64, ctrl, target, q0, tol_mm=0.01, submovements=1)
+    far = float((finger64.fk(finger64.lower[None]) - target).norm()) * 1000.0
+    assert far > float(one.error_mm[0]) + 0.01 > 1.0  # the lie puts it farther than it started
+    assert int(back.submovements[0]) == 2  # to the remembered posture, and back
+    assert torch.equal(back.final_q, one.final_q) and torch.equal(back.error_mm, one.error_mm)
+    assert float((back.q - finger64.lower).abs().amax(-1).min()) < 1e-9  # it did go to the remembered posture
