@@ -831,9 +831,10 @@ def _corrective_plant(plant, step, loop, n_move: int, dt: float, settings: Reach
 
     seeds = None
     going = torch.ones_like(end_rows, dtype=torch.bool)  # (B,) the items whose reach goes on
-    best_mm, best_c = seen_mm(), loop["c"].clone()  # each finger's best seen error so far and the commands held there
+    error = seen_mm()
+    best_mm, best_c = error, loop["c"].clone()  # each finger's best seen error so far and the commands held there
     for sub in range(submovements):
-        miss = (seen_mm() > tol_mm) & going[:, None]  # (B, F)
+        miss = (error > tol_mm) & going[:, None]  # (B, F)
         if not bool(miss.any()):
             break
         if seeds is None:  # the remembered commands nearest each target, the k-th for the k-th submovement
@@ -845,13 +846,12 @@ def _corrective_plant(plant, step, loop, n_move: int, dt: float, settings: Reach
         if sub >= seeds.shape[0]:
             break
         correct(miss, seeds[sub])
-        now = seen_mm()
-        better = now < best_mm
-        best_mm, best_c = torch.where(better, now, best_mm), torch.where(better[..., None], loop["c"], best_c)
+        error = seen_mm()
+        better = error < best_mm
+        best_mm, best_c = torch.where(better, error, best_mm), torch.where(better[..., None], loop["c"], best_c)
     # a seed can lead the loop somewhere worse (on robots/shadow_hand.xml 15-20 of 1,000 hidden-target reaches ended
     # 0.1-5 mm farther than their movement had): such a finger goes back to where it saw itself nearest
-    now = seen_mm()
-    back = (now > tol_mm) & (now > best_mm + tol_mm) & (made > 0) & going[:, None]
+    back = (error > tol_mm) & (error > best_mm + tol_mm) & (made > 0) & going[:, None]
     if bool(back.any()):
         correct(back, best_c)
     return made, error_end, end_rows

@@ -620,59 +620,53 @@ def _corrective(plant, controller, target, q, steps, peak, settings: ReachSettin
     seeds = None
     careful = replace(settings, settle_speed=settings.settle_speed * SUBMOVEMENT_SETTLE,
                       max_duration=settings.max_duration * SUBMOVEMENT_DURATION)
-    best_mm, best_q = (target - x).norm(dim=-1) * 1000.0, q  # (B, *C) each finger's nearest so far, and its posture
+
+    def move(fingers: torch.Tensor, goal: torch.Tensor, close: bool) -> None:
+        """The fingers ``fingers`` (B, *C) move in joint space to ``goal`` (B, *C, n), GO-gated, and with ``close``
+        then close the loop carefully from there; the others hold still, bit for bit."""
+        nonlocal q, x, steps, peak, made
+        rows = fingers.reshape(fingers.shape[0], -1).any(-1).nonzero()[:, 0]
+        m = fingers[rows][..., None]  # (b, *C, 1)
+        start, goal = q[rows], torch.where(m, goal[rows], q[rows])
+        path = _posture_move(start, goal, settings)  # (T, b, *C, n)
+        path_x = plant._fk(path.reshape(-1, *path.shape[2:])).reshape(*path.shape[:-1], 3)  # one batched call
+        moved = torch.cat([start[None], path])
+        move_peak = (moved[1:] - moved[:-1]).abs().amax(-1).amax(0) / settings.dt  # (b, *C)
+        frames_q, frames_x, sub_steps, sub_peak = [*path], [*path_x], 0, move_peak
+        if close:
+            sub_q, sub_x, sub_steps, sub_peak, _ = rollout(plant, controller, target[rows], goal, careful)
+            frames_q, frames_x = frames_q + sub_q[1:], frames_x + sub_x[1:]
+        for frame_q, frame_x in zip(frames_q, frames_x, strict=True):
+            q = q.index_copy(0, rows, torch.where(m, frame_q, q[rows]))
+            x = x.index_copy(0, rows, torch.where(m, frame_x, x[rows]))
+            qs.append(q)
+            xs.append(x)
+        moving = m[..., 0]
+        steps = steps.index_copy(0, rows, steps[rows] + torch.where(moving, len(path) + sub_steps, 0))
+        peak = peak.index_copy(0, rows, torch.where(moving, torch.maximum(peak[rows],
+                                                                          torch.maximum(move_peak, sub_peak)),
+                                                    peak[rows]))
+        made = made.index_copy(0, rows, made[rows] + moving.to(made.dtype))
+
+    error = (target - x).norm(dim=-1) * 1000.0  # (B, *C) mm, as seen
+    best_mm, best_q = error, q  # each finger's nearest so far, and its posture
     for k in range(submovements):
-        miss = (target - x).norm(dim=-1) * 1000.0 > settings.tol_mm  # (B, *C)
-        rows = miss.reshape(miss.shape[0], -1).any(-1).nonzero()[:, 0]
-        if rows.numel() == 0:
+        miss = error > settings.tol_mm  # (B, *C)
+        if not bool(miss.any()):
             break
         if seeds is None:  # the nearest remembered postures of every target, the k-th for the k-th submovement
             seeds = _nearest_postures(_submovement_memory(plant), target, submovements)
         if k >= seeds.shape[0]:
             break
-        m = miss[rows][..., None]  # (b, *C, 1)
-        start, goal = q[rows], torch.where(m, seeds[k][rows], q[rows])
-        path = _posture_move(start, goal, settings)  # (T, b, *C, n)
-        path_x = plant._fk(path.reshape(-1, *path.shape[2:])).reshape(*path.shape[:-1], 3)  # one batched call
-        sub_q, sub_x, sub_steps, sub_peak, _ = rollout(plant, controller, target[rows], goal, careful)
-        # A finger within tol_mm already holds still: its slots keep their posture, bit for bit.
-        for frame_q, frame_x in zip([*path, *sub_q[1:]], [*path_x, *sub_x[1:]], strict=True):
-            q = q.index_copy(0, rows, torch.where(m, frame_q, q[rows]))
-            x = x.index_copy(0, rows, torch.where(m, frame_x, x[rows]))
-            qs.append(q)
-            xs.append(x)
-        miss_rows = m[..., 0]
-        moved = torch.cat([start[None], path])
-        move_peak = (moved[1:] - moved[:-1]).abs().amax(-1).amax(0) / settings.dt  # (b, *C)
-        steps = steps.index_copy(0, rows, steps[rows] + torch.where(miss_rows, len(path) + sub_steps, 0))
-        peak = peak.index_copy(0, rows, torch.where(miss_rows, torch.maximum(peak[rows],
-                                                                             torch.maximum(move_peak, sub_peak)),
-                                                    peak[rows]))
-        made = made.index_copy(0, rows, made[rows] + miss_rows.to(made.dtype))
-        now = (target - x).norm(dim=-1) * 1000.0
-        better = now < best_mm
-        best_mm, best_q = torch.where(better, now, best_mm), torch.where(better[..., None], q, best_q)
+        move(miss, seeds[k], close=True)  # a finger within tol_mm already holds still
+        error = (target - x).norm(dim=-1) * 1000.0
+        better = error < best_mm
+        best_mm, best_q = torch.where(better, error, best_mm), torch.where(better[..., None], q, best_q)
     # a seed can lead the loop astray (a LEAP finger ended 94 mm off where its movement had ended 3.9 mm off): a
     # finger left more than tol_mm farther than at its best moves back there in joint space, where it saw itself nearest
-    now = (target - x).norm(dim=-1) * 1000.0
-    back = (now > settings.tol_mm) & (now > best_mm + settings.tol_mm) & (made > 0)  # (B, *C)
-    rows = back.reshape(back.shape[0], -1).any(-1).nonzero()[:, 0]
-    if rows.numel():
-        m = back[rows][..., None]
-        start = q[rows]
-        path = _posture_move(start, torch.where(m, best_q[rows], start), settings)  # (T, b, *C, n)
-        path_x = plant._fk(path.reshape(-1, *path.shape[2:])).reshape(*path.shape[:-1], 3)
-        for frame_q, frame_x in zip(path, path_x, strict=True):
-            q = q.index_copy(0, rows, torch.where(m, frame_q, q[rows]))
-            x = x.index_copy(0, rows, torch.where(m, frame_x, x[rows]))
-            qs.append(q)
-            xs.append(x)
-        back_rows = m[..., 0]
-        moved = torch.cat([start[None], path])
-        move_peak = (moved[1:] - moved[:-1]).abs().amax(-1).amax(0) / settings.dt  # (b, *C)
-        steps = steps.index_copy(0, rows, steps[rows] + torch.where(back_rows, len(path), 0))
-        peak = peak.index_copy(0, rows, torch.where(back_rows, torch.maximum(peak[rows], move_peak), peak[rows]))
-        made = made.index_copy(0, rows, made[rows] + back_rows.to(made.dtype))
+    back = (error > settings.tol_mm) & (error > best_mm + settings.tol_mm) & (made > 0)  # (B, *C)
+    if bool(back.any()):
+        move(back, best_q, close=False)
     return q, steps, peak, made
 
 
