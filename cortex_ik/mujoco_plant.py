@@ -285,6 +285,9 @@ class MujocoPlant:
         self.base = m.body(base_id).name
 
         owner, on_chain, proprio_ids = _chains(mujoco, m, self.tips, tip_bodies, base_id)
+        # each body's finger: that of the first body on a chain at or above it (-1: the base, the world, the rest)
+        self._body_finger = np.asarray([next((on_chain[a] for a in _ancestors(m, b) if a in on_chain), -1)
+                                        for b in range(m.nbody)], dtype=np.int64)
         self.proprio_names = [m.joint(j).name for j in proprio_ids]
         # every sensed joint a hinge: the fingertips are then sums of products of cos and sin of the sensed angles,
         # which a Fourier position model learns exactly (cortex_ik.training.BabbleConfig.position_basis)
@@ -559,6 +562,26 @@ class MujocoPlant:
             for f, site in enumerate(sites):
                 mujoco.mj_jacSite(m, d, jacp, None, site)
                 out[b, f] = rotation.T @ jacp[:, dofs]  # the base does not move with joints below it
+        return out
+
+    def finger_contacts(self) -> np.ndarray:
+        """(B, F) bool: True where finger f touches another finger in instance b now, a contact between a body of its
+        chain (or below it) and one of another's that MuJoCo's collision detection reports at the current state.
+
+        Ground truth for metrics (eval/plant_suite.py sorts its hidden targets by it); a Python loop over the
+        instances.
+        """
+        mujoco = require_mujoco()
+        m = self.model
+        out = np.zeros((self.batch, len(self.tips)), dtype=bool)
+        for b in range(self.batch):
+            d = self._load(b)
+            mujoco.mj_forward(m, d)
+            if d.ncon == 0:
+                continue
+            fingers = self._body_finger[m.geom_bodyid[d.contact.geom[: d.ncon]]]  # (ncon, 2)
+            between = (fingers >= 0).all(-1) & (fingers[:, 0] != fingers[:, 1])
+            out[b, fingers[between].reshape(-1)] = True
         return out
 
     def integration_state(self) -> np.ndarray:

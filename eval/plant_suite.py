@@ -15,6 +15,10 @@ For a checkpoint of ``train/babble.py --mjcf`` or ``--plant`` (the plant is re-c
   one the run babbled (:func:`cortex_ik.checkpoint.babbled_posture_memory`); a run saved before 2026-12-24 has none
   and reaches in one movement by default, and ``--submovements N`` (or ``--memory sensed``) senses one
   (:func:`cortex_ik.plant_reach.plant_posture_memory`).
+* **fingers that touch at the target** — in a MuJoCo plant, which fingers of each hidden command vector touch
+  another finger when it is held (:func:`target_contacts`), and every hidden-target table's fingertips split by it
+  (``hidden_by_contact``): a target that contact forces between the fingers help hold, against one a finger holds
+  alone.
 * **one finger at a time** — with ``--each-finger``, the same command vectors finger by finger: only that finger's
   commands are drawn (the others hold their start), so its target and its reach are made with no other finger
   moving, and no finger touches another that the draw moved. Set beside the table above, it tells the misses that
@@ -124,6 +128,24 @@ def held_drift(plant, n: int, seed: int, seconds: float = DRIFT_S) -> torch.Tens
     return (p.sense()[1] - x).norm(dim=-1) * 1000.0
 
 
+def target_contacts(plant, n: int, seed: int) -> torch.Tensor | None:
+    """(n, F) bool: True where :func:`hidden_targets`' command vectors, held 2 s, leave a finger touching another
+    (:meth:`cortex_ik.mujoco_plant.MujocoPlant.finger_contacts`); None for a plant that cannot tell (a user plant).
+    Such a target is a posture that contact forces between the fingers help hold."""
+    if not hasattr(plant.raw, "finger_contacts"):
+        return None
+    p, _, drawn = _drawn(plant, n, seed)
+    p.apply(drawn, 2.0)
+    return torch.as_tensor(p.raw.finger_contacts())
+
+
+def _by_contact(err: torch.Tensor, touching: torch.Tensor) -> dict:
+    """:func:`_stats` of the (n, F) errors of the fingertips free at their target and of those touching another
+    finger there (None for a side with none)."""
+    return {side: _stats(err[mask]) if bool(mask.any()) else None
+            for side, mask in (("free", ~touching), ("touching", touching))}
+
+
 def _drift_stats(drift: torch.Tensor) -> dict:
     d = drift.reshape(-1).double()
     return {"median_mm": float(d.median()), "max_mm": float(d.max()),
@@ -208,6 +230,11 @@ def run(path: Path, out: Path, *, urdf: Path, n_hidden: int, seed: int, each_fin
     drift = held_drift(plant, n_hidden, seed)
     res["target_drift"] = {"all": _drift_stats(drift), **{tip: _drift_stats(drift[:, f]) for f, tip in
                                                           enumerate(plant.tips)}}
+    touching = target_contacts(plant, n_hidden, seed)
+    if touching is not None:
+        res["target_contacts"] = {"items": int(touching.any(-1).sum()), "n": n_hidden,
+                                  **{tip: int(touching[:, f].sum()) for f, tip in enumerate(plant.tips)}}
+        res["hidden_by_contact"], res["hidden_without_vision_by_contact"] = {}, {}
     first = plant.finger_command_names[0]
     locked = first[1] if len(first) > 1 else first[0]
     cases = {"none": [], "delay 50 ms": [P.Delay(50)], "delay 100 ms": [P.Delay(100)],
@@ -225,11 +252,15 @@ def run(path: Path, out: Path, *, urdf: Path, n_hidden: int, seed: int, each_fin
         done("hidden", name)
         res["hidden"][name] = {"all": _stats(r.error_mm, r.submovements),
                                **{tip: _stats(r.error_mm[:, f]) for f, tip in enumerate(plant.tips)}}
+        if touching is not None:
+            res["hidden_by_contact"][name] = _by_contact(r.error_mm, touching)
         if pnet is not None:
             r = reach_plant(hp, make(hp), targets, start_state=start, internal_model=pnet, **options)
             done("without vision", name)
             res["hidden_without_vision"][name] = {"all": _stats(r.error_mm, r.submovements),
                                                   **{tip: _stats(r.error_mm[:, f]) for f, tip in enumerate(plant.tips)}}
+            if touching is not None:
+                res["hidden_without_vision_by_contact"][name] = _by_contact(r.error_mm, touching)
     if each_finger:
         res["hidden_each_finger"] = {}
         ep, start_e, per = hidden_targets_each(plant, n_hidden, seed)
@@ -276,6 +307,23 @@ def _share_table(table: dict, keys: list[str], tols: tuple[str, str]) -> list[st
     return lines
 
 
+def _contact_table(table: dict, tols: tuple[str, str]) -> list[str]:
+    """Markdown lines of ``table`` ({controller: {"free": stats, "touching": stats}}, :func:`_by_contact`): a row per
+    controller, for each side its count, mean error and shares within the two tolerances ``tols``."""
+    heads = [t.replace("_", ".") for t in tols]
+    sides = ("free", "touching")
+    lines = ["| controller | " + " | ".join(f"{side} n | {side} mean mm | {side} ≤{heads[0]} mm | {side} ≤{heads[1]} mm"
+                                            for side in sides) + " |", "|---|" + "---|---|---|---|" * len(sides)]
+    for name, row in table.items():
+        cells = []
+        for side in sides:
+            s = row[side]
+            cells += (["0", "", "", ""] if s is None else
+                      [str(s["n"]), fmt(s["mean_mm"], 4), *(f"{100 * s[f'within_{t}_mm']:.1f} %" for t in tols)])
+        lines.append(f"| {name} | " + " | ".join(cells) + " |")
+    return lines
+
+
 def render(res: dict) -> str:
     names = list(res["hidden"])
     lines = [f"# Hidden targets and perturbations in the {res['plant']} plant", "",
@@ -299,12 +347,24 @@ def render(res: dict) -> str:
                   + ", ".join(f"{fmt(drift[t]['median_mm'], 4)}" for t in res["tips"]) + " mm): "
                   + ("a target is a moment of a posture still moving under its command, which the loop holds only "
                      "while it can." if d["over_0_01_mm"] > 0 else "every target is a posture at rest.")]
+    contacts = res.get("target_contacts")
+    if contacts:
+        lines += ["", "### Fingers that touch another at their target", "",
+                  f"{contacts['items']} of the {contacts['n']} command vectors, held 2 s, leave some finger touching "
+                  "another (MuJoCo's contacts between the fingers' bodies; per finger "
+                  + ", ".join(f"{contacts[t]}" for t in res["tips"]) + "). Such a target is a posture that contact "
+                  "forces between the fingers help hold, and a finger that reaches it by another path meets its "
+                  "neighbour elsewhere or not at all. The fingertips of the table above, split by whether they touch "
+                  "another finger at their target:", "", *_contact_table(res["hidden_by_contact"], ("0_01", "0_1"))]
     blind = res.get("hidden_without_vision") or {}
     if blind:
         lines += ["", "## The same hidden targets without vision", "",
                   "The loop closed on the run's position model of the sensed joints (`reach_plant(..., "
                   "internal_model=P)`); errors from the sensed fingertips.", "",
                   *_share_table(blind, ["all", *res["tips"]], ("0_1", "0_5"))]
+        if res.get("hidden_without_vision_by_contact"):
+            lines += ["", "Split by whether the finger touches another at its target:", "",
+                      *_contact_table(res["hidden_without_vision_by_contact"], ("0_1", "0_5"))]
     each = res.get("hidden_each_finger") or {}
     if each:
         lines += ["", "## The same command vectors, one finger at a time", "",
@@ -359,6 +419,12 @@ def main(argv: list[str] | None = None) -> int:
     d = res["target_drift"]["all"]
     print(f"{PROG}: the hidden targets' fingertips, held {res['drift_s']:g} s longer: median drift "
           f"{d['median_mm']:.4f} mm, {100 * d['over_0_01_mm']:.1f} % by more than 0.01 mm")
+    for name, row in res.get("hidden_by_contact", {}).items():
+        free, touching = row["free"], row["touching"]
+        print(f"{PROG}: hidden targets, {name}: "
+              + ", ".join(f"{100 * s['within_0_01_mm']:.1f} % of the {s['n']} fingertips {side} at their target"
+                          for side, s in (("free", free), ("touching another finger", touching)) if s is not None)
+              + " within 0.01 mm")
     for name, row in res["hidden_without_vision"].items():
         s = row["all"]
         print(f"{PROG}: hidden targets without vision, {name}: mean {s['mean_mm']:.4f} mm, "

@@ -22,6 +22,7 @@ def test_hidden_targets_with_and_without_vision_and_the_perturbations(tmp_path, 
     assert set(res["hidden"]) == set(res["hidden_without_vision"]) >= {"direct", "forward"}
     assert "mujoco-pinv" not in res["hidden"]  # a user plant has no simulator Jacobian
     assert "position" in res["hidden"] and "position" in res["perturbations"]["none"]  # it babbled a position model
+    assert "target_contacts" not in res and "hidden_by_contact" not in res  # a user plant cannot tell contacts
     assert res["target_drift"]["all"]["n"] == 12 and res["target_drift"]["all"]["median_mm"] >= 0
     for name, rows in res["hidden_without_vision"].items():
         seen, blind = res["hidden"][name]["all"], rows["all"]
@@ -149,6 +150,32 @@ def test_a_mujoco_plant_gets_the_simulator_reference_and_the_targets_drift(tmp_p
     assert float(direct.median()) == pytest.approx(drift["all"]["median_mm"], rel=1e-9, abs=1e-12)
     longer = suite.held_drift(trainer.plant, 6, 123, seconds=2.0)  # the same reach held on, 1 s more
     assert bool(torch.isfinite(longer).all()) and not torch.equal(longer, direct)
+    tip = res["tips"][0]  # one finger: it touches no other at any target, so every fingertip is a free one
+    assert res["target_contacts"] == {"items": 0, "n": 6, tip: 0}
+    for table in (res["hidden_by_contact"], res["hidden_without_vision_by_contact"]):
+        assert set(table) == set(res["hidden"])
+    for name, row in res["hidden_by_contact"].items():
+        assert row["touching"] is None and row["free"] == res["hidden"][name][tip]
     md = (out / "plant_suite.md").read_text()
     assert "mujoco-pinv ≤0.01 mm" in md and "Held 1 s longer, the targets' own command vectors" in md
+    assert "0 of the 6 command vectors, held 2 s, leave some finger touching another" in md
+    assert "| direct | 6 |" in md and "touching ≤0.01 mm" in md
     assert "hidden targets, mujoco-pinv" in capsys.readouterr().out
+
+
+def test_the_contact_split_counts_each_fingertip_on_its_side():
+    """``_by_contact`` splits (n, F) errors by a (n, F) mask of the fingers touching another at their target; a side
+    with no fingertip is None, and the table leaves its cells empty."""
+    import torch
+
+    err = torch.tensor([[0.001, 0.5], [0.002, 0.004]], dtype=torch.float64)
+    touching = torch.tensor([[False, True], [False, True]])
+    split = suite._by_contact(err, touching)
+    assert split["free"]["n"] == 2 and split["free"]["within_0_01_mm"] == 1.0
+    assert split["touching"]["n"] == 2 and split["touching"]["within_0_01_mm"] == 0.5
+    assert split["touching"]["max_mm"] == 0.5
+    none = suite._by_contact(err, torch.zeros(2, 2, dtype=torch.bool))
+    assert none["touching"] is None and none["free"]["n"] == 4
+    lines = suite._contact_table({"direct": none}, ("0_01", "0_1"))
+    assert lines[0].startswith("| controller | free n |")
+    assert lines[2] == "| direct | 4 | 0.1268 | 75.0 % | 75.0 % | 0 |  |  |  |"

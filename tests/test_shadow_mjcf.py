@@ -251,3 +251,25 @@ def test_variant_is_another_plant_with_a_wrist_and_the_same_names(model, variant
     assert variant.dof_frictionloss.min() > model.dof_frictionloss.max()
     d = home_data(variant)
     assert np.isfinite(d.qacc).all() and d.ncon == 0
+
+
+def test_finger_contacts_name_the_fingers_that_touch_and_only_those():
+    """Two fingers abducted into each other touch (FF's J4 towards MF, MF's towards FF); at the start posture no finger
+    touches another; a finger does not touch itself (its own links' capsules are not counted)."""
+    from cortex_ik.mujoco_plant import MujocoPlant
+
+    plant = MujocoPlant(SHADOW_MJCF, batch=3)
+    u = np.tile(plant.start, (3, 1))
+    ff, mf = plant.command_names.index("rh_A_FFJ4"), plant.command_names.index("rh_A_MFJ4")
+    u[0, ff], u[0, mf] = 0.349, -0.349  # FF and MF pressed together
+    u[1, ff], u[1, mf] = -0.349, 0.349  # apart: MF against RF, RF against LF
+    plant.apply(u, 1.0)
+    touching = plant.finger_contacts()
+    assert touching.dtype == bool and touching.shape == (3, 5)
+    assert touching[0].tolist() == [True, True, False, False, False]
+    assert touching[1, 1] and touching[1, 2] and not touching[1, 0] and not touching[1, 4]
+    assert not touching[2].any()  # the start posture
+    assert not plant.finger_contacts()[2].any()  # reading them changes nothing
+    state = plant.get_state()
+    plant.finger_contacts()
+    assert np.array_equal(plant.get_state(), state)
