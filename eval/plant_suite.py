@@ -86,11 +86,17 @@ def _drawn(plant, n: int, seed: int):
     return p, p.get_state(), (lo + u * (hi - lo)) * p.command_mask
 
 
-def hidden_targets(plant, n: int, seed: int):
-    """(state, targets (n, F, 3)) — the sensed fingertips of n random command vectors, and the start state."""
+def _held(plant, n: int, seed: int):
+    """(plant of batch n, its start state, :func:`_drawn`'s command vectors, their sensed fingertips (n, F, 3)), the
+    vectors held 2 s from the start: the hidden targets, and the plant left holding them."""
     p, start, drawn = _drawn(plant, n, seed)
     p.apply(drawn, 2.0)
-    targets = p.sense()[1]
+    return p, start, drawn, p.sense()[1]
+
+
+def hidden_targets(plant, n: int, seed: int):
+    """(state, targets (n, F, 3)) — the sensed fingertips of n random command vectors, and the start state."""
+    p, start, _, targets = _held(plant, n, seed)
     p.set_state(start)
     return p, start, targets
 
@@ -121,9 +127,13 @@ def held_drift(plant, n: int, seed: int, seconds: float = DRIFT_S) -> torch.Tens
     ``seconds`` longer. 0 where the target is a posture at rest; on robots/shadow_hand.xml every finger's J1/J2
     split (one tendon sets only J1 + J2) goes on creeping under gravity, so a target is a moment of a moving
     posture."""
-    p, _, drawn = _drawn(plant, n, seed)
-    p.apply(drawn, 2.0)
-    x = p.sense()[1]
+    p, _, drawn, x = _held(plant, n, seed)
+    return _drift_on(p, drawn, x, seconds)
+
+
+def _drift_on(p, drawn: torch.Tensor, x: torch.Tensor, seconds: float) -> torch.Tensor:
+    """(n, F) mm: how far the fingertips ``x`` of a plant holding ``drawn`` move while it holds them ``seconds``
+    longer."""
     p.apply(drawn, seconds)
     return (p.sense()[1] - x).norm(dim=-1) * 1000.0
 
@@ -134,9 +144,12 @@ def target_contacts(plant, n: int, seed: int) -> torch.Tensor | None:
     Such a target is a posture that contact forces between the fingers help hold."""
     if not hasattr(plant.raw, "finger_contacts"):
         return None
-    p, _, drawn = _drawn(plant, n, seed)
-    p.apply(drawn, 2.0)
-    return torch.as_tensor(p.raw.finger_contacts())
+    return _contacts_now(_held(plant, n, seed)[0])
+
+
+def _contacts_now(p) -> torch.Tensor | None:
+    """(B, F) bool: the fingers of plant ``p`` touching another now, or None where it cannot tell."""
+    return torch.as_tensor(p.raw.finger_contacts()) if hasattr(p.raw, "finger_contacts") else None
 
 
 def _by_contact(err: torch.Tensor, touching: torch.Tensor) -> dict:
@@ -226,11 +239,13 @@ def run(path: Path, out: Path, *, urdf: Path, n_hidden: int, seed: int, each_fin
     options = {"hold_gain": hold_gain}  # every hidden-target reach's
     if submovements:
         options.update(submovements=submovements, tol_mm=SUBMOVEMENT_TOL_MM, memory=memory)
-    hp, start, targets = hidden_targets(plant, n_hidden, seed)
-    drift = held_drift(plant, n_hidden, seed)
+    # one hold of the draw gives the targets, which fingers touch another there, and how far they drift held on
+    hp, start, drawn, targets = _held(plant, n_hidden, seed)
+    touching = _contacts_now(hp)
+    drift = _drift_on(hp, drawn, targets, DRIFT_S)
+    hp.set_state(start)
     res["target_drift"] = {"all": _drift_stats(drift), **{tip: _drift_stats(drift[:, f]) for f, tip in
                                                           enumerate(plant.tips)}}
-    touching = target_contacts(plant, n_hidden, seed)
     if touching is not None:
         res["target_contacts"] = {"items": int(touching.any(-1).sum()), "n": n_hidden,
                                   **{tip: int(touching[:, f].sum()) for f, tip in enumerate(plant.tips)}}
