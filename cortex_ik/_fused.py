@@ -6,9 +6,10 @@ form, the damped solves of the polish), each a few microseconds of dispatch on t
 This module runs the *same* iteration — the same formulas, the same order, the same clamps and active set — on
 NumPy arrays, where an operation on arrays this small costs about a microsecond, with fewer operations:
 
-* the chain's rotations with the fixed offset folded in, R_j exp(q K_j) = R_j + sin q (R_j K_j) + (1 − cos q)
-  (R_j K_j²), so the tip needs one product per joint;
-* the Jacobian's cross products written out;
+* each joint's homogeneous transform, its fixed offset folded in, as one product: [R_j exp(q K_j) | t_j] =
+  [1, sin q, 1 − cos q] @ [[R_j | t_j], [R_j K_j | 0], [R_j K_j² | 0]] (Rodrigues), so the tip needs one product
+  per joint and the running frames one each;
+* the Jacobian from the running frames and the tip, in three stacked products;
 * the active set's second damped solve only when some joint is blocked (the torch form always runs it, masking
   nothing when nothing is blocked — the same numbers);
 * the convergence test after a polish step reads the tip alone, not the tip and the Jacobian.
@@ -32,6 +33,20 @@ __all__ = ["FusedSolve", "FUSED_MAX_BATCH"]
 _CURVATURE = 30.0
 #: Batches up to this many frames take the fused solve (larger ones are arithmetic-bound: torch's batched kernels win).
 FUSED_MAX_BATCH = 16
+
+
+# The reductions of the loop, as ufunc reductions: the ndarray methods add a Python wrapper of about a microsecond
+# each, a tenth of a streamed frame's solve over its dozen reductions.
+def _sum_last(a: np.ndarray) -> np.ndarray:
+    return np.add.reduce(a, -1)
+
+
+def _max(a: np.ndarray) -> float:
+    return np.maximum.reduce(a, None)
+
+
+def _any(a: np.ndarray) -> bool:
+    return np.logical_or.reduce(a, None)
 
 
 def _np(t: torch.Tensor) -> np.ndarray:
@@ -100,16 +115,21 @@ class FusedSolve:
         self.upper = _np(plant.upper).reshape(n_f, -1)
         self.width = self.lower.shape[-1]
         rotates = bool(geo.rotates)
-        # Joint-major copies, (P', 1, F, ...): joint j's slice of every array is one contiguous (B, F, ...) block.
-        # tip: v ← (R_j + s RK_j + c RK2_j) v + t_j, from the tip back (the offset R_j folded into the rotation)
+        # Joint-major arrays, (P', 1, F, ...): joint j's slice of every array is one contiguous (B, F, ...) block.
+        # Joint j's homogeneous transform T_j = [R_j exp(q K_j) | t_j] = [1, sin q, 1 − cos q] @ basis_j, with
+        # basis_j the rows [R_j | t_j], [R_j K_j | 0] and [R_j K_j² | 0] of 4 × 4 numbers each (Rodrigues, the
+        # offset R_j folded in), so every joint's transform is one product
         r = rot[:, :n_path] if rotates else np.broadcast_to(np.eye(3, dtype=rot.dtype), skew.shape)
+        basis = np.zeros((n_f, n_path, 3, 4, 4), dtype=rot.dtype)
+        basis[:, :, 0, :3, :3], basis[:, :, 0, :3, 3], basis[:, :, 0, 3, 3] = r, pos[:, :n_path], 1.0
+        basis[:, :, 1, :3, :3], basis[:, :, 2, :3, :3] = r @ skew, r @ skew2
 
         def joint_major(a: np.ndarray) -> np.ndarray:
             return np.ascontiguousarray(np.moveaxis(a, 1, 0)[:, None])
 
-        self.r, self.rk, self.rk2 = joint_major(r), joint_major(r @ skew), joint_major(r @ skew2)  # (P', 1, F, 3, 3)
-        self.pos_col = joint_major(pos[..., None])  # (P, 1, F, 3, 1), the tip's offset last
-        self.tip_col = self.pos_col[-1]  # (1, F, 3, 1)
+        self.basis = joint_major(basis.reshape(n_f, n_path, 3, 16))  # (P', 1, F, 3, 16)
+        tip = np.concatenate((pos[:, -1], np.ones((n_f, 1), dtype=rot.dtype)), -1)  # (F, 4): [tip offset, 1]
+        self.tip_h = tip[None, :, :, None]  # (1, F, 4, 1)
         self.skew = joint_major(skew)  # K_j = [a_j]×, for the Jacobian's K_j v_{j+1}
         self.eye = np.eye(3, dtype=rot.dtype)
         if geo.mimic_map_t is not None:
@@ -131,43 +151,44 @@ class FusedSolve:
                 and step_size == self.step_size and damping == self.damping and self._watch.current())
 
     # ---------------------------------------------------------------------------------------- kinematics
-    def _rotations(self, q: np.ndarray) -> np.ndarray:
-        """(B, F, W) → (P', B, F, 3, 3) every path joint's M_j = R_j exp(q_j K_j), joint-major."""
+    def _transforms(self, q: np.ndarray) -> np.ndarray:
+        """(B, F, W) → (P', B, F, 4, 4) every path joint's T_j = [R_j exp(q_j K_j) | t_j], joint-major."""
         if self.mimic is not None:
             q = (q[:, :, None, :] @ self.mimic)[:, :, 0] + self.mimic_offset  # (B, F, P') path angles
-        qp = q.transpose(2, 0, 1)[..., None, None]  # (P', B, F, 1, 1)
-        return self.r + np.sin(qp) * self.rk + (1.0 - np.cos(qp)) * self.rk2
+        qp = q.transpose(2, 0, 1)  # (P', B, F)
+        coef = np.empty((*qp.shape, 1, 3), dtype=q.dtype)
+        coef[..., 0, 0] = 1.0
+        coef[..., 0, 1] = np.sin(qp)
+        coef[..., 0, 2] = 1.0 - np.cos(qp)
+        return (coef @ self.basis).reshape(*qp.shape, 4, 4)
 
     def tip(self, q: np.ndarray) -> np.ndarray:
-        """(B, F, W) → (B, F, 3) fingertips."""
-        m = self._rotations(q)
-        v, pos = self.tip_col, self.pos_col
+        """(B, F, W) → (B, F, 3) fingertips: T_0 ⋯ T_{P'−1} applied to the tip, from the tip back."""
+        t = self._transforms(q)
+        v = self.tip_h
         for j in range(self.n_path - 1, -1, -1):
-            v = m[j] @ v + pos[j]
-        return v[..., 0]  # (B, F, 3): m carries the batch axis
+            v = t[j] @ v
+        return v[..., :3, 0]  # (B, F, 3): t carries the batch axis
 
     def tip_and_jacobian(self, q: np.ndarray) -> tuple[np.ndarray, np.ndarray]:
         """(B, F, W) → fingertips (B, F, 3) and Jacobians (B, F, 3, W).
 
-        With M_j = R_j exp(q_j K_j) and v_j = M_j v_{j+1} + t_j the tip in joint j's parent frame (v_0 the tip),
-        ∂p/∂q_j = M_0 ⋯ M_j K_j v_{j+1}: the backward pass of :meth:`tip`, the running products M_0 ⋯ M_j, and
-        two stacked products — the same Jacobian as ``ChainGeometry.tip_and_jacobian``, in fewer operations.
+        With H_j = T_0 ⋯ T_j (rotation F_j = M_0 ⋯ M_j, origin o_j) and p the tip, ∂p/∂q_j = F_j K_j v_{j+1}, where
+        v_{j+1} = F_jᵀ (p − o_j) is the tip in joint j's child frame: the running products H_j and three stacked
+        products — the same Jacobian as ``ChainGeometry.tip_and_jacobian``, in fewer operations.
         """
-        m = self._rotations(q)  # (P', B, F, 3, 3)
-        n_path = self.n_path
-        beyond = np.empty((*m.shape[:-1], 1), dtype=m.dtype)  # beyond[j] = v_{j+1}
-        frames = np.empty(m.shape, dtype=m.dtype)  # frames[j] = M_0 ⋯ M_j
-        v, pos = self.tip_col, self.pos_col
-        for j in range(n_path - 1, -1, -1):
-            beyond[j] = v
-            v = m[j] @ v + pos[j]
-        frame = frames[0] = m[0]
-        for j in range(1, n_path):
-            frame = frames[j] = frame @ m[j]
-        jac = (frames @ (self.skew @ beyond))[..., 0].transpose(1, 2, 3, 0)  # (B, F, 3, P')
+        t = self._transforms(q)  # (P', B, F, 4, 4)
+        frames = np.empty(t.shape, dtype=t.dtype)  # frames[j] = H_j
+        frame = frames[0] = t[0]
+        for j in range(1, self.n_path):
+            frame = frames[j] = frame @ t[j]
+        p = frame @ self.tip_h  # (B, F, 4, 1)
+        rot = frames[..., :3, :3]
+        beyond = rot.swapaxes(-1, -2) @ (p[..., :3, :] - frames[..., :3, 3:])  # (P', B, F, 3, 1) v_{j+1}
+        jac = (rot @ (self.skew @ beyond))[..., 0].transpose(1, 2, 3, 0)  # (B, F, 3, P')
         if self.mimic is not None:
             jac = jac @ self.mimic_t
-        return v[..., 0], jac
+        return p[..., :3, 0], jac
 
     # --------------------------------------------------------------------------------------------- network
     def gain(self, q: np.ndarray) -> np.ndarray:
@@ -217,9 +238,9 @@ class FusedSolve:
             else:
                 x = self.tip(q)
             err = target - x
-            e2 = (err * err).sum(-1)
+            e2 = _sum_last(err * err)
             if reach2:
-                worst = e2.max()
+                worst = _max(e2)
                 if worst <= tol2:
                     return q, True
                 if worst <= reach2:
@@ -232,11 +253,11 @@ class FusedSolve:
         checked = False  # whether `done` is already that of the current q (tested after the last step)
         lower, upper = self.lower, self.upper
         for k in range(polish_steps):
-            if jac is None:
+            if jac is None:  # else step 0 handed off: it formed J at this q and measured its tip (err, e2, worst)
                 x, jac = self.tip_and_jacobian(q)
-            err = target - x
-            e2 = (err * err).sum(-1)
-            worst = e2.max()
+                err = target - x
+                e2 = _sum_last(err * err)
+                worst = _max(e2)
             if tol2 and not checked:
                 if worst <= tol2:
                     return q, True
@@ -245,9 +266,9 @@ class FusedSolve:
             if tol2:
                 dq[done] = 0.0
             moved = q + dq
-            if ((moved < lower) | (moved > upper)).any():  # else nothing is blocked, nothing clamps
+            if _any((moved < lower) | (moved > upper)):  # else nothing is blocked, nothing clamps
                 blocked = ((q <= lower) & (dq < 0)) | ((q >= upper) & (dq > 0))
-                if blocked.any():
+                if _any(blocked):
                     dq = self._damped(jac * ~blocked[..., None, :], err)
                     if tol2:
                         dq[done] = 0.0
@@ -258,8 +279,8 @@ class FusedSolve:
             # fingers stop at the same posture: this only picks which pass measures the tip.
             if tol2 and k + 1 < polish_steps and _CURVATURE * float(worst) <= tol:
                 err = target - self.tip(q)
-                e2 = (err * err).sum(-1)
-                if e2.max() <= tol2:
+                e2 = _sum_last(err * err)
+                if _max(e2) <= tol2:
                     return q, True
                 done, checked = e2 <= tol2, True
         return q, False

@@ -336,3 +336,46 @@ def test_a_step_that_provably_converged_skips_its_tip_test_and_changes_no_answer
     assert with_bound < sum(rows)
     torch.testing.assert_close(bounded, tested, rtol=0, atol=0)
     assert bool((tip_error(shadow_layer, bounded, target) <= shadow_layer.tol).all())
+
+
+ROBOTS = Path(__file__).resolve().parents[1] / "robots"
+
+
+HANDS = {
+    "shadow": (ROBOTS / "shadow_hand.urdf", None),
+    "leap": (ROBOTS / "makers" / "leap_right.urdf", "index_tip_head,middle_tip_head,ring_tip_head,thumb_tip_head"),
+    "allegro": (ROBOTS / "makers" / "allegro_right.urdf", "link_3.0_tip,link_7.0_tip,link_11.0_tip,link_15.0_tip"),
+    "inspire": (ROBOTS / "makers" / "inspire_right.urdf", "thumb_tip,index_tip,middle_tip,ring_tip,pinky_tip"),
+    "toy": (TOY, "a_tip,b_tip"),
+}
+
+
+@pytest.mark.parametrize("name", sorted(HANDS))
+@pytest.mark.parametrize("dtype", [torch.float64, torch.float32])
+def test_fused_kinematics_equal_the_chain_geometry(name, dtype):
+    """The fused solve's homogeneous tip and Jacobian are ChainGeometry's, on every shipped hand (rotated link
+    offsets, padded chains of different lengths, mimic joints), over the whole joint box."""
+    from cortex_ik.direct import DirectNet
+
+    hand = Hand(HANDS[name][0], HANDS[name][1], dtype=dtype)
+    net = DirectNet(hand.lower, hand.upper, joint_mask=hand.joint_mask, n_basis=4, shared_context=True,
+                    generator=torch.Generator().manual_seed(0), dtype=dtype)
+    engine = _fused.FusedSolve(hand, net, step_size=1.0, damping=1e-4)
+    u = torch.rand(7, *hand.lower.shape, generator=torch.Generator().manual_seed(1), dtype=dtype)
+    q = (hand.lower + u * (hand.upper - hand.lower)) * hand.joint_mask  # (7, F, W)
+    x, jac = hand._fk_and_jacobian(q)
+    x_np, jac_np = engine.tip_and_jacobian(q.numpy())
+    atol = 1e-12 if dtype == torch.float64 else 2e-6
+    assert x_np.dtype == jac_np.dtype == q.numpy().dtype
+    torch.testing.assert_close(torch.from_numpy(x_np), x, rtol=0, atol=atol)
+    torch.testing.assert_close(torch.from_numpy(jac_np), jac, rtol=0, atol=atol)
+    torch.testing.assert_close(torch.from_numpy(engine.tip(q.numpy())), x, rtol=0, atol=atol)
+    # and the Jacobian is the tip's derivative (central differences of the fused tip, float64 only)
+    if dtype == torch.float64:
+        h = 1e-6
+        for j in range(hand.width):
+            step = torch.zeros_like(q)
+            step[..., j] = h
+            fd = (engine.tip((q + step).numpy()) - engine.tip((q - step).numpy())) / (2 * h)
+            torch.testing.assert_close(torch.from_numpy(fd), jac[..., j] * (hand.joint_mask[..., j, None] > 0),
+                                       rtol=0, atol=1e-8)
