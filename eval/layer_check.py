@@ -5,11 +5,13 @@ For each URDF checkpoint (a finger or a hand), ``DirectIK.from_checkpoint(C)`` w
 reachable targets: the fingertips of postures within ±0.3 rad of the start posture (``near``, as the benchmark
 draws them), and of postures drawn uniformly over the central 80 % of every joint's range (``anywhere``). It
 prints the share of fingertips within 0.01 mm and 0.1 mm, the median and worst error, and frames per second (the
-best of three timed calls, float64, one thread); ``--json FILE`` keeps them.
+best of three timed calls, float64, one thread), and the same for a stream (one frame at a time, warm-started,
+frames/s of the median of five passes); ``--json FILE`` keeps them.
 """
 
 from __future__ import annotations
 
+import statistics
 import sys
 import time
 from pathlib import Path
@@ -20,6 +22,8 @@ import torch  # noqa: E402
 from _common import ArgumentParser, run_cli, write_json  # noqa: E402
 
 PROG = "layer_check.py"
+#: Timed passes over the stream; its frames/s is the median pass's.
+STREAM_PASSES = 5
 
 
 def frames(layer, n: int, kind: str, seed: int) -> torch.Tensor:
@@ -37,7 +41,8 @@ def frames(layer, n: int, kind: str, seed: int) -> torch.Tensor:
 
 def stream(layer, n: int, seed: int, *, compile_layer: bool = False) -> dict:
     """Frame by frame (B = 1), each solve warm-started from the last answer, along a smooth path: the fingertips of
-    postures interpolated between 8 random near-start postures (the way retargeting runs)."""
+    postures interpolated between 8 random near-start postures (the way retargeting runs); frames/s of the median of
+    :data:`STREAM_PASSES` timed passes."""
     hand = layer.hand
     gen = torch.Generator().manual_seed(seed + 1)
     start = layer._padded(layer.q0)
@@ -53,10 +58,14 @@ def stream(layer, n: int, seed: int, *, compile_layer: bool = False) -> dict:
         frames = [target[k:k + 1].clone() for k in range(n)]  # (1, F, 3) each, as a stream delivers them
         for k in range(3):  # warm up (and compile)
             solve(frames[k], q0=q)
-        t = time.perf_counter()
-        for k in range(n):
-            q = solve(frames[k], q0=q)[0]
-        seconds = time.perf_counter() - t
+        passes = []
+        for _ in range(STREAM_PASSES):  # the median pass: one pass on a shared machine can be twice another
+            q = layer.q0.clone()
+            t = time.perf_counter()
+            for k in range(n):
+                q = solve(frames[k], q0=q)[0]
+            passes.append(time.perf_counter() - t)
+        seconds = statistics.median(passes)
         q = layer.q0.clone()
         for k in range(n):
             q = solve(frames[k], q0=q)[0]
